@@ -1,0 +1,4 @@
+//! The `flexbase` command.
+fn main() {
+    println!("flexbase");
+}

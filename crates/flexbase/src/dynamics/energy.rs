@@ -1,0 +1,28 @@
+//! Kinetic energy.
+
+use nalgebra::DVector;
+
+use crate::data::Data;
+use crate::model::Model;
+use crate::spatial::Motion;
+
+/// The kinetic energy `½ q̇ᵀ M(q) q̇` (J), from the bodies' spatial velocities. Reads the
+/// last [`crate::forward_kinematics`]; writes `data.velocities` and
+/// `data.kinetic_energy`.
+#[track_caller]
+pub fn kinetic_energy(model: &Model, data: &mut Data, v: &DVector<f64>) -> f64 {
+    assert_eq!(v.len(), model.dof(), "v has {} entries, the model has {} DoF", v.len(), model.dof());
+    let mut twice = 0.0;
+    for i in 0..model.dof() {
+        let s = data.motion_subspaces[i];
+        let vp = match model.joints()[i].parent {
+            Some(p) => data.velocities[p],
+            None => Motion::zero(),
+        };
+        let vi = vp.add_scaled(&s, v[i]);
+        data.velocities[i] = vi;
+        twice += vi.dot(&data.body_inertias[i].mul_motion(&vi));
+    }
+    data.kinetic_energy = 0.5 * twice;
+    data.kinetic_energy
+}

@@ -1,0 +1,101 @@
+//! Forward dynamics `q̈ = M(q)⁻¹ (τ − h(q, q̇))` by an in-place Cholesky factorisation.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::data::Data;
+use crate::dynamics::crba::mass_matrix_after_kinematics;
+use crate::dynamics::rnea::rnea_after_kinematics;
+use crate::kinematics::forward_kinematics;
+use crate::model::Model;
+
+/// Why forward dynamics failed.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DynamicsError {
+    /// The mass matrix is not positive definite (a massless subchain, or non-finite state).
+    #[error("the mass matrix is not positive definite (pivot {pivot} is {value:e})")]
+    SingularMassMatrix {
+        /// DoF index of the failing pivot.
+        pivot: usize,
+        /// The pivot value.
+        value: f64,
+    },
+}
+
+/// Joint accelerations `q̈ = M⁻¹(τ − h)` (rad/s², m/s²) for joint torques `tau`. Computes
+/// M by CRBA and h by RNEA with one shared forward-kinematics pass, factors M in place
+/// (`data.mass_factor`) and solves. Result in `data.ddq`.
+///
+/// # Errors
+/// [`DynamicsError::SingularMassMatrix`] if M is not numerically positive definite.
+#[track_caller]
+pub fn forward_dynamics<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
+    assert_eq!(tau.len(), model.dof(), "tau has {} entries, the model has {} DoF", tau.len(), model.dof());
+    forward_kinematics(model, data, q);
+    let zero = std::mem::take(&mut data.zero_dof);
+    rnea_after_kinematics(model, data, v, &zero);
+    data.zero_dof = zero;
+    data.nonlinear_effects.copy_from(&data.tau);
+    mass_matrix_after_kinematics(model, data);
+    data.mass_factor.copy_from(&data.mass_matrix);
+    cholesky_in_place(&mut data.mass_factor)?;
+    for i in 0..model.dof() {
+        data.ddq[i] = tau[i] - data.nonlinear_effects[i];
+    }
+    cholesky_solve_in_place(&data.mass_factor, &mut data.ddq);
+    Ok(&data.ddq)
+}
+
+/// Overwrites the lower triangle of the symmetric positive-definite `a` with its Cholesky
+/// factor L (`a = L Lᵀ`); the strict upper triangle is zeroed.
+///
+/// # Errors
+/// The first non-positive (or non-finite) pivot.
+pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), DynamicsError> {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(DynamicsError::SingularMassMatrix { pivot: j, value: d });
+        }
+        let l = d.sqrt();
+        a[(j, j)] = l;
+        for i in j + 1..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = s / l;
+            a[(j, i)] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` in place for a factor from [`cholesky_in_place`].
+pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[(i, k)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[(k, i)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+}

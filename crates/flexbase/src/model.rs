@@ -1,0 +1,635 @@
+//! The immutable kinematic and inertial model of a robot on a flexible base.
+//!
+//! A [`Model`] is built once from a [`ModelSpec`] (links, joints, frames, gravity and the
+//! elastic base), validated, and never changes. Fixed joints are merged into their movable
+//! ancestor, so every joint of a `Model` has exactly one degree of freedom and the DoF
+//! order is the joint order. The first [`Model::base_dof`] DoF are the elastic base
+//! `x_b`; the remaining [`Model::arm_dof`] are the actuated arm joints `θ`.
+
+use nalgebra::{DMatrix, Isometry3, IsometryMatrix3, Matrix3, Rotation3, Unit, Vector3};
+
+use crate::error::ModelError;
+
+/// Kind of a one-DoF joint of a [`Model`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the joint axis; the coordinate is an angle (rad).
+    Revolute,
+    /// Translation along the joint axis; the coordinate is a length (m).
+    Prismatic,
+}
+
+/// Kind of a joint in a [`ModelSpec`]; fixed joints are merged away when the model is built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointType {
+    /// Rotation about the axis (rad).
+    Revolute,
+    /// Translation along the axis (m).
+    Prismatic,
+    /// No motion: the child link is rigidly attached to the parent.
+    Fixed,
+}
+
+/// Optional joint limits, in the joint's units (rad or m, rad/s or m/s, N·m or N).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JointLimits {
+    /// Lower position limit (rad or m).
+    pub lower: Option<f64>,
+    /// Upper position limit (rad or m).
+    pub upper: Option<f64>,
+    /// Velocity magnitude limit (rad/s or m/s).
+    pub velocity: Option<f64>,
+    /// Effort magnitude limit (N·m or N).
+    pub effort: Option<f64>,
+}
+
+/// Mass properties of a rigid body, expressed in the body's own frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Inertia {
+    /// Mass (kg). Zero for a massless link.
+    pub mass: f64,
+    /// Centre of mass in the body frame (m).
+    pub center_of_mass: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, body-frame axes (kg·m²).
+    pub rotational: Matrix3<f64>,
+}
+
+impl Inertia {
+    /// A massless body.
+    pub fn zero() -> Self {
+        Self { mass: 0.0, center_of_mass: Vector3::zeros(), rotational: Matrix3::zeros() }
+    }
+
+    /// A point mass `mass` (kg) at `position` (m, body frame).
+    pub fn point_mass(mass: f64, position: Vector3<f64>) -> Self {
+        Self { mass, center_of_mass: position, rotational: Matrix3::zeros() }
+    }
+
+    /// This inertia seen from another frame: `placement` maps this body's frame into the
+    /// other one (`p_other = placement * p_this`).
+    pub fn transformed(&self, placement: &IsometryMatrix3<f64>) -> Self {
+        let r = placement.rotation.matrix();
+        Self {
+            mass: self.mass,
+            center_of_mass: placement.rotation * self.center_of_mass
+                + placement.translation.vector,
+            rotational: r * self.rotational * r.transpose(),
+        }
+    }
+
+    /// The sum of two inertias expressed in the same frame (parallel-axis theorem).
+    pub fn combined(&self, other: &Inertia) -> Self {
+        let mass = self.mass + other.mass;
+        if mass == 0.0 {
+            return Self::zero();
+        }
+        let com = (self.center_of_mass * self.mass + other.center_of_mass * other.mass) / mass;
+        let shift = |m: f64, c: Vector3<f64>| {
+            let d = c - com;
+            (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * m
+        };
+        Self {
+            mass,
+            center_of_mass: com,
+            rotational: self.rotational
+                + other.rotational
+                + shift(self.mass, self.center_of_mass)
+                + shift(other.mass, other.center_of_mass),
+        }
+    }
+}
+
+/// A link of a [`ModelSpec`]: a name and its mass properties in the link frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkSpec {
+    /// Unique link name.
+    pub name: String,
+    /// Mass properties in the link frame.
+    pub inertia: Inertia,
+}
+
+/// A joint of a [`ModelSpec`], connecting a parent link to a child link.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointSpec {
+    /// Unique joint name.
+    pub name: String,
+    /// Revolute, prismatic or fixed.
+    pub joint_type: JointType,
+    /// Name of the parent link.
+    pub parent: String,
+    /// Name of the child link.
+    pub child: String,
+    /// Placement of the joint frame in the parent link frame at zero joint position.
+    pub placement: Isometry3<f64>,
+    /// Joint axis in the joint frame (need not be normalised; must be non-zero for
+    /// revolute and prismatic joints).
+    pub axis: Vector3<f64>,
+    /// Optional limits.
+    pub limits: JointLimits,
+}
+
+/// A named frame (tool, sensor) rigidly attached to a link.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameSpec {
+    /// Unique frame name (links are frames too, under their own names).
+    pub name: String,
+    /// Name of the link the frame is attached to.
+    pub link: String,
+    /// Placement of the frame in the link frame.
+    pub placement: Isometry3<f64>,
+}
+
+/// The elastic base: joints that are springs and dampers instead of actuators.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BaseSpec {
+    /// Names of the elastic joints; they must be the first DoF of the chain, in order.
+    pub joints: Vec<String>,
+    /// Base stiffness `K_b` (m×m, symmetric positive definite; N/m, N·m/rad).
+    pub stiffness: DMatrix<f64>,
+    /// Base damping `D_b` (m×m, symmetric positive semi-definite; N·s/m, N·m·s/rad).
+    pub damping: DMatrix<f64>,
+}
+
+/// Everything needed to build a [`Model`]; the common target of the TOML and URDF readers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelSpec {
+    /// Model name.
+    pub name: String,
+    /// Links; the one link that is nobody's child is the fixed world (root).
+    pub links: Vec<LinkSpec>,
+    /// Joints, each connecting two links.
+    pub joints: Vec<JointSpec>,
+    /// Extra named frames.
+    pub frames: Vec<FrameSpec>,
+    /// Gravity acceleration in the world frame (m/s²), e.g. `(0, 0, -9.81)`.
+    pub gravity: Vector3<f64>,
+    /// The elastic base, if any.
+    pub base: Option<BaseSpec>,
+    /// Name of the frame used as the tool by default.
+    pub tool_frame: Option<String>,
+}
+
+/// A one-DoF joint of a built [`Model`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    /// Joint name.
+    pub name: String,
+    /// Revolute or prismatic.
+    pub kind: JointKind,
+    /// Parent joint (whose body carries this joint), or `None` for the fixed world.
+    pub parent: Option<usize>,
+    /// Placement of this joint's frame in the parent body frame at zero position.
+    pub placement: IsometryMatrix3<f64>,
+    /// Unit joint axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Limits as declared.
+    pub limits: JointLimits,
+}
+
+/// A named frame of a built [`Model`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Frame name.
+    pub name: String,
+    /// The body (joint index) that carries the frame, or `None` for the fixed world.
+    pub parent: Option<usize>,
+    /// Placement of the frame in the body frame.
+    pub placement: IsometryMatrix3<f64>,
+}
+
+/// The immutable, validated model. See the module docs.
+#[derive(Clone, Debug)]
+pub struct Model {
+    name: String,
+    joints: Vec<Joint>,
+    bodies: Vec<Inertia>,
+    frames: Vec<Frame>,
+    gravity: Vector3<f64>,
+    base_dof: usize,
+    base_stiffness: DMatrix<f64>,
+    base_damping: DMatrix<f64>,
+    tool_frame: Option<usize>,
+    /// For each joint `j`, the last joint of its subtree (DoF order is depth first), so
+    /// joint `i` is in the subtree of `j` iff `j <= i <= subtree_end[j]`.
+    subtree_end: Vec<usize>,
+}
+
+impl Model {
+    /// Model name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Number of degrees of freedom `m + n` (one per joint).
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+    /// Number of elastic base DoF `m` (the first `m` joints).
+    pub fn base_dof(&self) -> usize {
+        self.base_dof
+    }
+    /// Number of actuated arm DoF `n = dof − m`.
+    pub fn arm_dof(&self) -> usize {
+        self.joints.len() - self.base_dof
+    }
+    /// Joints in DoF order.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+    /// Mass properties of the body carried by each joint, in the joint frame.
+    pub fn bodies(&self) -> &[Inertia] {
+        &self.bodies
+    }
+    /// Named frames (every link, plus declared frames).
+    pub fn frames(&self) -> &[Frame] {
+        &self.frames
+    }
+    /// Gravity acceleration in the world frame (m/s²).
+    pub fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+    }
+    /// Base stiffness `K_b` (m×m; N/m, N·m/rad).
+    pub fn base_stiffness(&self) -> &DMatrix<f64> {
+        &self.base_stiffness
+    }
+    /// Base damping `D_b` (m×m; N·s/m, N·m·s/rad).
+    pub fn base_damping(&self) -> &DMatrix<f64> {
+        &self.base_damping
+    }
+    /// Index of the default tool frame, if the model declares one.
+    pub fn tool_frame(&self) -> Option<usize> {
+        self.tool_frame
+    }
+    /// Index of the frame named `name`.
+    pub fn frame_index(&self, name: &str) -> Option<usize> {
+        self.frames.iter().position(|f| f.name == name)
+    }
+    /// Index of the joint named `name`.
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+    /// Whether joint `i` moves the body carried by joint `k` (i is `k` or an ancestor).
+    #[inline]
+    pub fn supports(&self, i: usize, k: usize) -> bool {
+        i <= k && k <= self.subtree_end[i]
+    }
+    /// Total mass of all moving bodies (kg).
+    pub fn total_mass(&self) -> f64 {
+        self.bodies.iter().map(|b| b.mass).sum()
+    }
+    /// A copy of this model with a different base stiffness and damping (for model
+    /// mismatch studies). Validates them like [`ModelSpec::build`].
+    pub fn with_base(
+        &self,
+        stiffness: DMatrix<f64>,
+        damping: DMatrix<f64>,
+    ) -> Result<Model, ModelError> {
+        validate_base_matrices(self.base_dof, &stiffness, &damping)?;
+        let mut m = self.clone();
+        m.base_stiffness = stiffness;
+        m.base_damping = damping;
+        Ok(m)
+    }
+    /// A copy of this model with a point mass `mass` (kg) added at `position` (m) in the
+    /// frame `frame` (a payload).
+    pub fn with_payload(
+        &self,
+        frame: usize,
+        mass: f64,
+        position: Vector3<f64>,
+    ) -> Result<Model, ModelError> {
+        if !(mass.is_finite() && mass >= 0.0) {
+            return Err(ModelError::InvalidMass { link: "payload".into(), value: mass });
+        }
+        let f = &self.frames[frame];
+        let Some(body) = f.parent else {
+            return Err(ModelError::PayloadOnWorld { frame: f.name.clone() });
+        };
+        let at = f.placement.rotation * position + f.placement.translation.vector;
+        let payload = Inertia::point_mass(mass, at);
+        let mut m = self.clone();
+        m.bodies[body] = m.bodies[body].combined(&payload);
+        Ok(m)
+    }
+}
+
+fn finite_iso(iso: &Isometry3<f64>) -> bool {
+    iso.translation.vector.iter().all(|v| v.is_finite())
+        && iso.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+fn to_matrix_iso(iso: &Isometry3<f64>) -> IsometryMatrix3<f64> {
+    IsometryMatrix3::from_parts(iso.translation, iso.rotation.to_rotation_matrix())
+}
+
+/// Checks that an inertia is physical; `what` names the link.
+pub(crate) fn validate_inertia(link: &str, inertia: &Inertia) -> Result<(), ModelError> {
+    let m = inertia.mass;
+    if !m.is_finite() || m < 0.0 {
+        return Err(ModelError::InvalidMass { link: link.into(), value: m });
+    }
+    if inertia.center_of_mass.iter().any(|v| !v.is_finite())
+        || inertia.rotational.iter().any(|v| !v.is_finite())
+    {
+        return Err(ModelError::NonFinite { what: format!("inertia of link `{link}`") });
+    }
+    let i = &inertia.rotational;
+    let asym = (i - i.transpose()).abs().max();
+    let scale = i.abs().max().max(1e-300);
+    if asym > 1e-9 * scale {
+        return Err(ModelError::InvalidInertia {
+            link: link.into(),
+            reason: format!("not symmetric (asymmetry {asym:e})"),
+        });
+    }
+    let eig = i.symmetric_eigen().eigenvalues;
+    let tol = 1e-12 * scale;
+    if eig.iter().any(|&l| l < -tol) {
+        return Err(ModelError::InvalidInertia {
+            link: link.into(),
+            reason: format!("not positive semi-definite (eigenvalues {:?})", eig.as_slice()),
+        });
+    }
+    let (a, b, c) = (eig[0], eig[1], eig[2]);
+    if a + b < c - tol || a + c < b - tol || b + c < a - tol {
+        return Err(ModelError::InvalidInertia {
+            link: link.into(),
+            reason: format!(
+                "principal moments {a:e}, {b:e}, {c:e} violate the triangle inequality"
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn validate_base_matrices(
+    m: usize,
+    stiffness: &DMatrix<f64>,
+    damping: &DMatrix<f64>,
+) -> Result<(), ModelError> {
+    for (name, mat) in [("stiffness", stiffness), ("damping", damping)] {
+        if mat.nrows() != m || mat.ncols() != m {
+            return Err(ModelError::BaseDimension {
+                matrix: name,
+                expected: m,
+                rows: mat.nrows(),
+                cols: mat.ncols(),
+            });
+        }
+        if mat.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFinite { what: format!("base {name}") });
+        }
+        let scale = mat.abs().max().max(1e-300);
+        if (mat - mat.transpose()).abs().max() > 1e-12 * scale {
+            return Err(ModelError::BaseNotSymmetric { matrix: name });
+        }
+    }
+    if m > 0 {
+        let eig = stiffness.clone().symmetric_eigen().eigenvalues;
+        let min = eig.min();
+        if min <= 0.0 {
+            return Err(ModelError::BaseNotPositiveDefinite { matrix: "stiffness", min_eigenvalue: min });
+        }
+        let eig = damping.clone().symmetric_eigen().eigenvalues;
+        let min = eig.min();
+        if min < -1e-12 * damping.abs().max() {
+            return Err(ModelError::BaseNotPositiveDefinite { matrix: "damping", min_eigenvalue: min });
+        }
+    }
+    Ok(())
+}
+
+impl ModelSpec {
+    /// Validates the description and builds the [`Model`]: fixed joints are merged into
+    /// their movable ancestor, links become frames, and the elastic base is checked to be
+    /// the first DoF with a symmetric positive-definite stiffness.
+    pub fn build(&self) -> Result<Model, ModelError> {
+        if !self.gravity.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::NonFinite { what: "gravity".into() });
+        }
+        // Links by name.
+        let mut link_index = std::collections::HashMap::new();
+        for (i, l) in self.links.iter().enumerate() {
+            if link_index.insert(l.name.as_str(), i).is_some() {
+                return Err(ModelError::DuplicateName { kind: "link", name: l.name.clone() });
+            }
+            validate_inertia(&l.name, &l.inertia)?;
+        }
+        if self.links.is_empty() {
+            return Err(ModelError::NoLinks);
+        }
+        let mut joint_names = std::collections::HashSet::new();
+        let mut parent_of: Vec<Option<usize>> = vec![None; self.links.len()]; // joint index
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); self.links.len()];
+        for (j, js) in self.joints.iter().enumerate() {
+            if !joint_names.insert(js.name.as_str()) {
+                return Err(ModelError::DuplicateName { kind: "joint", name: js.name.clone() });
+            }
+            let p = *link_index.get(js.parent.as_str()).ok_or_else(|| {
+                ModelError::UnknownLink { joint: js.name.clone(), link: js.parent.clone() }
+            })?;
+            let c = *link_index.get(js.child.as_str()).ok_or_else(|| {
+                ModelError::UnknownLink { joint: js.name.clone(), link: js.child.clone() }
+            })?;
+            if let Some(other) = parent_of[c] {
+                return Err(ModelError::MultipleParents {
+                    link: js.child.clone(),
+                    joints: [self.joints[other].name.clone(), js.name.clone()],
+                });
+            }
+            parent_of[c] = Some(j);
+            children[p].push(j);
+            if !finite_iso(&js.placement) {
+                return Err(ModelError::NonFinite { what: format!("origin of joint `{}`", js.name) });
+            }
+            if js.joint_type != JointType::Fixed {
+                if !js.axis.iter().all(|v| v.is_finite()) {
+                    return Err(ModelError::NonFinite { what: format!("axis of joint `{}`", js.name) });
+                }
+                if js.axis.norm() < 1e-12 {
+                    return Err(ModelError::ZeroAxis { joint: js.name.clone() });
+                }
+            }
+            let l = &js.limits;
+            for (what, v) in
+                [("lower", l.lower), ("upper", l.upper), ("velocity", l.velocity), ("effort", l.effort)]
+            {
+                if let Some(v) = v {
+                    if !v.is_finite() {
+                        return Err(ModelError::InvalidLimit {
+                            joint: js.name.clone(),
+                            limit: what,
+                            value: v,
+                        });
+                    }
+                }
+            }
+            if let (Some(lo), Some(hi)) = (l.lower, l.upper) {
+                if lo > hi {
+                    return Err(ModelError::InvalidLimit { joint: js.name.clone(), limit: "lower", value: lo });
+                }
+            }
+            for (what, v) in [("velocity", l.velocity), ("effort", l.effort)] {
+                if let Some(v) = v {
+                    if v < 0.0 {
+                        return Err(ModelError::InvalidLimit { joint: js.name.clone(), limit: what, value: v });
+                    }
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..self.links.len()).filter(|&l| parent_of[l].is_none()).collect();
+        if roots.len() != 1 {
+            return Err(ModelError::NotATree {
+                roots: roots.iter().map(|&l| self.links[l].name.clone()).collect(),
+            });
+        }
+        let root = roots[0];
+
+        // Depth-first walk from the root assigns DoF indices (parents before children,
+        // subtrees contiguous) and merges fixed joints into their movable ancestor.
+        let mut walk = Walk {
+            spec: self,
+            link_index: &link_index,
+            children: &children,
+            owner: vec![None; self.links.len()],
+            joints: Vec::new(),
+            bodies: Vec::new(),
+            subtree_end: Vec::new(),
+            visited: 0,
+        };
+        walk.visit(root, None, IsometryMatrix3::identity());
+        if walk.visited != self.links.len() {
+            return Err(ModelError::NotATree { roots: vec![self.links[root].name.clone()] });
+        }
+        let Walk { owner, joints, bodies, subtree_end, .. } = walk;
+
+        // Frames: every link, then declared frames.
+        let mut frames: Vec<Frame> = Vec::new();
+        for (l, link) in self.links.iter().enumerate() {
+            let (body, placement) = owner[l].expect("all links visited");
+            frames.push(Frame { name: link.name.clone(), parent: body, placement });
+        }
+        for fs in &self.frames {
+            if frames.iter().any(|f| f.name == fs.name) {
+                return Err(ModelError::DuplicateName { kind: "frame", name: fs.name.clone() });
+            }
+            let l = *link_index.get(fs.link.as_str()).ok_or_else(|| ModelError::UnknownFrameLink {
+                frame: fs.name.clone(),
+                link: fs.link.clone(),
+            })?;
+            if !finite_iso(&fs.placement) {
+                return Err(ModelError::NonFinite { what: format!("origin of frame `{}`", fs.name) });
+            }
+            let (body, placement) = owner[l].expect("all links visited");
+            frames.push(Frame {
+                name: fs.name.clone(),
+                parent: body,
+                placement: placement * to_matrix_iso(&fs.placement),
+            });
+        }
+        let tool_frame = match &self.tool_frame {
+            None => None,
+            Some(name) => Some(
+                frames
+                    .iter()
+                    .position(|f| &f.name == name)
+                    .ok_or_else(|| ModelError::UnknownFrame { frame: name.clone() })?,
+            ),
+        };
+
+        // The elastic base.
+        let (base_dof, base_stiffness, base_damping) = match &self.base {
+            None => (0, DMatrix::zeros(0, 0), DMatrix::zeros(0, 0)),
+            Some(b) => {
+                for (k, name) in b.joints.iter().enumerate() {
+                    match joints.iter().position(|j| &j.name == name) {
+                        None => {
+                            if self.joints.iter().any(|j| &j.name == name) {
+                                return Err(ModelError::FixedBaseJoint { joint: name.clone() });
+                            }
+                            return Err(ModelError::UnknownJoint { joint: name.clone() });
+                        }
+                        Some(i) if i != k => {
+                            return Err(ModelError::BaseNotLeading { joint: name.clone(), dof: i, expected: k })
+                        }
+                        Some(_) => {}
+                    }
+                }
+                let m = b.joints.len();
+                validate_base_matrices(m, &b.stiffness, &b.damping)?;
+                (m, b.stiffness.clone(), b.damping.clone())
+            }
+        };
+        if joints.is_empty() {
+            return Err(ModelError::NoJoints);
+        }
+        Ok(Model {
+            name: self.name.clone(),
+            joints,
+            bodies,
+            frames,
+            gravity: self.gravity,
+            base_dof,
+            base_stiffness,
+            base_damping,
+            tool_frame,
+            subtree_end,
+        })
+    }
+}
+
+struct Walk<'a> {
+    spec: &'a ModelSpec,
+    link_index: &'a std::collections::HashMap<&'a str, usize>,
+    children: &'a [Vec<usize>],
+    /// For each link: the body (built joint index, `None` = world) it belongs to and its
+    /// placement in that body's frame.
+    owner: Vec<Option<(Option<usize>, IsometryMatrix3<f64>)>>,
+    joints: Vec<Joint>,
+    bodies: Vec<Inertia>,
+    subtree_end: Vec<usize>,
+    visited: usize,
+}
+
+impl Walk<'_> {
+    fn visit(&mut self, link: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64>) {
+        self.visited += 1;
+        self.owner[link] = Some((body, link_in_body));
+        // Mass fixed to the world does not enter the dynamics.
+        if let Some(b) = body {
+            let inertia = self.spec.links[link].inertia.transformed(&link_in_body);
+            self.bodies[b] = self.bodies[b].combined(&inertia);
+        }
+        for &j in &self.children[link] {
+            let js = &self.spec.joints[j];
+            let child = self.link_index[js.child.as_str()];
+            let placement = link_in_body * to_matrix_iso(&js.placement);
+            let kind = match js.joint_type {
+                JointType::Fixed => {
+                    self.visit(child, body, placement);
+                    continue;
+                }
+                JointType::Revolute => JointKind::Revolute,
+                JointType::Prismatic => JointKind::Prismatic,
+            };
+            let idx = self.joints.len();
+            self.joints.push(Joint {
+                name: js.name.clone(),
+                kind,
+                parent: body,
+                placement,
+                axis: Unit::new_normalize(js.axis),
+                limits: js.limits,
+            });
+            self.bodies.push(Inertia::zero());
+            self.subtree_end.push(idx);
+            self.visit(child, Some(idx), IsometryMatrix3::identity());
+            self.subtree_end[idx] = self.joints.len() - 1;
+        }
+    }
+}
+
+/// Rotation of a revolute joint by `angle` (rad) about the unit `axis`.
+#[inline]
+pub(crate) fn axis_rotation(axis: &Unit<Vector3<f64>>, angle: f64) -> Rotation3<f64> {
+    Rotation3::from_axis_angle(axis, angle)
+}

@@ -1,0 +1,4 @@
+//! The flexbase integration tests: one binary, one module per concern.
+
+mod common;
+mod golden;
