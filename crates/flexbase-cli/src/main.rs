@@ -1,4 +1,72 @@
-//! The `flexbase` command.
-fn main() {
-    println!("flexbase");
+//! The `flexbase` command: inspect models (and, as they land, compute controller torques,
+//! check, simulate, reproduce the paper).
+//!
+//! The binary is glue, as in ripgrep: [`main`] parses the arguments, calls [`run`], and
+//! maps the outcome to an exit code — 0 success, 2 bad input (arguments, files, models),
+//! 1 a run that failed. Each subcommand lives in its own file and returns a [`Failure`]
+//! that says which of the two it was.
+
+mod check;
+mod failure;
+mod figures;
+mod inspect;
+mod model_arg;
+mod paper;
+mod run_report;
+mod scenario_arg;
+mod simulate;
+mod torque;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use failure::Failure;
+
+/// Cartesian compliance control of a manipulator on a flexible base (Ott et al. 2006).
+///
+/// Units are SI (m, kg, s, rad, N, N·m); spatial quantities are in world axes.
+#[derive(Parser, Debug)]
+#[command(name = "flexbase", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The subcommands; each has its own file and its own `Args` struct.
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Evaluate kinematics and dynamics of a model at one configuration.
+    Inspect(inspect::InspectArgs),
+    /// One control step of a scenario's controller: torques, base estimate, diagnostics.
+    Torque(torque::TorqueArgs),
+    /// Check the paper's Assumptions 1 and 2 and the stability condition for a scenario.
+    Check(check::CheckArgs),
+    /// Simulate one scenario; write trace.csv, summary.json and figures.
+    Simulate(simulate::SimulateArgs),
+    /// Reproduce the paper's Section IV: simulations 1 and 2, figures, claims.
+    Paper(paper::PaperArgs),
+}
+
+fn main() -> ExitCode {
+    // Usage errors exit with 2 from clap itself; `--help` and `--version` with 0.
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("flexbase: error: {:#}", failure.error());
+            ExitCode::from(failure.exit_code())
+        }
+    }
+}
+
+/// Runs one parsed command line.
+fn run(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Torque(args) => torque::run(&args),
+        Command::Check(args) => check::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Paper(args) => paper::run(&args),
+    }
 }

@@ -1,10 +1,8 @@
 //! Built-in models: the paper's reconstructed planar system.
 
-use nalgebra::{DMatrix, Isometry3, Vector3};
+use nalgebra::{DMatrix, Vector3};
 
-use crate::model::{
-    BaseSpec, FrameSpec, Inertia, JointLimits, JointSpec, JointType, LinkSpec, Model, ModelSpec,
-};
+use crate::model::{Model, ModelSpec};
 
 /// The arm's initial posture θ₀ of the paper's study (rad), NOTES §7: the total centre of
 /// mass is above the base joint, so the base carries no gravity torque.
@@ -23,55 +21,28 @@ pub const BUILTIN_MODELS: &[&str] = &["paper"];
 /// (mid link 1), 5 kg (mid link 2), 2.5 kg (end of link 3). Zero angles point the arm
 /// straight up; every link frame's x axis points along the link. Frame `tool` is at the
 /// end of link 3, x along the link.
+///
+/// Parsed from the shipped model file `models/paper_planar.toml` ([`PAPER_TOML`]), the one
+/// source of these numbers.
 pub fn paper_spec() -> ModelSpec {
-    let link = |name: &str, mass: f64, x: f64| LinkSpec {
-        name: name.into(),
-        inertia: Inertia::point_mass(mass, Vector3::new(x, 0.0, 0.0)),
-    };
-    let joint = |name: &str, parent: &str, child: &str, placement: Isometry3<f64>| JointSpec {
-        name: name.into(),
-        joint_type: JointType::Revolute,
-        parent: parent.into(),
-        child: child.into(),
-        placement,
-        axis: Vector3::z(),
-        limits: JointLimits::default(),
-    };
-    let along = |x: f64| Isometry3::translation(x, 0.0, 0.0);
-    ModelSpec {
-        name: "paper_planar".into(),
-        links: vec![
-            LinkSpec { name: "world".into(), inertia: Inertia::zero() },
-            link("column", 100.0, 1.0),
-            link("link1", 5.0, 0.25),
-            link("link2", 5.0, 0.25),
-            link("link3", 2.5, 0.2),
-        ],
-        joints: vec![
-            joint(
-                "base_tilt",
-                "world",
-                "column",
-                Isometry3::rotation(Vector3::z() * std::f64::consts::FRAC_PI_2),
-            ),
-            joint("joint1", "column", "link1", along(1.0)),
-            joint("joint2", "link1", "link2", along(0.5)),
-            joint("joint3", "link2", "link3", along(0.5)),
-        ],
-        frames: vec![FrameSpec { name: "tool".into(), link: "link3".into(), placement: along(0.2) }],
-        gravity: Vector3::new(0.0, -9.81, 0.0),
-        base: Some(BaseSpec {
-            joints: vec!["base_tilt".into()],
-            stiffness: DMatrix::from_element(1, 1, 10000.0),
-            damping: DMatrix::from_element(1, 1, 1400.0),
-        }),
-        tool_frame: Some("tool".into()),
-    }
+    crate::io::spec_from_toml_str(PAPER_TOML).expect("the built-in paper model file is valid")
 }
+
+/// The shipped model file `models/paper_planar.toml`, the one source of [`paper_spec`].
+pub const PAPER_TOML: &str = include_str!("../../../models/paper_planar.toml");
 
 /// The paper's planar model, built (see [`paper_spec`]).
 pub fn paper_model() -> Model {
     paper_spec().build().expect("the built-in paper model is valid")
+}
+
+/// The description of a built-in model by name (`"paper"`), or `None`; for applying an
+/// overlay before building.
+pub fn spec(name: &str) -> Option<ModelSpec> {
+    match name {
+        "paper" => Some(paper_spec()),
+        _ => None,
+    }
 }
 
 /// A built-in model by name (`"paper"`), or `None`.
@@ -79,5 +50,19 @@ pub fn model(name: &str) -> Option<Model> {
     match name {
         "paper" => Some(paper_model()),
         _ => None,
+    }
+}
+
+/// The paper's planar task on [`paper_model`]: tool (x, y) and the absolute angle of
+/// link 3 in the vertical xy plane, `K_d = diag(100 N/m, 100 N/m, 50 N·m/rad)`,
+/// `D_d = diag(20 N·s/m, 20 N·s/m, 10 N·m·s/rad)`.
+pub fn paper_task(model: &Model) -> crate::controller::PlanarPoseTask {
+    crate::controller::PlanarPoseTask {
+        frame: model.frame_index("tool").expect("paper model has a tool frame"),
+        axis_u: Vector3::x(),
+        axis_w: Vector3::y(),
+        tool_axis: Vector3::x(),
+        stiffness: DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![100.0, 100.0, 50.0])),
+        damping: DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![20.0, 20.0, 10.0])),
     }
 }

@@ -3,7 +3,7 @@
 use nalgebra::{DVector, Matrix3, Vector3};
 
 use crate::data::Data;
-use crate::model::{axis_rotation, JointKind, Model};
+use crate::model::{axis_rotation, BodyHint, FrameHint, Inertia, JointKind, Model};
 use crate::spatial::{Motion, SpatialInertia};
 
 /// Computes, for configuration `q` (rad, m; DoF order), the world rotation and position of
@@ -15,19 +15,52 @@ use crate::spatial::{Motion, SpatialInertia};
 /// If `q.len() != model.dof()` (a caller bug).
 #[track_caller]
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
-    assert_eq!(q.len(), model.dof(), "q has {} entries, the model has {} DoF", q.len(), model.dof());
-    for (i, joint) in model.joints().iter().enumerate() {
+    let nv = model.dof();
+    assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
+    let hints = model.hints();
+    // Slices of one known length let the compiler drop most bounds checks in the loop.
+    let q = &q.as_slice()[..nv];
+    let joints = &model.joints()[..nv];
+    let bodies = &model.bodies()[..nv];
+    let pure_translation = &hints.joint_pure_translation[..nv];
+    let aligned_axis = &hints.joint_aligned_axis[..nv];
+    let body_hints = &hints.bodies[..nv];
+    let rotations = &mut data.joint_rotations[..nv];
+    let positions = &mut data.joint_positions[..nv];
+    let axes = &mut data.joint_axes[..nv];
+    let subspaces = &mut data.motion_subspaces[..nv];
+    let inertias = &mut data.body_inertias[..nv];
+    for i in 0..nv {
+        let joint = &joints[i];
         let (parent_r, parent_p) = match joint.parent {
-            Some(p) => (data.joint_rotations[p], data.joint_positions[p]),
+            Some(p) => (rotations[p], positions[p]),
             None => (Matrix3::identity(), Vector3::zeros()),
         };
         // Placement of the joint frame before its own motion.
-        let r0 = parent_r * joint.placement.rotation.matrix();
+        let r0 = if pure_translation[i] {
+            parent_r
+        } else {
+            parent_r * joint.placement.rotation.matrix()
+        };
         let p0 = parent_p + parent_r * joint.placement.translation.vector;
-        let axis_world = r0 * joint.axis.into_inner();
+        let axis_world = match aligned_axis[i] {
+            Some((k, sign)) => r0.column(k) * sign,
+            None => r0 * joint.axis.into_inner(),
+        };
         let (r, p, subspace) = match joint.kind {
             JointKind::Revolute => {
-                let r = r0 * axis_rotation(&joint.axis, q[i]).matrix();
+                let r = match aligned_axis[i] {
+                    // About a joint-frame axis: only the other two columns of r0 turn.
+                    Some((k, sign)) => {
+                        let (s, c) = (sign * q[i]).sin_cos();
+                        match k {
+                            0 => turn::<1, 2>(&r0, s, c),
+                            1 => turn::<2, 0>(&r0, s, c),
+                            _ => turn::<0, 1>(&r0, s, c),
+                        }
+                    }
+                    None => r0 * axis_rotation(&joint.axis, q[i]).matrix(),
+                };
                 (r, p0, Motion { angular: axis_world, linear: p0.cross(&axis_world) })
             }
             JointKind::Prismatic => {
@@ -35,25 +68,87 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
                 (r0, p, Motion { angular: Vector3::zeros(), linear: axis_world })
             }
         };
-        data.joint_rotations[i] = r;
-        data.joint_positions[i] = p;
-        data.joint_axes[i] = axis_world;
-        data.motion_subspaces[i] = subspace;
-        let body = &model.bodies()[i];
-        let com = p + r * body.center_of_mass;
-        let about_com = if body.rotational == Matrix3::zeros() {
-            Matrix3::zeros()
-        } else {
-            r * body.rotational * r.transpose()
-        };
-        data.body_inertias[i] = SpatialInertia::from_com(body.mass, &com, &about_com);
+        rotations[i] = r;
+        positions[i] = p;
+        axes[i] = axis_world;
+        subspaces[i] = subspace;
+        inertias[i] = world_inertia(&bodies[i], body_hints[i], &r, &p);
     }
-    for (f, frame) in model.frames().iter().enumerate() {
+    let frames = model.frames();
+    let nf = frames.len();
+    let frame_hints = &hints.frames[..nf];
+    let frame_rotations = &mut data.frame_rotations[..nf];
+    let frame_positions = &mut data.frame_positions[..nf];
+    for (f, frame) in frames.iter().enumerate() {
         let (r, p) = match frame.parent {
-            Some(b) => (data.joint_rotations[b], data.joint_positions[b]),
+            Some(b) => (rotations[b], positions[b]),
             None => (Matrix3::identity(), Vector3::zeros()),
         };
-        data.frame_rotations[f] = r * frame.placement.rotation.matrix();
-        data.frame_positions[f] = p + r * frame.placement.translation.vector;
+        let placement = &frame.placement;
+        let (fr, fp) = match frame_hints[f] {
+            // Link frames are their joint frame: a copy, no products.
+            FrameHint::Coincident => (r, p),
+            FrameHint::Translated => (r, p + r * placement.translation.vector),
+            FrameHint::General => {
+                (r * placement.rotation.matrix(), p + r * placement.translation.vector)
+            }
+        };
+        frame_rotations[f] = fr;
+        frame_positions[f] = fp;
     }
+}
+
+/// `r0 · R_k(θ)` for a rotation by θ (sin `s`, cos `c`) about frame axis k, where
+/// (k, K1, K2) is a cyclic permutation of (0, 1, 2): only columns K1 and K2 turn.
+#[inline]
+fn turn<const K1: usize, const K2: usize>(r0: &Matrix3<f64>, s: f64, c: f64) -> Matrix3<f64> {
+    let (c1, c2) = (r0.fixed_columns::<1>(K1).into_owned(), r0.fixed_columns::<1>(K2).into_owned());
+    let mut r = *r0;
+    r.set_column(K1, &(c1 * c + c2 * s));
+    r.set_column(K2, &(c2 * c - c1 * s));
+    r
+}
+
+/// The spatial inertia about the world origin of `body` (given in its joint frame) when
+/// that frame is at rotation `r`, position `p`.
+#[inline]
+fn world_inertia(body: &Inertia, hint: BodyHint, r: &Matrix3<f64>, p: &Vector3<f64>) -> SpatialInertia {
+    let i = &body.rotational;
+    let about_com = match hint {
+        BodyHint::Massless => return SpatialInertia::zero(),
+        BodyHint::PointMass => Matrix3::zeros(),
+        BodyHint::Diagonal => {
+            // r · diag(d) · rᵀ: scale the columns of r, then the six distinct entries.
+            let mut t = *r;
+            t.column_mut(0).scale_mut(i[(0, 0)]);
+            t.column_mut(1).scale_mut(i[(1, 1)]);
+            t.column_mut(2).scale_mut(i[(2, 2)]);
+            congruence_upper(&t, r)
+        }
+        BodyHint::General => {
+            // The upper triangle is authoritative (validated symmetric to 1e-9).
+            let sym = Matrix3::new(
+                i[(0, 0)],
+                i[(0, 1)],
+                i[(0, 2)],
+                i[(0, 1)],
+                i[(1, 1)],
+                i[(1, 2)],
+                i[(0, 2)],
+                i[(1, 2)],
+                i[(2, 2)],
+            );
+            congruence_upper(&(r * sym), r)
+        }
+    };
+    let com = p + r * body.center_of_mass;
+    SpatialInertia::from_com(body.mass, &com, &about_com)
+}
+
+/// The symmetric `t · rᵀ` (with `t = r · i`, `i` symmetric), from its six distinct entries.
+#[inline]
+fn congruence_upper(t: &Matrix3<f64>, r: &Matrix3<f64>) -> Matrix3<f64> {
+    let e = |a: usize, b: usize| t[(a, 0)] * r[(b, 0)] + t[(a, 1)] * r[(b, 1)] + t[(a, 2)] * r[(b, 2)];
+    let (m00, m01, m02, m11, m12, m22) = (e(0, 0), e(0, 1), e(0, 2), e(1, 1), e(1, 2), e(2, 2));
+    Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
 }

@@ -29,13 +29,17 @@
 //! ```
 
 pub mod builtin;
+pub mod controller;
 pub mod data;
 pub mod dynamics;
 pub mod error;
 pub mod gravity;
+pub mod io;
 pub mod jacobian;
 pub mod kinematics;
 pub mod model;
+pub mod scenario;
+pub mod sim;
 pub mod spatial;
 
 pub use data::{Data, Jacobian};

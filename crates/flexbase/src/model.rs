@@ -212,6 +212,88 @@ pub struct Model {
     /// For each joint `j`, the last joint of its subtree (DoF order is depth first), so
     /// joint `i` is in the subtree of `j` iff `j <= i <= subtree_end[j]`.
     subtree_end: Vec<usize>,
+    /// Work the kernels may skip, derived from `joints`, `bodies` and `frames`.
+    hints: KernelHints,
+}
+
+/// What forward kinematics may skip for each joint, body and frame: found once when the
+/// model is built, as Pinocchio gets it from its joint types, instead of testing matrices
+/// in the hot loop.
+#[derive(Clone, Debug)]
+pub(crate) struct KernelHints {
+    /// Per joint: its placement rotation is exactly the identity (a pure translation).
+    pub(crate) joint_pure_translation: Vec<bool>,
+    /// Per joint: `Some((k, ±1))` if its axis is exactly ± the k-th joint-frame axis.
+    pub(crate) joint_aligned_axis: Vec<Option<(usize, f64)>>,
+    /// Per body: which parts of its inertia are non-zero.
+    pub(crate) bodies: Vec<BodyHint>,
+    /// Per frame: how its placement differs from its body frame.
+    pub(crate) frames: Vec<FrameHint>,
+}
+
+/// The shape of a body's inertia, for [`KernelHints`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum BodyHint {
+    /// No mass and no rotational inertia: the spatial inertia is zero.
+    Massless,
+    /// Zero rotational inertia about the centre of mass.
+    PointMass,
+    /// Diagonal rotational inertia in the joint frame.
+    Diagonal,
+    /// Any symmetric rotational inertia.
+    General,
+}
+
+/// A frame's placement in its body frame, for [`KernelHints`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum FrameHint {
+    /// The identity: the frame is its body frame.
+    Coincident,
+    /// A pure translation.
+    Translated,
+    /// Any placement.
+    General,
+}
+
+impl KernelHints {
+    fn new(joints: &[Joint], bodies: &[Inertia], frames: &[Frame]) -> Self {
+        let identity = |r: &Rotation3<f64>| *r.matrix() == Matrix3::identity();
+        let aligned = |a: &Vector3<f64>| match (a.x, a.y, a.z) {
+            (x, 0.0, 0.0) if x.abs() == 1.0 => Some((0, x)),
+            (0.0, y, 0.0) if y.abs() == 1.0 => Some((1, y)),
+            (0.0, 0.0, z) if z.abs() == 1.0 => Some((2, z)),
+            _ => None,
+        };
+        let body = |b: &Inertia| {
+            let i = &b.rotational;
+            if *i == Matrix3::zeros() {
+                if b.mass == 0.0 {
+                    BodyHint::Massless
+                } else {
+                    BodyHint::PointMass
+                }
+            } else if i[(0, 1)] == 0.0 && i[(0, 2)] == 0.0 && i[(1, 2)] == 0.0 {
+                BodyHint::Diagonal
+            } else {
+                BodyHint::General
+            }
+        };
+        let frame = |f: &Frame| {
+            if !identity(&f.placement.rotation) {
+                FrameHint::General
+            } else if f.placement.translation.vector == Vector3::zeros() {
+                FrameHint::Coincident
+            } else {
+                FrameHint::Translated
+            }
+        };
+        Self {
+            joint_pure_translation: joints.iter().map(|j| identity(&j.placement.rotation)).collect(),
+            joint_aligned_axis: joints.iter().map(|j| aligned(&j.axis.into_inner())).collect(),
+            bodies: bodies.iter().map(body).collect(),
+            frames: frames.iter().map(frame).collect(),
+        }
+    }
 }
 
 impl Model {
@@ -267,6 +349,11 @@ impl Model {
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }
+    /// What the kernels may skip (see [`KernelHints`]).
+    #[inline]
+    pub(crate) fn hints(&self) -> &KernelHints {
+        &self.hints
+    }
     /// Whether joint `i` moves the body carried by joint `k` (i is `k` or an ancestor).
     #[inline]
     pub fn supports(&self, i: usize, k: usize) -> bool {
@@ -289,6 +376,28 @@ impl Model {
         m.base_damping = damping;
         Ok(m)
     }
+    /// A copy of this model with new masses (kg) for the arm bodies (DoF m..), each body's
+    /// rotational inertia scaled by the same ratio and its centre of mass kept (a heavier
+    /// or lighter arm).
+    pub fn with_arm_masses(&self, masses: &[f64]) -> Result<Model, ModelError> {
+        let m0 = self.base_dof;
+        let mut out = self.clone();
+        for (k, &mass) in masses.iter().enumerate() {
+            let body = &mut out.bodies[m0 + k];
+            let name = &self.joints[m0 + k].name;
+            if !(mass.is_finite() && mass >= 0.0) {
+                return Err(ModelError::InvalidMass { link: name.clone(), value: mass });
+            }
+            if body.mass > 0.0 {
+                body.rotational *= mass / body.mass;
+            } else if mass > 0.0 {
+                return Err(ModelError::InvalidMass { link: name.clone(), value: mass });
+            }
+            body.mass = mass;
+        }
+        Ok(out)
+    }
+
     /// A copy of this model with a point mass `mass` (kg) added at `position` (m) in the
     /// frame `frame` (a payload).
     pub fn with_payload(
@@ -308,6 +417,7 @@ impl Model {
         let payload = Inertia::point_mass(mass, at);
         let mut m = self.clone();
         m.bodies[body] = m.bodies[body].combined(&payload);
+        m.hints = KernelHints::new(&m.joints, &m.bodies, &m.frames);
         Ok(m)
     }
 }
@@ -562,7 +672,9 @@ impl ModelSpec {
         if joints.is_empty() {
             return Err(ModelError::NoJoints);
         }
+        let hints = KernelHints::new(&joints, &bodies, &frames);
         Ok(Model {
+            hints,
             name: self.name.clone(),
             joints,
             bodies,

@@ -1,1 +1,144 @@
-fn main(){}
+//! Proof that the warmed-up kernels allocate nothing: a counting global allocator wraps
+//! the system one, and each kernel call is counted after `Data::new` and one warm-up call.
+//!
+//! To cover a new hot path (the controller step, the simulator step), add a `#[test]` that
+//! builds its state, then calls [`assert_allocation_free`] with a closure doing one step.
+
+// A `GlobalAlloc` impl is `unsafe` by definition. This file only forwards to `System` and
+// bumps a counter, and it is a test target: the library itself stays `unsafe`-free.
+#![allow(unsafe_code)]
+
+#[path = "integration/common.rs"]
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::hint::black_box;
+
+use flexbase::{
+    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, kinetic_energy,
+    mass_matrix, nonlinear_effects, potential_energy, rnea, Data, Model,
+};
+use nalgebra::DVector;
+
+use common::{random_q, Rng};
+
+/// `System`, counting every allocation and reallocation made by the current thread.
+struct CountingAllocator;
+
+thread_local! {
+    // `const` init and no destructor: reading it never allocates or registers anything,
+    // so it is safe to use from inside the allocator. Per thread, because the test
+    // harness runs tests (and its own bookkeeping) on several threads at once.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn bump() {
+    // `try_with` fails only during thread teardown; those allocations are not ours.
+    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+}
+
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// The number of allocations (and reallocations) `f` makes on this thread.
+fn count_allocations(mut f: impl FnMut()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+/// Calls `step` once to warm up, then asserts that a second call allocates nothing.
+#[track_caller]
+fn assert_allocation_free(what: &str, mut step: impl FnMut()) {
+    step();
+    let n = count_allocations(&mut step);
+    assert_eq!(n, 0, "{what} allocated {n} times after warm-up");
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    assert_eq!(count_allocations(|| drop(black_box(vec![1u8; 16]))), 1);
+    assert_eq!(count_allocations(|| {}), 0);
+}
+
+/// Every rigid-body kernel, one call each, on seeded random states.
+fn check_kernels(model: &Model) {
+    let n = model.dof();
+    let mut rng = Rng::new(2024);
+    let q = random_q(&mut rng, model);
+    let v = rng.vector(n, -1.0, 1.0);
+    let a = rng.vector(n, -1.0, 1.0);
+    let tau = rng.vector(n, -10.0, 10.0);
+    let tool = model.tool_frame().unwrap_or(model.frames().len() - 1);
+    let mut data = Data::new(model);
+    let d = &mut data;
+    let name = model.name();
+    assert_allocation_free(&format!("{name}: forward_kinematics"), || {
+        forward_kinematics(model, d, black_box(&q));
+    });
+    assert_allocation_free(&format!("{name}: frame_jacobian"), || {
+        black_box(frame_jacobian(model, d, black_box(tool)));
+    });
+    assert_allocation_free(&format!("{name}: gravity_torques"), || {
+        black_box(gravity_torques(model, d));
+    });
+    assert_allocation_free(&format!("{name}: potential_energy"), || {
+        black_box(potential_energy(model, d));
+    });
+    assert_allocation_free(&format!("{name}: kinetic_energy"), || {
+        black_box(kinetic_energy(model, d, black_box(&v)));
+    });
+    assert_allocation_free(&format!("{name}: rnea"), || {
+        black_box(rnea(model, d, black_box(&q), &v, &a));
+    });
+    assert_allocation_free(&format!("{name}: nonlinear_effects"), || {
+        black_box(nonlinear_effects(model, d, black_box(&q), &v));
+    });
+    assert_allocation_free(&format!("{name}: mass_matrix"), || {
+        black_box(mass_matrix(model, d, black_box(&q)));
+    });
+    assert_allocation_free(&format!("{name}: forward_dynamics"), || {
+        black_box(forward_dynamics(model, d, black_box(&q), &v, &tau).unwrap());
+    });
+    // A different state through the same warmed-up Data must not allocate either.
+    let q2: DVector<f64> = random_q(&mut rng, model);
+    let n_alloc = count_allocations(|| {
+        forward_dynamics(model, d, black_box(&q2), &a, &v).unwrap();
+        forward_kinematics(model, d, &q2);
+        frame_jacobian(model, d, tool);
+        gravity_torques(model, d);
+    });
+    assert_eq!(n_alloc, 0, "{name}: kernels at a second state allocated {n_alloc} times");
+}
+
+#[test]
+fn rigid_body_kernels_do_not_allocate_on_the_paper_model() {
+    check_kernels(&flexbase::builtin::paper_model());
+}
+
+#[test]
+fn rigid_body_kernels_do_not_allocate_on_a_random_13_dof_tree() {
+    let model = common::random_tree_13();
+    assert_eq!(model.dof(), 13);
+    assert!(common::is_branching(&model));
+    check_kernels(&model);
+}

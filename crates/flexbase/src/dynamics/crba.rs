@@ -27,7 +27,7 @@ pub(crate) fn mass_matrix_after_kinematics(model: &Model, data: &mut Data) {
         }
     }
     // Joints off the path to the root couple with zero inertia.
-    data.mass_matrix.fill(0.0);
+    data.mass_matrix.as_mut_slice().fill(0.0);
     for i in 0..nv {
         let f = data.composite_inertias[i].mul_motion(&data.motion_subspaces[i]);
         data.mass_matrix[(i, i)] = data.motion_subspaces[i].dot(&f);

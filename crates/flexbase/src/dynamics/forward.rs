@@ -41,9 +41,9 @@ pub fn forward_dynamics<'d>(
     let zero = std::mem::take(&mut data.zero_dof);
     rnea_after_kinematics(model, data, v, &zero);
     data.zero_dof = zero;
-    data.nonlinear_effects.copy_from(&data.tau);
+    data.nonlinear_effects.as_mut_slice().copy_from_slice(data.tau.as_slice());
     mass_matrix_after_kinematics(model, data);
-    data.mass_factor.copy_from(&data.mass_matrix);
+    data.mass_factor.as_mut_slice().copy_from_slice(data.mass_matrix.as_slice());
     cholesky_in_place(&mut data.mass_factor)?;
     for i in 0..model.dof() {
         data.ddq[i] = tau[i] - data.nonlinear_effects[i];

@@ -88,6 +88,6 @@ pub fn nonlinear_effects<'d>(
     let zero = std::mem::take(&mut data.zero_dof);
     rnea(model, data, q, v, &zero);
     data.zero_dof = zero;
-    data.nonlinear_effects.copy_from(&data.tau);
+    data.nonlinear_effects.as_mut_slice().copy_from_slice(data.tau.as_slice());
     &data.nonlinear_effects
 }

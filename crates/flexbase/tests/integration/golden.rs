@@ -17,39 +17,71 @@ fn vec_of(v: &Value) -> DVector<f64> {
 
 fn check_model(model: &Model, fixture: &str) {
     let doc: Value = serde_json::from_str(fixture).unwrap();
-    let names: Vec<&str> = doc["joints"].as_array().unwrap().iter().map(|j| j.as_str().unwrap()).collect();
+    let names: Vec<&str> =
+        doc["joints"].as_array().unwrap().iter().map(|j| j.as_str().unwrap()).collect();
     let ours: Vec<&str> = model.joints().iter().map(|j| j.name.as_str()).collect();
     assert_eq!(names, ours, "DoF order");
     let frame = model.frame_index(doc["frame"].as_str().unwrap()).unwrap();
     let mut data = Data::new(model);
     for (c, case) in doc["cases"].as_array().unwrap().iter().enumerate() {
-        let (q, v, a, tau) = (vec_of(&case["q"]), vec_of(&case["v"]), vec_of(&case["a"]), vec_of(&case["tau"]));
+        let (q, v, a, tau) =
+            (vec_of(&case["q"]), vec_of(&case["v"]), vec_of(&case["a"]), vec_of(&case["tau"]));
         let n = model.dof();
         forward_kinematics(model, &mut data, &q);
         let p = data.frame_positions[frame];
         let r = data.frame_rotations[frame];
         for i in 0..3 {
-            assert_close(&format!("case {c} frame position {i}"), p[i], case["frame_position"][i].as_f64().unwrap(), TOL);
+            assert_close(
+                &format!("case {c} frame position {i}"),
+                p[i],
+                case["frame_position"][i].as_f64().unwrap(),
+                TOL,
+            );
             for j in 0..3 {
-                assert_close(&format!("case {c} frame rotation {i}{j}"), r[(i, j)], case["frame_rotation"][i][j].as_f64().unwrap(), TOL);
+                assert_close(
+                    &format!("case {c} frame rotation {i}{j}"),
+                    r[(i, j)],
+                    case["frame_rotation"][i][j].as_f64().unwrap(),
+                    TOL,
+                );
             }
         }
         for (k, jp) in case["joint_positions"].as_array().unwrap().iter().enumerate() {
             for i in 0..3 {
-                assert_close(&format!("case {c} joint {k} position"), data.joint_positions[k][i], jp[i].as_f64().unwrap(), TOL);
+                assert_close(
+                    &format!("case {c} joint {k} position"),
+                    data.joint_positions[k][i],
+                    jp[i].as_f64().unwrap(),
+                    TOL,
+                );
             }
         }
         let jac = frame_jacobian(model, &mut data, frame).clone();
         for i in 0..6 {
             for j in 0..n {
-                assert_close(&format!("case {c} J[{i},{j}]"), jac[(i, j)], case["jacobian"][i][j].as_f64().unwrap(), TOL);
+                assert_close(
+                    &format!("case {c} J[{i},{j}]"),
+                    jac[(i, j)],
+                    case["jacobian"][i][j].as_f64().unwrap(),
+                    TOL,
+                );
             }
         }
         let g = gravity_torques(model, &mut data).clone();
         let pe = potential_energy(model, &mut data);
-        assert_close(&format!("case {c} potential energy"), pe, case["potential_energy"].as_f64().unwrap(), TOL);
+        assert_close(
+            &format!("case {c} potential energy"),
+            pe,
+            case["potential_energy"].as_f64().unwrap(),
+            TOL,
+        );
         let ke = kinetic_energy(model, &mut data, &v);
-        assert_close(&format!("case {c} kinetic energy"), ke, case["kinetic_energy"].as_f64().unwrap(), TOL);
+        assert_close(
+            &format!("case {c} kinetic energy"),
+            ke,
+            case["kinetic_energy"].as_f64().unwrap(),
+            TOL,
+        );
         let gold_g = vec_of(&case["gravity"]);
         for i in 0..n {
             assert_close(&format!("case {c} gravity {i}"), g[i], gold_g[i], TOL);
@@ -57,7 +89,12 @@ fn check_model(model: &Model, fixture: &str) {
         let m = mass_matrix(model, &mut data, &q).clone();
         for i in 0..n {
             for j in 0..n {
-                assert_close(&format!("case {c} M[{i},{j}]"), m[(i, j)], case["mass_matrix"][i][j].as_f64().unwrap(), TOL);
+                assert_close(
+                    &format!("case {c} M[{i},{j}]"),
+                    m[(i, j)],
+                    case["mass_matrix"][i][j].as_f64().unwrap(),
+                    TOL,
+                );
             }
         }
         let h = nonlinear_effects(model, &mut data, &q, &v).clone();
@@ -77,4 +114,34 @@ fn check_model(model: &Model, fixture: &str) {
 #[test]
 fn paper_model_matches_pinocchio() {
     check_model(&flexbase::builtin::paper_model(), include_str!("../golden/paper.json"));
+}
+
+#[test]
+fn paper_model_file_matches_pinocchio() {
+    let model =
+        flexbase::io::model_from_toml_str(include_str!("../../../../models/paper_planar.toml"))
+            .unwrap();
+    check_model(&model, include_str!("../golden/paper.json"));
+}
+
+#[test]
+fn bench_1p3_urdf_matches_pinocchio() {
+    let model = flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/bench_1p3.urdf"),
+        Some(include_str!("../../../../models/bench_1p3.overlay.toml")),
+    )
+    .unwrap();
+    assert_eq!((model.dof(), model.base_dof()), (4, 1));
+    check_model(&model, include_str!("../golden/bench_1p3.json"));
+}
+
+#[test]
+fn bench_6p7_urdf_matches_pinocchio() {
+    let model = flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/bench_6p7.urdf"),
+        Some(include_str!("../../../../models/bench_6p7.overlay.toml")),
+    )
+    .unwrap();
+    assert_eq!((model.dof(), model.base_dof()), (13, 6));
+    check_model(&model, include_str!("../golden/bench_6p7.json"));
 }

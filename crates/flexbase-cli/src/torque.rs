@@ -1,0 +1,123 @@
+//! `flexbase torque SCENARIO --theta … [--theta-dot …] [--target …] [--base-deflection …]
+//! [--variant …] [--iterations N] [--json]`: one control step of the scenario's controller.
+
+use flexbase::controller::{Controller, ControllerSettings, Iterations, TaskPotential, Variant};
+use nalgebra::DVector;
+use serde_json::json;
+
+use crate::failure::{Failure, InputContext};
+use crate::model_arg::joint_vector;
+use crate::scenario_arg;
+
+/// Arguments of `flexbase torque`.
+#[derive(clap::Args, Debug)]
+pub struct TorqueArgs {
+    /// A built-in scenario (`paper`) or a `.toml` scenario file.
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: String,
+    /// Arm joint angles θ (rad, m), comma-separated, arm DoF only.
+    #[arg(long, allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub theta: String,
+    /// Arm joint rates θ̇ (rad/s, m/s); default zeros.
+    #[arg(long = "theta-dot", allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub theta_dot: Option<String>,
+    /// Target in task coordinates (planar: x, y, angle; pose: x, y, z, qw, qx, qy, qz;
+    /// position: x, y, z); default the tool pose at the scenario's initial posture with
+    /// zero base deflection.
+    #[arg(long, allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub target: Option<String>,
+    /// The true base deflection x_b (m, rad), used by the ideal variant; default zeros.
+    #[arg(long = "base-deflection", allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub base_deflection: Option<String>,
+    /// Override the scenario's variant: proposed, reference or ideal.
+    #[arg(long)]
+    pub variant: Option<String>,
+    /// Override the number of estimate iterations N.
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `flexbase torque`.
+pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
+    let loaded = scenario_arg::load(&args.scenario)?;
+    let scenario = loaded.scenario;
+    let base = scenario.controller.clone();
+    let mut settings: ControllerSettings = base.settings().clone();
+    if let Some(v) = &args.variant {
+        settings.variant = Variant::from_name(v).ok_or_else(|| {
+            Failure::input(format!("--variant: `{v}` is not proposed, reference or ideal"))
+        })?;
+    }
+    if let Some(n) = args.iterations {
+        settings.iterations = Iterations::Fixed(n);
+    }
+    let mut controller = Controller::new(base.model().clone(), base.task().clone(), settings)
+        .input_context(|| "controller settings".to_string())?;
+    let model = controller.model().clone();
+    let (m, n) = (model.base_dof(), model.arm_dof());
+    let theta = joint_vector("--theta", Some(&args.theta), n)?;
+    let theta_dot = joint_vector("--theta-dot", args.theta_dot.as_deref(), n)?;
+    let base_deflection = joint_vector("--base-deflection", args.base_deflection.as_deref(), m)?;
+    let target: Vec<f64> = match &args.target {
+        None => scenario.inputs.target.offset.clone(),
+        Some(t) => {
+            let len = controller.task().target_len();
+            joint_vector("--target", Some(t), len)
+                .map_err(|_| {
+                    Failure::input(format!(
+                        "--target: expected {len} comma-separated finite values for the {} task",
+                        controller.task().kind_name()
+                    ))
+                })?
+                .as_slice()
+                .to_vec()
+        }
+    };
+    let out = controller
+        .step(&theta, &theta_dot, &target, Some(&base_deflection))
+        .input_context(|| "control step".to_string())?
+        .clone();
+    let d = &out.diagnostics;
+    let variant = controller.settings().variant;
+    let iterations = if variant == Variant::Proposed { d.iterations } else { 0 };
+    let v = |x: &DVector<f64>| x.iter().copied().collect::<Vec<f64>>();
+    if args.json {
+        let doc = json!({
+            "variant": variant.name(),
+            "tau": v(&out.tau),
+            "tau_gravity": v(&out.tau_gravity),
+            "tau_stiffness": v(&out.tau_stiffness),
+            "tau_damping": v(&out.tau_damping),
+            "base_estimate": v(&out.base_estimate),
+            "iterations": iterations,
+            "converged": d.converged,
+            "residual": d.residual,
+            "contraction_estimate": d.contraction_estimate,
+            "task_error": v(&out.task_error),
+            "status": d.status.name(),
+            "error_bound": d.error_bound,
+            "singular_jacobian": d.singular_jacobian,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
+    } else {
+        let fmt = |x: &DVector<f64>| x.iter().map(|v| format!("{v:+.9e}")).collect::<Vec<_>>().join("  ");
+        println!("variant               {}", variant.name());
+        println!("tau [N·m]             {}", fmt(&out.tau));
+        println!("  gravity             {}", fmt(&out.tau_gravity));
+        println!("  stiffness           {}", fmt(&out.tau_stiffness));
+        println!("  damping             {}", fmt(&out.tau_damping));
+        println!("base estimate [rad,m] {}", fmt(&out.base_estimate));
+        println!("task error            {}", fmt(&out.task_error));
+        println!("iterations            {iterations}");
+        println!("status                {} (converged: {})", d.status.name(), d.converged);
+        println!("residual [√J]         {:.3e}", d.residual);
+        match d.contraction_estimate {
+            Some(r) => println!("contraction estimate  {r:.4}"),
+            None => println!("contraction estimate  — (needs N ≥ 1)"),
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,227 @@
+//! Tests of the real `flexbase` binary: arguments, output, exit codes.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// A file of the workspace's `models/` directory.
+fn model_file(name: &str) -> String {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models").join(name);
+    root.to_str().unwrap().to_owned()
+}
+
+/// Runs `flexbase ARGS`; never a panic (exit code 101) or a signal.
+fn flexbase(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_flexbase")).args(args).output().unwrap();
+    let code = out.status.code().expect("flexbase was killed by a signal");
+    assert_ne!(code, 101, "flexbase panicked: {}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[track_caller]
+fn json_ok(args: &[&str]) -> Value {
+    let out = flexbase(args);
+    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
+}
+
+#[track_caller]
+fn fails_with_input_error(args: &[&str], needles: &[&str]) -> String {
+    let out = flexbase(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert!(out.stdout.is_empty(), "nothing on stdout on error");
+    for needle in needles {
+        assert!(err.contains(needle), "stderr should mention `{needle}`: {err}");
+    }
+    err
+}
+
+fn numbers(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+const THETA0: &str = "0,-0.493617,1.739343,1.895866";
+
+#[test]
+fn inspect_paper_json_has_exactly_the_documented_keys_and_values() {
+    let doc = json_ok(&["inspect", "paper", "--json", "--q", THETA0]);
+    let mut keys: Vec<&str> = doc.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "base_dof",
+            "dof",
+            "frame",
+            "gravity",
+            "jacobian",
+            "joints",
+            "kinetic_energy",
+            "mass_matrix",
+            "nonlinear_effects",
+            "potential_energy"
+        ]
+    );
+    assert_eq!(doc["dof"], 4);
+    assert_eq!(doc["base_dof"], 1);
+    assert_eq!(doc["joints"], serde_json::json!(["base_tilt", "joint1", "joint2", "joint3"]));
+    let frame = &doc["frame"];
+    let mut frame_keys: Vec<&str> = frame.as_object().unwrap().keys().map(String::as_str).collect();
+    frame_keys.sort_unstable();
+    assert_eq!(frame_keys, ["name", "position", "rotation"]);
+    assert_eq!(frame["name"], "tool");
+    let p = numbers(&frame["position"]);
+    assert!(
+        (p[0] + 0.2369).abs() < 1e-4 && (p[1] - 1.4).abs() < 1e-4 && p[2].abs() < 1e-12,
+        "{p:?}"
+    );
+    let rotation = frame["rotation"].as_array().unwrap();
+    assert_eq!(rotation.len(), 3);
+    assert!(rotation.iter().all(|r| r.as_array().unwrap().len() == 3));
+    // Link 3 points down: the tool x axis is −y in the world.
+    assert!((rotation[1][0].as_f64().unwrap() + 1.0).abs() < 1e-3);
+    let jacobian = doc["jacobian"].as_array().unwrap();
+    assert_eq!(jacobian.len(), 6);
+    assert!(jacobian.iter().all(|r| r.as_array().unwrap().len() == 4));
+    // Planar: every joint rotates about world z.
+    assert_eq!(numbers(&jacobian[5]), [1.0, 1.0, 1.0, 1.0]);
+    // θ₀ puts the total centre of mass above the base joint: no gravity torque there.
+    let g = numbers(&doc["gravity"]);
+    assert_eq!(g.len(), 4);
+    assert!(g[0].abs() < 1e-3, "{g:?}");
+    let m = doc["mass_matrix"].as_array().unwrap();
+    assert_eq!(m.len(), 4);
+    assert!(m.iter().all(|r| r.as_array().unwrap().len() == 4));
+    // At rest: no velocity terms, no kinetic energy.
+    let h = numbers(&doc["nonlinear_effects"]);
+    assert!(h.iter().zip(&g).all(|(h, g)| (h - g).abs() < 1e-9), "{h:?} vs {g:?}");
+    assert_eq!(doc["kinetic_energy"].as_f64(), Some(0.0));
+    assert!(doc["potential_energy"].as_f64().unwrap().is_finite());
+}
+
+#[test]
+fn negative_leading_values_are_accepted() {
+    let doc =
+        json_ok(&["inspect", "paper", "--json", "--q", "-0.49,1.74,1.90,0", "--v", "-1,0,0,0"]);
+    assert_eq!(doc["dof"], 4);
+    assert!(doc["kinetic_energy"].as_f64().unwrap() > 0.0);
+    let same = json_ok(&["inspect", "paper", "--json", "--q=-0.49,1.74,1.90,0", "--v=-1,0,0,0"]);
+    assert_eq!(doc, same);
+}
+
+#[test]
+fn paper_model_file_is_the_builtin() {
+    let file = model_file("paper_planar.toml");
+    assert_eq!(
+        json_ok(&["inspect", &file, "--json", "--q", THETA0]),
+        json_ok(&["inspect", "paper", "--json", "--q", THETA0])
+    );
+}
+
+#[test]
+fn inspect_bench_6p7_urdf_with_overlay() {
+    let (urdf, overlay) = (model_file("bench_6p7.urdf"), model_file("bench_6p7.overlay.toml"));
+    let doc = json_ok(&["inspect", &urdf, "--overlay", &overlay, "--json"]);
+    assert_eq!(doc["dof"], 13);
+    assert_eq!(doc["base_dof"], 6);
+    assert_eq!(doc["joints"][0], "base_x");
+    assert_eq!(doc["frame"]["name"], "tool");
+    // Arm joints 1, 3, 5, 7 sit 0.3 m apart above the platform; the tool 0.1 m beyond.
+    let p = numbers(&doc["frame"]["position"]);
+    assert!(p[0].abs() < 1e-12 && p[1].abs() < 1e-12 && (p[2] - 1.3).abs() < 1e-12, "{p:?}");
+    assert_eq!(doc["mass_matrix"].as_array().unwrap().len(), 13);
+    // A different frame by name: every URDF link is a frame.
+    let doc = json_ok(&["inspect", &urdf, "--overlay", &overlay, "--json", "--frame", "platform"]);
+    assert_eq!(numbers(&doc["frame"]["position"]), [0.0, 0.0, 0.0]);
+}
+
+#[test]
+fn text_output_is_readable_with_units() {
+    let out = flexbase(&["inspect", "paper", "--q", THETA0]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    for needle in
+        ["paper_planar", "position (m, world)", "kinetic energy (J)", "mass matrix", "-0.236"]
+    {
+        assert!(text.contains(needle), "`{needle}` missing from:\n{text}");
+    }
+}
+
+#[test]
+fn wrong_length_q_names_both_lengths() {
+    fails_with_input_error(&["inspect", "paper", "--q", "0,1,2"], &["--q", "expected 4", "got 3"]);
+    fails_with_input_error(
+        &["inspect", "paper", "--v", "0,1,2,3,4"],
+        &["--v", "expected 4", "got 5"],
+    );
+}
+
+#[test]
+fn non_numbers_and_nan_in_q_are_rejected() {
+    fails_with_input_error(&["inspect", "paper", "--q", "0,nan,0,0"], &["--q", "finite"]);
+    fails_with_input_error(&["inspect", "paper", "--q", "0,inf,0,0"], &["--q", "finite"]);
+    fails_with_input_error(&["inspect", "paper", "--q", "0,x,0,0"], &["--q", "`x`"]);
+}
+
+#[test]
+fn unknown_frame_lists_the_available_ones() {
+    fails_with_input_error(
+        &["inspect", "paper", "--frame", "gripper"],
+        &["gripper", "tool", "link3"],
+    );
+}
+
+#[test]
+fn missing_tool_frame_asks_for_one() {
+    fails_with_input_error(&["inspect", &model_file("bench_6p7.urdf")], &["--frame", "tool"]);
+}
+
+#[test]
+fn bad_files_are_input_errors_naming_the_file() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let garbage_toml = dir.join("garbage.toml");
+    std::fs::write(&garbage_toml, "this is = = not TOML\n[[[").unwrap();
+    let garbage_urdf = dir.join("garbage.urdf");
+    std::fs::write(&garbage_urdf, "<robot name=\"x\"><link").unwrap();
+    let bad_value = dir.join("nan_mass.toml");
+    let paper = std::fs::read_to_string(model_file("paper_planar.toml")).unwrap();
+    std::fs::write(&bad_value, paper.replacen("mass = 100.0", "mass = nan", 1)).unwrap();
+    for path in [&garbage_toml, &garbage_urdf] {
+        let path = path.to_str().unwrap();
+        fails_with_input_error(&["inspect", path], &[path]);
+    }
+    let bad_value = bad_value.to_str().unwrap();
+    fails_with_input_error(&["inspect", bad_value], &[bad_value, "links[1].mass"]);
+    fails_with_input_error(&["inspect", "/nonexistent/model.toml"], &["/nonexistent/model.toml"]);
+    fails_with_input_error(&["inspect", "robot.sdf"], &["robot.sdf", "paper"]);
+    let overlay = garbage_toml.to_str().unwrap();
+    fails_with_input_error(&["inspect", "paper", "--overlay", overlay], &["overlay", overlay]);
+}
+
+#[test]
+fn overlay_that_breaks_the_model_is_an_input_error() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let overlay = dir.join("negative_stiffness.overlay.toml");
+    std::fs::write(
+        &overlay,
+        "[base]\njoints = [\"base_tilt\"]\nstiffness = [-1.0]\ndamping = [0.0]\n",
+    )
+    .unwrap();
+    fails_with_input_error(
+        &["inspect", "paper", "--overlay", overlay.to_str().unwrap()],
+        &["positive definite"],
+    );
+}
+
+#[test]
+fn usage_errors_exit_with_2() {
+    fails_with_input_error(&["inspect"], &["MODEL"]);
+    fails_with_input_error(&["inspect", "paper", "--bogus"], &["--bogus"]);
+    assert_eq!(flexbase(&["--help"]).status.code(), Some(0));
+}

@@ -1,0 +1,214 @@
+//! The quasi-static base estimate (8), (9): the contraction `x ← T(x, θ)` from `x⁽⁰⁾ = 0`.
+//!
+//! `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))`, with `K_b` factored once. Since
+//! `∂V_0/∂x_b = (K_b(x − T(x)))ᵀ`, the fixed point minimises `V_0` over `x_b`. Distances
+//! are measured in the K_b metric `‖v‖_K = sqrt(vᵀK_b v)` (√J), which makes them
+//! independent of the units of mixed translational and rotational base coordinates.
+//!
+//! For a contraction with factor ρ: a priori `‖x⁽ᴺ⁾ − x̄‖_K ≤ ρᴺ‖x̄‖_K` (from 0), a
+//! posteriori `‖x⁽ᵏ⁾ − x̄‖_K ≤ ‖x⁽ᵏ⁺¹⁾ − x⁽ᵏ⁾‖_K / (1 − ρ)`.
+
+use super::{ControllerConfigError, Controller};
+
+/// How many iterations the estimator runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Iterations {
+    /// Exactly N iterations (the paper: 3 and 5); N = 0 is the reference controller.
+    Fixed(usize),
+    /// Iterate until the a-posteriori error bound is at most `tolerance` (√J, K_b metric),
+    /// but at most `max_iterations` times.
+    Tolerance {
+        /// Bound on `‖x̄ − x_exact‖_K` (√J).
+        tolerance: f64,
+        /// Iteration cap (bounds the step's cost).
+        max_iterations: usize,
+    },
+}
+
+impl Default for Iterations {
+    fn default() -> Self {
+        Iterations::Fixed(3)
+    }
+}
+
+/// The largest iteration count accepted (a bound on a control step's cost).
+pub const MAX_ITERATIONS: usize = 1000;
+
+impl Iterations {
+    /// The iteration cap.
+    pub fn cap(&self) -> usize {
+        match *self {
+            Iterations::Fixed(n) => n,
+            Iterations::Tolerance { max_iterations, .. } => max_iterations,
+        }
+    }
+    pub(crate) fn validate(&self) -> Result<(), ControllerConfigError> {
+        if self.cap() > MAX_ITERATIONS {
+            return Err(ControllerConfigError::InvalidSetting {
+                setting: "iterations",
+                value: self.cap() as f64,
+                reason: "at most 1000 iterations",
+            });
+        }
+        if let Iterations::Tolerance { tolerance, .. } = *self {
+            if !(tolerance.is_finite() && tolerance > 0.0) {
+                return Err(ControllerConfigError::InvalidSetting {
+                    setting: "tolerance",
+                    value: tolerance,
+                    reason: "must be finite and positive",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Outcome of the base estimate in one cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EstimateStatus {
+    /// Converged within the tolerance.
+    Converged,
+    /// Contracting, but the iteration count ended before the tolerance was met (normal for
+    /// the paper's fixed N = 3).
+    IterationLimit,
+    /// The iteration does not contract (Assumption 2 violated: base too soft for the
+    /// gains); the law fell back to x̄ = 0.
+    NotContracting,
+    /// A non-finite value appeared; the law fell back to x̄ = 0 (or zero torque).
+    NonFinite,
+    /// No estimate (reference or ideal variant).
+    #[default]
+    NotEstimated,
+    /// Internal: the last pass evaluated the law at x̄ (replaced before output).
+    Evaluated,
+}
+
+impl EstimateStatus {
+    /// A short snake-case name for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            EstimateStatus::Converged => "converged",
+            EstimateStatus::IterationLimit => "iteration_limit",
+            EstimateStatus::NotContracting => "not_contracting",
+            EstimateStatus::NonFinite => "non_finite",
+            EstimateStatus::NotEstimated => "not_estimated",
+            EstimateStatus::Evaluated => "evaluated",
+        }
+    }
+}
+
+/// Per-cycle diagnostics of the estimate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EstimatorDiagnostics {
+    /// Iterations used (N).
+    pub iterations: usize,
+    /// `‖x⁽ᴺ⁾ − x⁽ᴺ⁻¹⁾‖_K` (√J), the last step taken; 0 for N = 0.
+    pub last_step: f64,
+    /// `‖T(x̄) − x̄‖_K` (√J): the fixed-point residual at the estimate, equal to
+    /// `‖K_b⁻¹ ∂V_0/∂x_b‖_K`.
+    pub residual: f64,
+    /// Ratio of the last two steps, an estimate of the contraction factor ρ (needs N ≥ 1).
+    pub contraction_estimate: Option<f64>,
+    /// A-posteriori bound on `‖x̄ − x_exact‖_K` (√J), when ρ is known and below 1.
+    pub error_bound: Option<f64>,
+    /// Whether the bound is within the tolerance.
+    pub converged: bool,
+    /// Outcome.
+    pub status: EstimateStatus,
+    /// Smallest Cholesky pivot of `J_m J_mᵀ` over its largest diagonal entry (a
+    /// singularity proxy; 0 when singular).
+    pub jacobian_margin: f64,
+    /// Whether the task Jacobian is (numerically) singular.
+    pub singular_jacobian: bool,
+}
+
+impl Controller {
+    fn k_norm_of_x_new(&self) -> f64 {
+        let k = self.model.base_stiffness();
+        let m = self.x_new.len();
+        let mut s = 0.0;
+        for i in 0..m {
+            for j in 0..m {
+                s += self.x_new[i] * k[(i, j)] * self.x_new[j];
+            }
+        }
+        s.max(0.0).sqrt()
+    }
+
+    /// Runs the iteration; on success the last pass evaluated the law at `self.x` = x̄ with
+    /// `T(x̄)` in `self.x_new`, and the status is `Evaluated`. On failure `self.x` is 0 and
+    /// the status says why.
+    ///
+    /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
+    /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate).
+    pub(super) fn estimate(&mut self, target: &[f64], final_pass: bool) -> super::EstimatorDiagnostics {
+        let mut d = EstimatorDiagnostics::default();
+        if self.settings.warm_start {
+            self.x.copy_from(&self.warm);
+        } else {
+            self.x.fill(0.0);
+        }
+        let (fixed, cap, tol) = match self.settings.iterations {
+            Iterations::Fixed(n) => (true, n, self.settings.convergence_tolerance),
+            Iterations::Tolerance { tolerance, max_iterations } => (false, max_iterations, tolerance),
+        };
+        let mut prev_step = f64::NAN;
+        let mut k = 0;
+        loop {
+            if !final_pass && fixed && k == cap {
+                d.iterations = k;
+                return d;
+            }
+            self.evaluate_at_x(target);
+            let step = self.k_distance(&self.x_new, &self.x);
+            if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
+                self.x.fill(0.0);
+                d.status = EstimateStatus::NonFinite;
+                d.iterations = k;
+                return d;
+            }
+            // Steps near the rounding level of x (1e-12 relative) carry no information about ρ: the iteration
+            // has converged to machine precision and further steps change nothing.
+            let floor = 1e-12 * self.k_norm_of_x_new().max(f64::MIN_POSITIVE);
+            let at_rounding = step <= floor;
+            let ratio = if k >= 1 && prev_step > floor && !at_rounding {
+                Some(step / prev_step)
+            } else {
+                None
+            };
+            // Only steps well above rounding can show divergence; a diverging iteration
+            // has growing steps, so it is caught there.
+            let informative = step > 1e-8 * self.k_norm_of_x_new();
+            if let Some(rho) = ratio.filter(|_| informative) {
+                if rho >= self.settings.divergence_ratio {
+                    self.x.fill(0.0);
+                    d.status = EstimateStatus::NotContracting;
+                    d.iterations = k;
+                    d.contraction_estimate = Some(rho);
+                    d.residual = step;
+                    return d;
+                }
+            }
+            d.iterations = k;
+            d.residual = step;
+            d.last_step = if k >= 1 { prev_step } else { 0.0 };
+            d.contraction_estimate = ratio;
+            d.error_bound = ratio.filter(|r| *r < 1.0).map(|r| step / (1.0 - r));
+            // An exact fixed point (zero step) is converged whatever ρ is.
+            d.converged = at_rounding || d.error_bound.is_some_and(|b| b <= tol);
+            if at_rounding {
+                d.error_bound = Some(step);
+            }
+            // Past the rounding level more iterations cannot move x: stop early even in
+            // fixed-N mode (the result equals the N-step one to rounding).
+            let done = if fixed { k == cap || at_rounding } else { d.converged || k == cap };
+            if done {
+                d.status = EstimateStatus::Evaluated;
+                return d;
+            }
+            self.x.copy_from(&self.x_new);
+            prev_step = step;
+            k += 1;
+        }
+    }
+}

@@ -1,0 +1,569 @@
+//! The paper's Cartesian compliance controller for an arm on a flexible base
+//! (Ott, Albu-Schäffer, Hirzinger 2006, (8)–(14); NOTES §3–§4).
+//!
+//! Every control cycle the controller sees only the arm angles θ (rad) and rates θ̇
+//! (rad/s). It estimates the base deflection quasi-statically with the contraction
+//!
+//! ```text
+//! x⁽⁰⁾ = 0,  x⁽ᵏ⁺¹⁾ = T(x⁽ᵏ⁾, θ) = K_b⁻¹ (−g_b(x⁽ᵏ⁾, θ) + (∂V_c/∂x_b)ᵀ),  x̄_b = x⁽ᴺ⁾   (8), (9)
+//! ```
+//!
+//! and commands, at `x̄ = x̄_b(θ)`,
+//!
+//! ```text
+//! τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇                                 (10)–(14)
+//! ```
+//!
+//! The [`Variant::Reference`] controller ignores the base (`x̄ ≡ 0`, identical to N = 0);
+//! the [`Variant::Ideal`] one is handed the true deflection (for comparison only).
+//!
+//! ```
+//! use flexbase::builtin;
+//! use flexbase::controller::{Controller, ControllerSettings, Task};
+//! use nalgebra::DVector;
+//! let model = builtin::paper_model();
+//! let task = Task::Planar(builtin::paper_task(&model));
+//! let mut controller = Controller::new(model, task, ControllerSettings::default()).unwrap();
+//! let theta = DVector::from_row_slice(&builtin::PAPER_INITIAL_POSTURE);
+//! let target = controller.target_at(&theta);
+//! let out = controller.step(&theta, &DVector::zeros(3), &target, None).unwrap();
+//! assert!(out.diagnostics.converged && out.tau.iter().all(|t| t.is_finite()));
+//! ```
+
+pub mod assumptions;
+pub mod base_estimate;
+pub mod energy;
+pub mod task;
+
+use nalgebra::{DMatrix, DVector};
+
+pub use base_estimate::{EstimateStatus, EstimatorDiagnostics, Iterations};
+pub use task::{PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential};
+
+use crate::data::Data;
+use crate::dynamics::forward::cholesky_in_place;
+use crate::gravity::{gravity_torques, potential_energy};
+use crate::jacobian::frame_jacobian;
+use crate::kinematics::forward_kinematics;
+use crate::model::Model;
+
+/// Which base deflection the control law is evaluated at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Variant {
+    /// The paper's controller: the quasi-static estimate x̄_b(θ).
+    #[default]
+    Proposed,
+    /// The base ignored: x̄ ≡ 0.
+    Reference,
+    /// The true deflection, handed in (not measurable on a real robot; comparison only).
+    Ideal,
+}
+
+impl Variant {
+    /// `proposed`, `reference` or `ideal`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Variant::Proposed => "proposed",
+            Variant::Reference => "reference",
+            Variant::Ideal => "ideal",
+        }
+    }
+    /// Parses `proposed`, `reference` or `ideal`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "proposed" => Some(Variant::Proposed),
+            "reference" => Some(Variant::Reference),
+            "ideal" => Some(Variant::Ideal),
+            _ => None,
+        }
+    }
+}
+
+/// Controller settings; every field has a default (the paper's N = 3, from zero).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSettings {
+    /// Which variant.
+    pub variant: Variant,
+    /// How many estimate iterations (fixed N, or a tolerance with a cap).
+    pub iterations: Iterations,
+    /// Start each cycle from the previous cycle's estimate instead of 0. More accurate, but
+    /// makes the controller dynamic (x̄ is no longer a function of θ alone) and voids the
+    /// passivity proof's storage function.
+    pub warm_start: bool,
+    /// The estimate is reported converged when its a-posteriori error bound
+    /// `ρ/(1−ρ)·‖x⁽ᴺ⁺¹⁾ − x⁽ᴺ⁾‖_K` is at most this (√J, the K_b metric).
+    pub convergence_tolerance: f64,
+    /// An iteration whose step ratio reaches this is reported non-contracting
+    /// (Assumption 2 violated) and the controller falls back to x̄ = 0.
+    pub divergence_ratio: f64,
+    /// A task Jacobian whose smallest Cholesky pivot of `J_m J_mᵀ`, relative to its
+    /// largest diagonal entry, is below this is reported singular.
+    pub singularity_threshold: f64,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        Self {
+            variant: Variant::Proposed,
+            iterations: Iterations::Fixed(3),
+            warm_start: false,
+            convergence_tolerance: 1e-6,
+            divergence_ratio: 0.95,
+            singularity_threshold: 1e-10,
+        }
+    }
+}
+
+/// A control step that could not produce a torque. The output torques are set to zero.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    /// An input vector has the wrong length.
+    #[error("{input} has {got} entries, expected {expected}")]
+    WrongLength {
+        /// `theta`, `theta_dot`, `target` or `base_deflection`.
+        input: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// An input contains NaN or infinity (or the target quaternion is not unit).
+    #[error("{input} is not finite (or not a valid target)")]
+    NonFiniteInput {
+        /// Which input.
+        input: &'static str,
+    },
+    /// The ideal variant needs the true base deflection.
+    #[error("the ideal variant needs the true base deflection")]
+    MissingBaseDeflection,
+    /// The computation produced a non-finite number.
+    #[error("the control law produced a non-finite value")]
+    NonFiniteOutput,
+}
+
+/// A controller that cannot be built from its configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControllerConfigError {
+    /// A gain matrix is not symmetric positive definite.
+    #[error("{what} must be symmetric positive definite")]
+    NotPositiveDefinite {
+        /// Which matrix.
+        what: &'static str,
+    },
+    /// A gain matrix has the wrong size.
+    #[error("{what} must be {expected}×{expected}, got {rows}×{cols}")]
+    WrongSize {
+        /// Which matrix.
+        what: &'static str,
+        /// Expected size.
+        expected: usize,
+        /// Rows given.
+        rows: usize,
+        /// Columns given.
+        cols: usize,
+    },
+    /// The model has no actuated arm joints.
+    #[error("the model has no arm joints")]
+    NoArm,
+    /// The frame index does not exist.
+    #[error("task frame index {0} does not exist")]
+    UnknownFrame(usize),
+    /// A setting is out of range.
+    #[error("setting `{setting}` = {value} is out of range: {reason}")]
+    InvalidSetting {
+        /// Setting name.
+        setting: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+}
+
+/// The output of one control step; all vectors preallocated.
+#[derive(Clone, Debug)]
+pub struct ControlOutput {
+    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n; N·m, N).
+    pub tau: DVector<f64>,
+    /// Gravity compensation g_m(x̄, θ) (11).
+    pub tau_gravity: DVector<f64>,
+    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12).
+    pub tau_stiffness: DVector<f64>,
+    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14).
+    pub tau_damping: DVector<f64>,
+    /// The base deflection the law was evaluated at (m): x̄_b for proposed, zeros for
+    /// reference, the given true value for ideal.
+    pub base_estimate: DVector<f64>,
+    /// One more iterate `T(x̄)` (m), computed for free in the final evaluation; the
+    /// residual `x̄ − T(x̄)` enters the finite-N energy term.
+    pub base_next: DVector<f64>,
+    /// Task error e(x̄, θ) (r).
+    pub task_error: DVector<f64>,
+    /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15).
+    pub potential_v0: f64,
+    /// Task potential V_c(x̄, θ) (J).
+    pub task_potential: f64,
+    /// Estimator diagnostics.
+    pub diagnostics: EstimatorDiagnostics,
+}
+
+/// The compliance controller: owns its (nominal) model and all buffers. See the module
+/// docs for the law.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    model: Model,
+    data: Data,
+    task: Task,
+    settings: ControllerSettings,
+    /// Lower Cholesky factor of K_b.
+    stiffness_factor: DMatrix<f64>,
+    q: DVector<f64>,
+    x: DVector<f64>,
+    x_new: DVector<f64>,
+    warm: DVector<f64>,
+    eval: TaskEvaluation,
+    jjt: DMatrix<f64>,
+    task_velocity: DVector<f64>,
+    output: ControlOutput,
+}
+
+fn is_spd(m: &DMatrix<f64>) -> bool {
+    let n = m.nrows();
+    if m.ncols() != n || m.iter().any(|v| !v.is_finite()) {
+        return false;
+    }
+    let scale = m.abs().max().max(1e-300);
+    if (m - m.transpose()).abs().max() > 1e-12 * scale {
+        return false;
+    }
+    let mut c = m.clone();
+    cholesky_in_place(&mut c).is_ok()
+}
+
+impl Controller {
+    /// A controller for `model` (its own copy: the nominal model, which may differ from the
+    /// plant's) with task potential `task` and `settings`.
+    ///
+    /// # Errors
+    /// Gains not SPD or of the wrong size, a bad frame, bad settings.
+    pub fn new(
+        model: Model,
+        task: Task,
+        settings: ControllerSettings,
+    ) -> Result<Self, ControllerConfigError> {
+        let (nv, m, r) = (model.dof(), model.base_dof(), task.dim());
+        if model.arm_dof() == 0 {
+            return Err(ControllerConfigError::NoArm);
+        }
+        if task.frame() >= model.frames().len() {
+            return Err(ControllerConfigError::UnknownFrame(task.frame()));
+        }
+        let k = task.stiffness_matrix();
+        if !is_spd(&k) {
+            return Err(ControllerConfigError::NotPositiveDefinite { what: "task stiffness" });
+        }
+        let d = task.damping();
+        if d.nrows() != r || d.ncols() != r {
+            return Err(ControllerConfigError::WrongSize {
+                what: "task damping",
+                expected: r,
+                rows: d.nrows(),
+                cols: d.ncols(),
+            });
+        }
+        if !is_spd(d) {
+            return Err(ControllerConfigError::NotPositiveDefinite { what: "task damping" });
+        }
+        if let Task::Planar(p) = &task {
+            let ok = (p.axis_u.norm() - 1.0).abs() < 1e-9
+                && (p.axis_w.norm() - 1.0).abs() < 1e-9
+                && p.axis_u.dot(&p.axis_w).abs() < 1e-9
+                && (p.tool_axis.norm() - 1.0).abs() < 1e-9;
+            if !ok {
+                return Err(ControllerConfigError::InvalidSetting {
+                    setting: "planar axes",
+                    value: p.axis_u.dot(&p.axis_w),
+                    reason: "plane axes and tool axis must be orthonormal unit vectors",
+                });
+            }
+        }
+        settings.iterations.validate()?;
+        for (setting, value) in [
+            ("convergence_tolerance", settings.convergence_tolerance),
+            ("divergence_ratio", settings.divergence_ratio),
+            ("singularity_threshold", settings.singularity_threshold),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ControllerConfigError::InvalidSetting {
+                    setting,
+                    value,
+                    reason: "must be finite and positive",
+                });
+            }
+        }
+        let mut stiffness_factor = model.base_stiffness().clone();
+        cholesky_in_place(&mut stiffness_factor)
+            .map_err(|_| ControllerConfigError::NotPositiveDefinite { what: "base stiffness" })?;
+        let n = model.arm_dof();
+        let data = Data::new(&model);
+        Ok(Self {
+            data,
+            stiffness_factor,
+            q: DVector::zeros(nv),
+            x: DVector::zeros(m),
+            x_new: DVector::zeros(m),
+            warm: DVector::zeros(m),
+            eval: TaskEvaluation::new(r, nv),
+            jjt: DMatrix::zeros(r, r),
+            task_velocity: DVector::zeros(r),
+            output: ControlOutput {
+                tau: DVector::zeros(n),
+                tau_gravity: DVector::zeros(n),
+                tau_stiffness: DVector::zeros(n),
+                tau_damping: DVector::zeros(n),
+                base_estimate: DVector::zeros(m),
+                base_next: DVector::zeros(m),
+                task_error: DVector::zeros(r),
+                potential_v0: 0.0,
+                task_potential: 0.0,
+                diagnostics: EstimatorDiagnostics::default(),
+            },
+            model,
+            task,
+            settings,
+        })
+    }
+
+    /// The controller's (nominal) model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    /// The task potential.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+    /// The task's frame index.
+    pub fn task_frame(&self) -> usize {
+        self.task.frame()
+    }
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+    /// The last output.
+    pub fn output(&self) -> &ControlOutput {
+        &self.output
+    }
+    /// The lower Cholesky factor L of K_b (K_b = L Lᵀ; the K_b metric's R is Lᵀ).
+    pub fn stiffness_factor(&self) -> &DMatrix<f64> {
+        &self.stiffness_factor
+    }
+
+    /// The task target that has zero error at arm angles `theta` with zero base deflection
+    /// (allocates; set-up use).
+    #[must_use]
+    pub fn target_at(&mut self, theta: &DVector<f64>) -> Vec<f64> {
+        let m = self.model.base_dof();
+        self.q.fill(0.0);
+        self.q.rows_mut(m, theta.len()).copy_from(theta);
+        forward_kinematics(&self.model, &mut self.data, &self.q);
+        let mut out = vec![0.0; self.task.target_len()];
+        self.task.target_at(&self.data, &mut out);
+        out
+    }
+
+    /// Forgets the warm-start state (the next cycle starts from 0).
+    pub fn reset(&mut self) {
+        self.warm.fill(0.0);
+    }
+
+    /// One evaluation at base deflection `self.x`: kinematics, Jacobian, gravity, task.
+    /// Leaves `T(x)` in `self.x_new`.
+    fn evaluate_at_x(&mut self, target: &[f64]) {
+        let m = self.model.base_dof();
+        self.q.rows_mut(0, m).copy_from(&self.x);
+        forward_kinematics(&self.model, &mut self.data, &self.q);
+        frame_jacobian(&self.model, &mut self.data, self.task.frame());
+        gravity_torques(&self.model, &mut self.data);
+        self.task.evaluate(&self.data, target, &mut self.eval);
+        for i in 0..m {
+            self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
+        }
+        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
+    }
+
+    /// `‖a − b‖_K = sqrt((a−b)ᵀ K_b (a−b))` (√J) without allocation.
+    fn k_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+        let k = self.model.base_stiffness();
+        let m = a.len();
+        let mut s = 0.0;
+        for i in 0..m {
+            for j in 0..m {
+                s += (a[i] - b[i]) * k[(i, j)] * (a[j] - b[j]);
+            }
+        }
+        s.max(0.0).sqrt()
+    }
+
+    /// One control cycle: estimate the base, then evaluate the law. `target` is in task
+    /// coordinates (planar: x, y, angle; pose: x, y, z, qw, qx, qy, qz; position: x, y,
+    /// z). `base_deflection` is used only by the ideal variant. Allocation-free; the cost
+    /// is bounded by the iteration cap.
+    ///
+    /// A non-contracting estimate (Assumption 2 violated) is reported in the diagnostics
+    /// and the law falls back to x̄ = 0 (the passive reference controller), so torques stay
+    /// finite and bounded.
+    ///
+    /// # Errors
+    /// Wrong lengths or non-finite inputs ([`ControlError`]); the torques are then zero.
+    pub fn step(
+        &mut self,
+        theta: &DVector<f64>,
+        theta_dot: &DVector<f64>,
+        target: &[f64],
+        base_deflection: Option<&DVector<f64>>,
+    ) -> Result<&ControlOutput, ControlError> {
+        if let Err(e) = self.check_inputs(theta, theta_dot, target, base_deflection) {
+            self.zero_output();
+            return Err(e);
+        }
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        self.q.rows_mut(m, n).copy_from(theta);
+        let mut diag = EstimatorDiagnostics::default();
+        match self.settings.variant {
+            Variant::Reference => self.x.fill(0.0),
+            Variant::Ideal => self.x.copy_from(base_deflection.expect("checked")),
+            Variant::Proposed => {
+                diag = self.estimate(target, true);
+            }
+        }
+        // The final evaluation at x̄ (for the proposed variant it was already done by the
+        // last estimate pass unless we fell back).
+        if self.settings.variant != Variant::Proposed || diag.status != EstimateStatus::Evaluated {
+            self.evaluate_at_x(target);
+            if self.settings.variant != Variant::Proposed {
+                let step = self.k_distance(&self.x_new, &self.x);
+                diag.residual = step;
+                diag.status = EstimateStatus::NotEstimated;
+                diag.converged = self.settings.variant == Variant::Ideal || m == 0;
+            }
+        }
+        if diag.status == EstimateStatus::Evaluated {
+            diag.status = if diag.converged {
+                EstimateStatus::Converged
+            } else {
+                EstimateStatus::IterationLimit
+            };
+        }
+        self.finish(theta_dot, &mut diag);
+        self.output.diagnostics = diag;
+        if self.output.tau.iter().any(|t| !t.is_finite()) || !self.output.potential_v0.is_finite() {
+            self.zero_output();
+            self.output.diagnostics.status = EstimateStatus::NonFinite;
+            return Err(ControlError::NonFiniteOutput);
+        }
+        if self.settings.warm_start && self.settings.variant == Variant::Proposed {
+            self.warm.copy_from(&self.output.base_estimate);
+        }
+        Ok(&self.output)
+    }
+
+    fn check_inputs(
+        &self,
+        theta: &DVector<f64>,
+        theta_dot: &DVector<f64>,
+        target: &[f64],
+        base_deflection: Option<&DVector<f64>>,
+    ) -> Result<(), ControlError> {
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        let check = |input: &'static str, v: &[f64], expected: usize| {
+            if v.len() != expected {
+                return Err(ControlError::WrongLength { input, expected, got: v.len() });
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ControlError::NonFiniteInput { input });
+            }
+            Ok(())
+        };
+        check("theta", theta.as_slice(), n)?;
+        check("theta_dot", theta_dot.as_slice(), n)?;
+        check("target", target, self.task.target_len())?;
+        if !self.task.target_is_valid(target) {
+            return Err(ControlError::NonFiniteInput { input: "target" });
+        }
+        if self.settings.variant == Variant::Ideal {
+            let b = base_deflection.ok_or(ControlError::MissingBaseDeflection)?;
+            check("base_deflection", b.as_slice(), m)?;
+        }
+        Ok(())
+    }
+
+    fn zero_output(&mut self) {
+        let o = &mut self.output;
+        o.tau.fill(0.0);
+        o.tau_gravity.fill(0.0);
+        o.tau_stiffness.fill(0.0);
+        o.tau_damping.fill(0.0);
+    }
+
+    /// Torques from the last evaluation (at `self.x`, with `T(x)` in `x_new`).
+    fn finish(&mut self, theta_dot: &DVector<f64>, diag: &mut EstimatorDiagnostics) {
+        let (m, n, r) = (self.model.base_dof(), self.model.arm_dof(), self.task.dim());
+        let o = &mut self.output;
+        o.base_estimate.copy_from(&self.x);
+        o.base_next.copy_from(&self.x_new);
+        o.task_error.copy_from(&self.eval.error);
+        o.task_potential = self.eval.potential;
+        // V_0 = ½ xᵀK_b x + V_g(x, θ) − V_c(x, θ)
+        let k = self.model.base_stiffness();
+        let mut vk = 0.0;
+        for i in 0..m {
+            for j in 0..m {
+                vk += 0.5 * self.x[i] * k[(i, j)] * self.x[j];
+            }
+        }
+        o.potential_v0 = vk + potential_energy(&self.model, &mut self.data) - self.eval.potential;
+        // Task velocity J_m θ̇, then D_d times it.
+        let jac = &self.eval.jacobian;
+        for i in 0..r {
+            let mut s = 0.0;
+            for c in 0..n {
+                s += jac[(i, m + c)] * theta_dot[c];
+            }
+            self.task_velocity[i] = s;
+        }
+        let dd = self.task.damping();
+        for c in 0..n {
+            let mut s = 0.0;
+            for i in 0..r {
+                let mut di = 0.0;
+                for j in 0..r {
+                    di += dd[(i, j)] * self.task_velocity[j];
+                }
+                s += jac[(i, m + c)] * di;
+            }
+            o.tau_damping[c] = -s;
+            o.tau_gravity[c] = self.data.gravity_torques[m + c];
+            o.tau_stiffness[c] = -self.eval.gradient[m + c];
+            o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
+        }
+        // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
+        for i in 0..r {
+            for j in 0..r {
+                let mut s = 0.0;
+                for c in 0..n {
+                    s += jac[(i, m + c)] * jac[(j, m + c)];
+                }
+                self.jjt[(i, j)] = s;
+            }
+        }
+        let scale = (0..r).map(|i| self.jjt[(i, i)]).fold(0.0, f64::max).max(1e-300);
+        diag.jacobian_margin = match cholesky_in_place(&mut self.jjt) {
+            Ok(()) => (0..r).map(|i| self.jjt[(i, i)].powi(2)).fold(f64::INFINITY, f64::min) / scale,
+            Err(_) => 0.0,
+        };
+        diag.singular_jacobian = r <= n && diag.jacobian_margin < self.settings.singularity_threshold;
+    }
+}

@@ -1,0 +1,402 @@
+//! Task potentials: the Cartesian coordinates the controller makes compliant, through
+//! their potential `V_c` and its gradients (NOTES §8).
+//!
+//! Each task reads the tool frame's placement and Jacobian from a [`Data`] after
+//! [`crate::forward_kinematics`] and [`crate::frame_jacobian`], and fills a
+//! [`TaskEvaluation`]: the error `e`, the velocity Jacobian used for damping, the potential
+//! `V_c` and its gradient `(∂V_c/∂q)ᵀ` over all DoF (base first, then arm).
+
+use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
+
+use crate::data::Data;
+
+/// The result of evaluating a task potential at one configuration.
+#[derive(Clone, Debug)]
+pub struct TaskEvaluation {
+    /// Task error `e` (r entries; planar: m, m, rad; pose: m, m, m, then 2ε in the target
+    /// frame (≈ rotation vector, rad); position: m).
+    pub error: DVector<f64>,
+    /// Task velocity Jacobian (r×dof): planar rows are `∂e/∂q`; pose rows map q̇ to the
+    /// tool twist (linear, angular; world axes); position rows to the linear velocity.
+    pub jacobian: DMatrix<f64>,
+    /// Potential `V_c` (J).
+    pub potential: f64,
+    /// Gradient `(∂V_c/∂q)ᵀ` over all DoF (N·m, N): base entries `∂V_c/∂x_b`, then arm.
+    pub gradient: DVector<f64>,
+}
+
+impl TaskEvaluation {
+    /// Buffers for a task of dimension `r` on a model with `dof` DoF.
+    pub fn new(r: usize, dof: usize) -> Self {
+        Self {
+            error: DVector::zeros(r),
+            jacobian: DMatrix::zeros(r, dof),
+            potential: 0.0,
+            gradient: DVector::zeros(dof),
+        }
+    }
+}
+
+/// A task potential `V_c(q; f₀)` on the pose of one frame.
+pub trait TaskPotential {
+    /// Task dimension r.
+    fn dim(&self) -> usize;
+    /// Number of target coordinates (planar 3: x, y, angle; pose 7: x, y, z, qw, qx, qy,
+    /// qz; position 3).
+    fn target_len(&self) -> usize;
+    /// Index of the tool frame in the model.
+    fn frame(&self) -> usize;
+    /// The task's target coordinates of the frame at the placement in `data` (the target
+    /// for which the error is zero there).
+    fn target_at(&self, data: &Data, out: &mut [f64]);
+    /// Evaluates error, Jacobian, potential and gradient at the placement and frame
+    /// Jacobian in `data`, for target `target` (task coordinates).
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation);
+    /// The rate of change of `V_c` due to the target moving alone,
+    /// `∂V_c/∂f₀ · ḟ₀` (W), with `target_rate` the time derivative of the target
+    /// coordinates. Uses the error stored in `eval` by [`TaskPotential::evaluate`].
+    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], target_rate: &[f64]) -> f64;
+    /// Cartesian damping `D_d` (r×r) acting on the task velocity `J q̇`.
+    fn damping(&self) -> &DMatrix<f64>;
+    /// Whether `target` is a valid target (finite; unit quaternion for poses).
+    fn target_is_valid(&self, target: &[f64]) -> bool {
+        target.len() == self.target_len() && target.iter().all(|v| v.is_finite())
+    }
+}
+
+/// The paper's planar task: two position coordinates of the tool in a plane and its
+/// rotation angle about the plane's normal (r = 3).
+///
+/// With orthonormal in-plane axes `u`, `w` (world) and normal `n = u × w`:
+/// `f = (uᵀp, wᵀp, φ)`, `φ = atan2(wᵀr, uᵀr)`, `r = R·a` the tool's in-plane reference
+/// axis `a`. The angle error is the angle of the relative rotation,
+/// `atan2(sin(φ−φ₀), cos(φ−φ₀))`, so the potential is smooth for errors below π and never
+/// wrapped inside. Stiffness `K_d` and damping `D_d` act on `(uᵀp, wᵀp, φ)`:
+/// N/m, N/m, N·m/rad and N·s/m, N·s/m, N·m·s/rad.
+#[derive(Clone, Debug)]
+pub struct PlanarPoseTask {
+    /// Tool frame index.
+    pub frame: usize,
+    /// First in-plane axis u (world, unit).
+    pub axis_u: Vector3<f64>,
+    /// Second in-plane axis w (world, unit, orthogonal to u).
+    pub axis_w: Vector3<f64>,
+    /// The tool's in-plane reference axis in the tool frame (unit).
+    pub tool_axis: Vector3<f64>,
+    /// Stiffness K_d (3×3, SPD).
+    pub stiffness: DMatrix<f64>,
+    /// Damping D_d (3×3, SPD).
+    pub damping: DMatrix<f64>,
+}
+
+fn quadratic(k: &DMatrix<f64>, e: &DVector<f64>) -> f64 {
+    let mut s = 0.0;
+    for i in 0..e.len() {
+        for j in 0..e.len() {
+            s += e[i] * k[(i, j)] * e[j];
+        }
+    }
+    0.5 * s
+}
+
+/// `gradient = Jᵀ K e` without allocation.
+fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation) {
+    let r = eval.error.len();
+    eval.gradient.fill(0.0);
+    for i in 0..r {
+        let mut ke = 0.0;
+        for j in 0..r {
+            ke += k[(i, j)] * eval.error[j];
+        }
+        for c in 0..eval.gradient.len() {
+            eval.gradient[c] += eval.jacobian[(i, c)] * ke;
+        }
+    }
+}
+
+impl TaskPotential for PlanarPoseTask {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn target_len(&self) -> usize {
+        3
+    }
+    fn frame(&self) -> usize {
+        self.frame
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        let p = data.frame_positions[self.frame];
+        let r = data.frame_rotations[self.frame] * self.tool_axis;
+        out[0] = self.axis_u.dot(&p);
+        out[1] = self.axis_w.dot(&p);
+        out[2] = self.axis_w.dot(&r).atan2(self.axis_u.dot(&r));
+    }
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        let p = data.frame_positions[self.frame];
+        let r = data.frame_rotations[self.frame] * self.tool_axis;
+        let (a, b) = (self.axis_u.dot(&r), self.axis_w.dot(&r));
+        let (s0, c0) = target[2].sin_cos();
+        // Relative rotation angle from target direction (c0, s0) to (a, b).
+        let angle = (c0 * b - s0 * a).atan2(c0 * a + s0 * b);
+        eval.error[0] = self.axis_u.dot(&p) - target[0];
+        eval.error[1] = self.axis_w.dot(&p) - target[1];
+        eval.error[2] = angle;
+        // dφ/dt = ωᵀ (r × (a w − b u)) / (a² + b²): exact for any motion.
+        let d = r.cross(&(self.axis_w * a - self.axis_u * b)) / (a * a + b * b);
+        let jac = &data.jacobian;
+        for c in 0..jac.ncols() {
+            let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
+            let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+            eval.jacobian[(0, c)] = self.axis_u.dot(&lin);
+            eval.jacobian[(1, c)] = self.axis_w.dot(&lin);
+            eval.jacobian[(2, c)] = d.dot(&ang);
+        }
+        eval.potential = quadratic(&self.stiffness, &eval.error);
+        gradient_from(&self.stiffness, eval);
+    }
+    fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
+        // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
+        let mut p = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                p -= rate[i] * self.stiffness[(i, j)] * eval.error[j];
+            }
+        }
+        p
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
+
+/// Position of the tool frame origin only (r = 3), for redundant use. Stiffness (N/m) and
+/// damping (N·s/m) act in world axes.
+#[derive(Clone, Debug)]
+pub struct PositionTask {
+    /// Tool frame index.
+    pub frame: usize,
+    /// Stiffness K_d (3×3, SPD, world axes).
+    pub stiffness: DMatrix<f64>,
+    /// Damping D_d (3×3, SPD, world axes).
+    pub damping: DMatrix<f64>,
+}
+
+impl TaskPotential for PositionTask {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn target_len(&self) -> usize {
+        3
+    }
+    fn frame(&self) -> usize {
+        self.frame
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        let p = data.frame_positions[self.frame];
+        out[..3].copy_from_slice(p.as_slice());
+    }
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        let p = data.frame_positions[self.frame];
+        for i in 0..3 {
+            eval.error[i] = p[i] - target[i];
+            for c in 0..data.jacobian.ncols() {
+                eval.jacobian[(i, c)] = data.jacobian[(i, c)];
+            }
+        }
+        eval.potential = quadratic(&self.stiffness, &eval.error);
+        gradient_from(&self.stiffness, eval);
+    }
+    fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
+        let mut p = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                p -= rate[i] * self.stiffness[(i, j)] * eval.error[j];
+            }
+        }
+        p
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
+
+/// Full spatial pose (r = 6) with the unit-quaternion potential
+/// `V_c = ½ Δpᵀ K_t Δp + 2 εᵀ K_o ε`.
+///
+/// `Δp = p − p₀` in world axes, and `(η, ε)` the unit quaternion of the relative rotation
+/// `R₀ᵀR` (tool relative to target, in target-frame axes). The potential is smooth on
+/// SO(3), invariant under `(η, ε) → (−η, −ε)`, equals `½ϑᵀK_oϑ` for small angles and is
+/// bounded. `K_t` (N/m) acts in world axes, `K_o` (N·m/rad) in the target frame's axes;
+/// the 6×6 damping `D_d` (N·s/m, N·m·s/rad) acts on the tool twist (linear velocity,
+/// angular velocity) in world axes.
+#[derive(Clone, Debug)]
+pub struct SpatialPoseTask {
+    /// Tool frame index.
+    pub frame: usize,
+    /// Translational stiffness K_t (3×3, SPD, world axes; N/m).
+    pub translational_stiffness: Matrix3<f64>,
+    /// Rotational stiffness K_o (3×3, SPD, target-frame axes; N·m/rad).
+    pub rotational_stiffness: Matrix3<f64>,
+    /// Damping D_d (6×6, SPD, on the world-aligned tool twist).
+    pub damping: DMatrix<f64>,
+}
+
+impl SpatialPoseTask {
+    fn target_rotation(target: &[f64]) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            target[3], target[4], target[5], target[6],
+        ))
+    }
+    /// The world moment `m` with `V̇_o = ωᵀm` for tool angular velocity ω (world).
+    fn orientation_moment(&self, eval: &TaskEvaluation, r0: &UnitQuaternion<f64>) -> Vector3<f64> {
+        let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
+        let eta = self.last_eta(eval);
+        let k_eps = self.rotational_stiffness * eps;
+        let m_target = (k_eps * eta + eps.cross(&k_eps)) * 2.0;
+        r0 * m_target
+    }
+    fn last_eta(&self, eval: &TaskEvaluation) -> f64 {
+        // η is not stored; recover it with the sign convention η ≥ 0 used in `evaluate`.
+        let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
+        (1.0 - eps.norm_squared()).max(0.0).sqrt()
+    }
+}
+
+impl TaskPotential for SpatialPoseTask {
+    fn dim(&self) -> usize {
+        6
+    }
+    fn target_len(&self) -> usize {
+        7
+    }
+    fn frame(&self) -> usize {
+        self.frame
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        let iso = data.frame_placement(self.frame);
+        out[..3].copy_from_slice(iso.translation.vector.as_slice());
+        let q = iso.rotation.into_inner();
+        out[3] = q.w;
+        out[4] = q.i;
+        out[5] = q.j;
+        out[6] = q.k;
+    }
+    fn target_is_valid(&self, target: &[f64]) -> bool {
+        target.len() == 7
+            && target.iter().all(|v| v.is_finite())
+            && (target[3..].iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs() < 1e-6
+    }
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        let p = data.frame_positions[self.frame];
+        let dp = p - Vector3::new(target[0], target[1], target[2]);
+        let r0 = Self::target_rotation(target);
+        let rel = r0.to_rotation_matrix().matrix().transpose() * data.frame_rotations[self.frame];
+        let mut q = UnitQuaternion::from_matrix(&rel).into_inner();
+        // Sign-invariant potential: pick η ≥ 0 so that (η, ε) is reproducible.
+        if q.w < 0.0 {
+            q = -q;
+        }
+        let eps = Vector3::new(q.i, q.j, q.k);
+        for i in 0..3 {
+            eval.error[i] = dp[i];
+            eval.error[3 + i] = 2.0 * eps[i];
+        }
+        let jac = &data.jacobian;
+        for i in 0..6 {
+            for c in 0..jac.ncols() {
+                eval.jacobian[(i, c)] = jac[(i, c)];
+            }
+        }
+        let kt_dp = self.translational_stiffness * dp;
+        eval.potential = 0.5 * dp.dot(&kt_dp) + 2.0 * eps.dot(&(self.rotational_stiffness * eps));
+        let m = self.orientation_moment(eval, &r0);
+        for c in 0..jac.ncols() {
+            let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
+            let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+            eval.gradient[c] = lin.dot(&kt_dp) + ang.dot(&m);
+        }
+    }
+    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
+        let dp = Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
+        let trans = -Vector3::new(rate[0], rate[1], rate[2]).dot(&(self.translational_stiffness * dp));
+        // Target angular velocity (world): ω₀ = 2 vec(q̇₀ ⊗ q₀*). A target rotating at ω₀
+        // changes R₀ᵀR as the tool rotating at −ω₀ would.
+        let q0 = nalgebra::Quaternion::new(target[3], target[4], target[5], target[6]);
+        let dq0 = nalgebra::Quaternion::new(rate[3], rate[4], rate[5], rate[6]);
+        let w0 = (dq0 * q0.conjugate()).vector() * 2.0;
+        let r0 = Self::target_rotation(target);
+        trans - Vector3::new(w0[0], w0[1], w0[2]).dot(&self.orientation_moment(eval, &r0))
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.damping
+    }
+}
+
+/// One of the built-in task potentials.
+#[derive(Clone, Debug)]
+pub enum Task {
+    /// The paper's planar pose task.
+    Planar(PlanarPoseTask),
+    /// Full spatial pose.
+    Pose(SpatialPoseTask),
+    /// Position only.
+    Position(PositionTask),
+}
+
+impl Task {
+    fn inner(&self) -> &dyn TaskPotential {
+        match self {
+            Task::Planar(t) => t,
+            Task::Pose(t) => t,
+            Task::Position(t) => t,
+        }
+    }
+    /// Short name: `planar`, `pose` or `position`.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            Task::Planar(_) => "planar",
+            Task::Pose(_) => "pose",
+            Task::Position(_) => "position",
+        }
+    }
+    /// The stiffness as an r×r matrix (pose: block-diagonal K_t, K_o).
+    pub fn stiffness_matrix(&self) -> DMatrix<f64> {
+        match self {
+            Task::Planar(t) => t.stiffness.clone(),
+            Task::Position(t) => t.stiffness.clone(),
+            Task::Pose(t) => {
+                let mut k = DMatrix::zeros(6, 6);
+                k.view_mut((0, 0), (3, 3)).copy_from(&t.translational_stiffness);
+                k.view_mut((3, 3), (3, 3)).copy_from(&t.rotational_stiffness);
+                k
+            }
+        }
+    }
+}
+
+impl TaskPotential for Task {
+    fn dim(&self) -> usize {
+        self.inner().dim()
+    }
+    fn target_len(&self) -> usize {
+        self.inner().target_len()
+    }
+    fn frame(&self) -> usize {
+        self.inner().frame()
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        self.inner().target_at(data, out)
+    }
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        self.inner().evaluate(data, target, eval)
+    }
+    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
+        self.inner().target_power(eval, target, rate)
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        self.inner().damping()
+    }
+    fn target_is_valid(&self, target: &[f64]) -> bool {
+        self.inner().target_is_valid(target)
+    }
+}

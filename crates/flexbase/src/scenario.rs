@@ -1,0 +1,636 @@
+//! Scenario files: a model, plant-side overrides, a controller, an initial state, the
+//! simulation settings and the input signals, in TOML.
+//!
+//! Parsing is two-stage: the text deserializes into raw structs that reject unknown keys
+//! (`deny_unknown_fields`), then [`ScenarioSpec::build`] validates the values against the
+//! loaded model, with messages naming the key path and the bad value. The library never
+//! reads files: the caller resolves [`ModelRef`] (a built-in name or a path relative to
+//! the scenario file) and a `from_scenario` initial state.
+//!
+//! ```
+//! let spec = flexbase::scenario::ScenarioSpec::from_toml_str(flexbase::scenario::PAPER_SIM1).unwrap();
+//! let scenario = spec.build(flexbase::builtin::paper_model()).unwrap();
+//! assert_eq!(scenario.name, "paper_sim1");
+//! ```
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use serde::Deserialize;
+
+use crate::controller::{
+    Controller, ControllerConfigError, ControllerSettings, Iterations, PlanarPoseTask,
+    PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
+};
+use crate::error::ModelError;
+use crate::model::Model;
+use crate::sim::{ControlMode, Inputs, Integrator, Shape, Signal, SimulationSettings};
+
+/// The paper's simulation 1 (NOTES §7): a prefiltered 0.5 m step of the target in x.
+pub const PAPER_SIM1: &str = include_str!("../../../scenarios/paper_sim1.toml");
+/// The paper's simulation 2: from the final state of simulation 1, a 5 N·m prefiltered
+/// step of the end-effector moment.
+pub const PAPER_SIM2: &str = include_str!("../../../scenarios/paper_sim2.toml");
+
+/// Built-in scenarios by name: `paper` (= `paper_sim1`), `paper_sim1`, `paper_sim2`.
+pub fn builtin(name: &str) -> Option<&'static str> {
+    match name {
+        "paper" | "paper_sim1" => Some(PAPER_SIM1),
+        "paper_sim2" => Some(PAPER_SIM2),
+        _ => None,
+    }
+}
+
+/// A scenario that cannot be read or built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// TOML syntax or schema error (unknown key, wrong type), with its location.
+    #[error("{0}")]
+    Toml(String),
+    /// A value that parses but is invalid.
+    #[error("`{path}`: {message}")]
+    Invalid {
+        /// Key path, e.g. `controller.stiffness`.
+        path: String,
+        /// What is wrong, with the value.
+        message: String,
+    },
+    /// A model override is invalid.
+    #[error("`{path}`: {source}")]
+    Model {
+        /// Key path of the override.
+        path: String,
+        /// Cause.
+        source: ModelError,
+    },
+    /// The controller cannot be built.
+    #[error("`controller`: {0}")]
+    Controller(#[from] ControllerConfigError),
+}
+
+fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid { path: path.into(), message: message.into() }
+}
+
+/// Where the scenario's model comes from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ModelRef {
+    /// A built-in model name (`paper`).
+    Builtin(String),
+    /// A model file (`.toml` or `.urdf`), relative to the scenario file, with an optional
+    /// overlay for URDF.
+    File {
+        /// Path of the model file.
+        path: String,
+        /// Path of the overlay.
+        overlay: Option<String>,
+    },
+}
+
+/// A matrix given as a diagonal list or as rows.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum RawMatrix {
+    /// Diagonal entries.
+    Diagonal(Vec<f64>),
+    /// Full rows.
+    Rows(Vec<Vec<f64>>),
+}
+
+impl RawMatrix {
+    fn to_matrix(&self, path: &str, n: usize) -> Result<DMatrix<f64>, ScenarioError> {
+        let m = match self {
+            RawMatrix::Diagonal(d) => {
+                if d.len() != n {
+                    return Err(invalid(path, format!("expected {n} diagonal entries, got {}", d.len())));
+                }
+                DMatrix::from_diagonal(&DVector::from_column_slice(d))
+            }
+            RawMatrix::Rows(rows) => {
+                if rows.len() != n || rows.iter().any(|r| r.len() != n) {
+                    return Err(invalid(path, format!("expected a {n}×{n} matrix")));
+                }
+                DMatrix::from_fn(n, n, |i, j| rows[i][j])
+            }
+        };
+        if let Some(v) = m.iter().find(|v| !v.is_finite()) {
+            return Err(invalid(path, format!("non-finite entry {v}")));
+        }
+        Ok(m)
+    }
+}
+
+/// `[model]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawModelRef {
+    /// Built-in model name.
+    pub builtin: Option<String>,
+    /// Model file path (relative to the scenario file).
+    pub file: Option<String>,
+    /// URDF overlay path.
+    pub overlay: Option<String>,
+}
+
+/// Model overrides (`[plant]` and `[controller.model]`): for mismatch studies.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawOverrides {
+    /// Replaces K_b (N/m, N·m/rad).
+    pub base_stiffness: Option<RawMatrix>,
+    /// Replaces D_b.
+    pub base_damping: Option<RawMatrix>,
+    /// Scales K_b (after replacement), e.g. 1.3 for a 30 % stiffer assumption.
+    pub base_stiffness_scale: Option<f64>,
+    /// Scales every body's mass and rotational inertia (e.g. a heavier arm), arm only.
+    pub payload: Option<RawPayload>,
+    /// Arm link masses (kg), replacing each arm body's mass (point masses keep their
+    /// place; rotational inertia is scaled by the same ratio).
+    pub arm_masses: Option<Vec<f64>>,
+}
+
+/// A point payload attached to a frame.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawPayload {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Frame it is attached to (default: the tool frame).
+    pub frame: Option<String>,
+    /// Position in that frame (m).
+    #[serde(default)]
+    pub position: [f64; 3],
+}
+
+/// `[controller]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawController {
+    /// `proposed` (default), `reference` or `ideal`.
+    pub variant: Option<String>,
+    /// `planar` (default for planar models), `pose` or `position`.
+    pub task: Option<String>,
+    /// Task frame (default: the model's tool frame).
+    pub frame: Option<String>,
+    /// K_d (diagonal or rows; pose: 6 entries K_t then K_o).
+    pub stiffness: RawMatrix,
+    /// D_d.
+    pub damping: RawMatrix,
+    /// Fixed iteration count N (default 3).
+    pub iterations: Option<usize>,
+    /// Tolerance mode: stop when the a-posteriori bound is below this (√J).
+    pub tolerance: Option<f64>,
+    /// Iteration cap in tolerance mode (default 50).
+    pub max_iterations: Option<usize>,
+    /// Warm start from the previous cycle (makes the controller dynamic).
+    #[serde(default)]
+    pub warm_start: bool,
+    /// Planar task: the in-plane axes u, w (world) and the tool's in-plane axis.
+    pub plane: Option<RawPlane>,
+    /// Overrides of the controller's own model (mismatch).
+    pub model: Option<RawOverrides>,
+}
+
+/// Planar task axes.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlane {
+    /// First in-plane axis (world), default x.
+    pub u: Option<[f64; 3]>,
+    /// Second in-plane axis (world), default y.
+    pub w: Option<[f64; 3]>,
+    /// The tool's in-plane reference axis (tool frame), default x.
+    pub tool_axis: Option<[f64; 3]>,
+}
+
+/// `[initial]`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawInitial {
+    /// Arm angles θ (rad, m).
+    pub theta: Option<Vec<f64>>,
+    /// Arm rates θ̇.
+    pub theta_dot: Option<Vec<f64>>,
+    /// Base deflection x_b.
+    pub base_deflection: Option<Vec<f64>>,
+    /// Base rate ẋ_b.
+    pub base_rate: Option<Vec<f64>>,
+    /// Start from the final state of this scenario (a built-in name or a path).
+    pub from_scenario: Option<String>,
+}
+
+/// `[simulation]`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawSimulation {
+    /// Duration (s), default 10.
+    pub duration: Option<f64>,
+    /// Integrator step (s), default 0.001.
+    pub step: Option<f64>,
+    /// `rk4` (default) or `semi_implicit_euler`.
+    pub integrator: Option<String>,
+    /// `sampled` (default) or `continuous`.
+    pub control: Option<String>,
+    /// Control rate (Hz) when sampled, default 1000.
+    pub control_rate: Option<f64>,
+    /// Record every k-th step, default 1.
+    pub record_every: Option<usize>,
+}
+
+/// A signal table (`[target]`, `[wrench]`).
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawSignal {
+    /// Value before the shape starts (target: default the tool pose at the initial posture
+    /// with zero base deflection; wrench: zero).
+    pub offset: Option<Vec<f64>>,
+    /// Change scaled by the shape (default zero).
+    pub amplitude: Option<Vec<f64>>,
+    /// Target only: take the default offset as the tool pose at these arm angles (rad)
+    /// with zero base deflection, instead of at `initial.theta`.
+    pub offset_at_theta: Option<Vec<f64>>,
+    /// Target only: added to the default offset (task coordinates).
+    pub offset_shift: Option<Vec<f64>>,
+    /// `constant` (default), `ramp` or `prefiltered_step`.
+    pub shape: Option<String>,
+    /// Start time (s), default 0.
+    pub start: Option<f64>,
+    /// Ramp rise time (s).
+    pub duration: Option<f64>,
+    /// Wrench only: the frame it acts at (default: the tool frame).
+    pub frame: Option<String>,
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawOutput {
+    /// Write `trace.csv` (default true).
+    pub trace: Option<bool>,
+    /// Write figures (default true).
+    pub figures: Option<bool>,
+}
+
+/// A scenario file, parsed but not yet validated against its model.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Scenario name.
+    pub name: String,
+    /// What it shows.
+    pub description: Option<String>,
+    /// The model.
+    pub model: RawModelRef,
+    /// Plant-side overrides.
+    pub plant: Option<RawOverrides>,
+    /// The controller.
+    pub controller: RawController,
+    /// Initial state.
+    #[serde(default)]
+    pub initial: RawInitial,
+    /// Simulation settings.
+    #[serde(default)]
+    pub simulation: RawSimulation,
+    /// Target signal.
+    #[serde(default)]
+    pub target: RawSignal,
+    /// External wrench signal.
+    #[serde(default)]
+    pub wrench: RawSignal,
+    /// Outputs.
+    #[serde(default)]
+    pub output: RawOutput,
+}
+
+/// A validated scenario, ready to simulate.
+#[derive(Clone)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Description.
+    pub description: String,
+    /// The plant's model (with `[plant]` overrides).
+    pub plant: Model,
+    /// The controller (its own model, with `[controller.model]` overrides).
+    pub controller: Controller,
+    /// Input signals.
+    pub inputs: Inputs,
+    /// Simulation settings.
+    pub settings: SimulationSettings,
+    /// Initial configuration (all DoF).
+    pub q0: DVector<f64>,
+    /// Initial velocity (all DoF).
+    pub q_dot0: DVector<f64>,
+    /// If set, the caller must replace `q0`, `q_dot0` by the final state of this scenario.
+    pub from_scenario: Option<String>,
+    /// Write the trace.
+    pub write_trace: bool,
+    /// Write figures.
+    pub write_figures: bool,
+}
+
+impl ScenarioSpec {
+    /// Parses a scenario file.
+    ///
+    /// # Errors
+    /// TOML errors, unknown keys, wrong types, with their location.
+    pub fn from_toml_str(text: &str) -> Result<Self, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Toml(e.to_string()))
+    }
+
+    /// The model reference.
+    ///
+    /// # Errors
+    /// Neither or both of `builtin` and `file`.
+    pub fn model_ref(&self) -> Result<ModelRef, ScenarioError> {
+        match (&self.model.builtin, &self.model.file) {
+            (Some(b), None) => {
+                if self.model.overlay.is_some() {
+                    return Err(invalid("model.overlay", "an overlay needs `model.file` (a URDF)"));
+                }
+                Ok(ModelRef::Builtin(b.clone()))
+            }
+            (None, Some(f)) => Ok(ModelRef::File { path: f.clone(), overlay: self.model.overlay.clone() }),
+            _ => Err(invalid("model", "give exactly one of `builtin` or `file`")),
+        }
+    }
+
+    /// Validates the scenario against `model` (the loaded [`ModelRef`]).
+    ///
+    /// # Errors
+    /// Any invalid value, naming its key path.
+    pub fn build(&self, model: Model) -> Result<Scenario, ScenarioError> {
+        let plant = match &self.plant {
+            Some(o) => apply_overrides(&model, o, "plant")?,
+            None => model.clone(),
+        };
+        let controller_model = match self.controller.model.as_ref() {
+            Some(o) => apply_overrides(&model, o, "controller.model")?,
+            None => model.clone(),
+        };
+        let (m, n) = (model.base_dof(), model.arm_dof());
+        let controller = build_controller(&self.controller, controller_model)?;
+
+        let vec_or = |path: &str, v: &Option<Vec<f64>>, len: usize| -> Result<DVector<f64>, ScenarioError> {
+            match v {
+                None => Ok(DVector::zeros(len)),
+                Some(v) => {
+                    if v.len() != len {
+                        return Err(invalid(path, format!("expected {len} values, got {}", v.len())));
+                    }
+                    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                        return Err(invalid(path, format!("non-finite value {x}")));
+                    }
+                    Ok(DVector::from_column_slice(v))
+                }
+            }
+        };
+        let i = &self.initial;
+        let theta = vec_or("initial.theta", &i.theta, n)?;
+        let mut q0 = DVector::zeros(m + n);
+        q0.rows_mut(0, m).copy_from(&vec_or("initial.base_deflection", &i.base_deflection, m)?);
+        q0.rows_mut(m, n).copy_from(&theta);
+        let mut q_dot0 = DVector::zeros(m + n);
+        q_dot0.rows_mut(0, m).copy_from(&vec_or("initial.base_rate", &i.base_rate, m)?);
+        q_dot0.rows_mut(m, n).copy_from(&vec_or("initial.theta_dot", &i.theta_dot, n)?);
+        if i.from_scenario.is_some() && (i.theta.is_some() || i.base_deflection.is_some()) {
+            return Err(invalid("initial.from_scenario", "give either `from_scenario` or an explicit state"));
+        }
+
+        let s = &self.simulation;
+        let positive = |path: &str, v: Option<f64>, default: f64| -> Result<f64, ScenarioError> {
+            let v = v.unwrap_or(default);
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(path, format!("must be finite and positive, got {v}")));
+            }
+            Ok(v)
+        };
+        let duration = positive("simulation.duration", s.duration, 10.0)?;
+        let step = positive("simulation.step", s.step, 1e-3)?;
+        if step > duration {
+            return Err(invalid("simulation.step", format!("{step} s is longer than the duration {duration} s")));
+        }
+        if duration / step > 5e7 {
+            return Err(invalid("simulation.duration", format!("{duration} s at {step} s is more than 5e7 steps")));
+        }
+        let integrator = match s.integrator.as_deref().unwrap_or("rk4") {
+            "rk4" => Integrator::Rk4,
+            "semi_implicit_euler" => Integrator::SemiImplicitEuler,
+            other => {
+                return Err(invalid("simulation.integrator", format!("`{other}` is not `rk4` or `semi_implicit_euler`")))
+            }
+        };
+        let control = match s.control.as_deref().unwrap_or("sampled") {
+            "continuous" => ControlMode::Continuous,
+            "sampled" => ControlMode::Sampled { rate: positive("simulation.control_rate", s.control_rate, 1000.0)? },
+            other => return Err(invalid("simulation.control", format!("`{other}` is not `continuous` or `sampled`"))),
+        };
+        let record_every = s.record_every.unwrap_or(1);
+        if record_every == 0 {
+            return Err(invalid("simulation.record_every", "must be at least 1"));
+        }
+        let settings = SimulationSettings { duration, step, integrator, control, record_every };
+
+        // Target: default offset is the tool pose at the initial posture, zero base.
+        let mut c = controller.clone();
+        let at = match &self.target.offset_at_theta {
+            Some(_) => vec_or("target.offset_at_theta", &self.target.offset_at_theta, n)?,
+            None => theta.clone(),
+        };
+        let mut default_target = c.target_at(&at);
+        if let Some(shift) = &self.target.offset_shift {
+            if self.target.offset.is_some() {
+                return Err(invalid("target.offset_shift", "give either `offset` or `offset_shift`"));
+            }
+            let shift = vec_or("target.offset_shift", &Some(shift.clone()), default_target.len())?;
+            for (t, s) in default_target.iter_mut().zip(shift.iter()) {
+                *t += s;
+            }
+        }
+        let tl = controller.task().target_len();
+        let target = build_signal(&self.target, "target", tl, Some(&default_target))?;
+        if let Task::Pose(_) = controller.task() {
+            if target.amplitude[3..].iter().any(|a| *a != 0.0) {
+                return Err(invalid("target.amplitude", "the orientation part of a pose target cannot move; give zeros for qw, qx, qy, qz"));
+            }
+            if !controller.task().target_is_valid(&target.offset) {
+                return Err(invalid("target.offset", "the quaternion (qw, qx, qy, qz) must have unit norm"));
+            }
+        }
+        let wrench = build_signal(&self.wrench, "wrench", 6, None)?;
+        let wrench_frame = match &self.wrench.frame {
+            Some(f) => plant.frame_index(f).ok_or_else(|| invalid("wrench.frame", format!("unknown frame `{f}`")))?,
+            None => controller.task().frame(),
+        };
+        Ok(Scenario {
+            name: self.name.clone(),
+            description: self.description.clone().unwrap_or_default(),
+            plant,
+            controller,
+            inputs: Inputs { target, wrench, wrench_frame },
+            settings,
+            q0,
+            q_dot0,
+            from_scenario: i.from_scenario.clone(),
+            write_trace: self.output.trace.unwrap_or(true),
+            write_figures: self.output.figures.unwrap_or(true),
+        })
+    }
+}
+
+fn build_signal(
+    raw: &RawSignal,
+    path: &str,
+    len: usize,
+    default_offset: Option<&[f64]>,
+) -> Result<Signal, ScenarioError> {
+    let read = |key: &str, v: &Option<Vec<f64>>, default: Vec<f64>| -> Result<Vec<f64>, ScenarioError> {
+        let p = format!("{path}.{key}");
+        match v {
+            None => Ok(default),
+            Some(v) if v.len() != len => Err(invalid(&p, format!("expected {len} values, got {}", v.len()))),
+            Some(v) => match v.iter().find(|x| !x.is_finite()) {
+                Some(x) => Err(invalid(&p, format!("non-finite value {x}"))),
+                None => Ok(v.clone()),
+            },
+        }
+    };
+    let offset = read("offset", &raw.offset, default_offset.map(|d| d.to_vec()).unwrap_or(vec![0.0; len]))?;
+    let amplitude = read("amplitude", &raw.amplitude, vec![0.0; len])?;
+    let start = raw.start.unwrap_or(0.0);
+    if !start.is_finite() {
+        return Err(invalid(&format!("{path}.start"), format!("non-finite value {start}")));
+    }
+    let shape = match raw.shape.as_deref().unwrap_or("constant") {
+        "constant" => Shape::Constant,
+        "prefiltered_step" => Shape::PrefilteredStep { start },
+        "ramp" => {
+            let d = raw.duration.unwrap_or(1.0);
+            if !(d.is_finite() && d > 0.0) {
+                return Err(invalid(&format!("{path}.duration"), format!("must be positive, got {d}")));
+            }
+            Shape::Ramp { start, duration: d }
+        }
+        other => {
+            return Err(invalid(
+                &format!("{path}.shape"),
+                format!("`{other}` is not `constant`, `ramp` or `prefiltered_step`"),
+            ))
+        }
+    };
+    if path == "wrench" && (raw.offset_at_theta.is_some() || raw.offset_shift.is_some()) {
+        return Err(invalid("wrench", "`offset_at_theta` and `offset_shift` are for the target"));
+    }
+    if raw.frame.is_some() && path != "wrench" {
+        return Err(invalid(&format!("{path}.frame"), "only the wrench has a frame"));
+    }
+    Ok(Signal { offset, amplitude, shape })
+}
+
+fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model, ScenarioError> {
+    let m = model.base_dof();
+    let mut k = match &o.base_stiffness {
+        Some(raw) => raw.to_matrix(&format!("{path}.base_stiffness"), m)?,
+        None => model.base_stiffness().clone(),
+    };
+    let d = match &o.base_damping {
+        Some(raw) => raw.to_matrix(&format!("{path}.base_damping"), m)?,
+        None => model.base_damping().clone(),
+    };
+    if let Some(s) = o.base_stiffness_scale {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(invalid(&format!("{path}.base_stiffness_scale"), format!("must be positive, got {s}")));
+        }
+        k *= s;
+    }
+    let mut out = model
+        .with_base(k, d)
+        .map_err(|source| ScenarioError::Model { path: format!("{path}.base_stiffness"), source })?;
+    if let Some(masses) = &o.arm_masses {
+        let p = format!("{path}.arm_masses");
+        if masses.len() != model.arm_dof() {
+            return Err(invalid(&p, format!("expected {} masses, got {}", model.arm_dof(), masses.len())));
+        }
+        out = out.with_arm_masses(masses).map_err(|source| ScenarioError::Model { path: p, source })?;
+    }
+    if let Some(pl) = &o.payload {
+        let p = format!("{path}.payload");
+        let frame = match &pl.frame {
+            Some(f) => out.frame_index(f).ok_or_else(|| invalid(&format!("{p}.frame"), format!("unknown frame `{f}`")))?,
+            None => out.tool_frame().ok_or_else(|| invalid(&format!("{p}.frame"), "the model has no tool frame"))?,
+        };
+        if pl.position.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(&format!("{p}.position"), "non-finite value"));
+        }
+        out = out
+            .with_payload(frame, pl.mass, Vector3::from(pl.position))
+            .map_err(|source| ScenarioError::Model { path: p, source })?;
+    }
+    Ok(out)
+}
+
+fn build_controller(raw: &RawController, model: Model) -> Result<Controller, ScenarioError> {
+    let variant = match raw.variant.as_deref() {
+        None => Variant::Proposed,
+        Some(v) => Variant::from_name(v).ok_or_else(|| {
+            invalid("controller.variant", format!("`{v}` is not `proposed`, `reference` or `ideal`"))
+        })?,
+    };
+    let frame = match &raw.frame {
+        Some(f) => model.frame_index(f).ok_or_else(|| invalid("controller.frame", format!("unknown frame `{f}`")))?,
+        None => model.tool_frame().ok_or_else(|| invalid("controller.frame", "the model has no tool frame; name one"))?,
+    };
+    let kind = raw.task.as_deref().unwrap_or("planar");
+    let task = match kind {
+        "planar" => {
+            let axis = |path: &str, v: Option<[f64; 3]>, d: Vector3<f64>| -> Result<Vector3<f64>, ScenarioError> {
+                let v = v.map(Vector3::from).unwrap_or(d);
+                let norm = v.norm();
+                if !(norm.is_finite() && norm > 1e-12) {
+                    return Err(invalid(path, "must be a non-zero finite vector"));
+                }
+                Ok(v / norm)
+            };
+            let plane = raw.plane.clone().unwrap_or(RawPlane { u: None, w: None, tool_axis: None });
+            let u = axis("controller.plane.u", plane.u, Vector3::x())?;
+            let w = axis("controller.plane.w", plane.w, Vector3::y())?;
+            if u.dot(&w).abs() > 1e-9 {
+                return Err(invalid("controller.plane.w", "must be orthogonal to `u`"));
+            }
+            Task::Planar(PlanarPoseTask {
+                frame,
+                axis_u: u,
+                axis_w: w,
+                tool_axis: axis("controller.plane.tool_axis", plane.tool_axis, Vector3::x())?,
+                stiffness: raw.stiffness.to_matrix("controller.stiffness", 3)?,
+                damping: raw.damping.to_matrix("controller.damping", 3)?,
+            })
+        }
+        "position" => Task::Position(PositionTask {
+            frame,
+            stiffness: raw.stiffness.to_matrix("controller.stiffness", 3)?,
+            damping: raw.damping.to_matrix("controller.damping", 3)?,
+        }),
+        "pose" => {
+            let k = raw.stiffness.to_matrix("controller.stiffness", 6)?;
+            if k.view((0, 3), (3, 3)).iter().any(|v| *v != 0.0) || k.view((3, 0), (3, 3)).iter().any(|v| *v != 0.0) {
+                return Err(invalid("controller.stiffness", "a pose stiffness must be block-diagonal (K_t, K_o)"));
+            }
+            Task::Pose(SpatialPoseTask {
+                frame,
+                translational_stiffness: Matrix3::from_fn(|i, j| k[(i, j)]),
+                rotational_stiffness: Matrix3::from_fn(|i, j| k[(3 + i, 3 + j)]),
+                damping: raw.damping.to_matrix("controller.damping", 6)?,
+            })
+        }
+        other => return Err(invalid("controller.task", format!("`{other}` is not `planar`, `pose` or `position`"))),
+    };
+    let iterations = match (raw.iterations, raw.tolerance) {
+        (Some(_), Some(_)) => {
+            return Err(invalid("controller.tolerance", "give either `iterations` or `tolerance`"))
+        }
+        (_, Some(t)) => Iterations::Tolerance { tolerance: t, max_iterations: raw.max_iterations.unwrap_or(50) },
+        (n, None) => Iterations::Fixed(n.unwrap_or(3)),
+    };
+    let settings = ControllerSettings { variant, iterations, warm_start: raw.warm_start, ..Default::default() };
+    Ok(Controller::new(model, task, settings)?)
+}

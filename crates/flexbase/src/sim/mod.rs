@@ -1,0 +1,540 @@
+//! The closed-loop simulator: the plant of NOTES §1 (the model's rigid-body dynamics plus
+//! base springs and dampers), a [`Controller`] on the arm, an external wrench at the tool,
+//! and an energy audit integrated alongside the state.
+//!
+//! ```text
+//! M(q)q̈ + C(q,q̇)q̇ + g(q) + [K_b x_b + D_b ẋ_b ; 0] = [0 ; τ] + J(q)ᵀ F_ext
+//! ```
+//!
+//! The plant and the controller each own their model, so a model mismatch (a wrong base
+//! stiffness or payload in the controller) is two different models. Runs are bit-for-bit
+//! repeatable, and a step allocates nothing after [`Simulation::new`].
+
+pub mod signal;
+pub mod trace;
+
+use nalgebra::DVector;
+
+use crate::controller::energy::{storage_function, PowerTerms};
+use crate::controller::{ControlError, Controller, TaskPotential};
+use crate::data::Data;
+use crate::dynamics::forward::{forward_dynamics, DynamicsError};
+use crate::jacobian::frame_jacobian;
+use crate::kinematics::forward_kinematics;
+use crate::model::Model;
+pub use signal::{Shape, Signal};
+pub use trace::Trace;
+
+/// Fixed-step integrator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Classic 4th-order Runge–Kutta.
+    #[default]
+    Rk4,
+    /// Semi-implicit (symplectic) Euler: velocity first, then position.
+    SemiImplicitEuler,
+}
+
+/// When the controller is evaluated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ControlMode {
+    /// At every integrator stage (continuous time, as the paper's analysis assumes). The
+    /// energy audit closes to integration accuracy.
+    Continuous,
+    /// Sampled at `rate` (Hz) with zero-order hold, as on a real robot. The audit's
+    /// balance then holds only approximately.
+    Sampled {
+        /// Control rate (Hz).
+        rate: f64,
+    },
+}
+
+impl Default for ControlMode {
+    fn default() -> Self {
+        ControlMode::Sampled { rate: 1000.0 }
+    }
+}
+
+/// Simulation settings; defaults: 10 s, 1 ms, RK4, 1 kHz sampled control.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimulationSettings {
+    /// Duration (s).
+    pub duration: f64,
+    /// Integrator step (s).
+    pub step: f64,
+    /// Integrator.
+    pub integrator: Integrator,
+    /// Controller timing.
+    pub control: ControlMode,
+    /// Record every k-th step in the trace (1 = every step).
+    pub record_every: usize,
+}
+
+impl Default for SimulationSettings {
+    fn default() -> Self {
+        Self {
+            duration: 10.0,
+            step: 1e-3,
+            integrator: Integrator::Rk4,
+            control: ControlMode::default(),
+            record_every: 1,
+        }
+    }
+}
+
+/// Why a simulation stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimulationError {
+    /// The controller rejected its input.
+    #[error("controller failed at t = {time} s: {source}")]
+    Control {
+        /// Time (s).
+        time: f64,
+        /// Cause.
+        source: ControlError,
+    },
+    /// The plant's dynamics failed.
+    #[error("plant dynamics failed at t = {time} s: {source}")]
+    Dynamics {
+        /// Time (s).
+        time: f64,
+        /// Cause.
+        source: DynamicsError,
+    },
+    /// The state became non-finite.
+    #[error("the state became non-finite at t = {time} s")]
+    NonFinite {
+        /// Time (s).
+        time: f64,
+    },
+    /// A bad setting or input.
+    #[error("invalid simulation input: {0}")]
+    Invalid(String),
+}
+
+/// What the simulator needs besides the plant and the controller.
+#[derive(Clone, Debug)]
+pub struct Inputs {
+    /// Task target `f₀(t)` in task coordinates.
+    pub target: Signal,
+    /// External wrench at the tool frame origin, world axes: force (N) then moment (N·m).
+    pub wrench: Signal,
+    /// The frame the wrench acts at (plant frame index).
+    pub wrench_frame: usize,
+}
+
+/// A closed-loop simulation with its state, energy integrals and trace.
+pub struct Simulation {
+    plant: Model,
+    plant_data: Data,
+    controller: Controller,
+    inputs: Inputs,
+    settings: SimulationSettings,
+    /// Time (s).
+    time: f64,
+    q: DVector<f64>,
+    q_dot: DVector<f64>,
+    /// ∫ power terms dt (J), integrated with the state.
+    energy: [f64; 5],
+    /// Storage function at t = 0 (J).
+    storage_initial: f64,
+    // Scratch.
+    stage_q: DVector<f64>,
+    stage_v: DVector<f64>,
+    k_q: [DVector<f64>; 4],
+    k_v: [DVector<f64>; 4],
+    k_e: [[f64; 5]; 4],
+    tau_full: DVector<f64>,
+    tau_ext: DVector<f64>,
+    theta: DVector<f64>,
+    theta_dot: DVector<f64>,
+    base_true: DVector<f64>,
+    rate_scratch: DVector<f64>,
+    target: [f64; 8],
+    target_rate: [f64; 8],
+    wrench: [f64; 8],
+    wrench_rate: [f64; 8],
+    held_tau: DVector<f64>,
+    next_sample: usize,
+    steps_done: usize,
+    /// The last stage-1 evaluation (at the current state): storage and powers.
+    last_storage: f64,
+    last_powers: PowerTerms,
+    trace: Trace,
+}
+
+/// The quantities of one evaluation of the closed-loop vector field.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FieldSample {
+    /// Storage function V (J).
+    pub storage: f64,
+    /// Power terms (W).
+    pub powers: PowerTerms,
+}
+
+impl Simulation {
+    /// Sets up a simulation from initial state `(q0, q_dot0)` (all DoF). Allocates the
+    /// trace for the whole run.
+    ///
+    /// # Errors
+    /// Inconsistent sizes or settings.
+    pub fn new(
+        plant: Model,
+        controller: Controller,
+        inputs: Inputs,
+        settings: SimulationSettings,
+        q0: DVector<f64>,
+        q_dot0: DVector<f64>,
+    ) -> Result<Self, SimulationError> {
+        let nv = plant.dof();
+        let (m, n) = (plant.base_dof(), plant.arm_dof());
+        let c = controller.model();
+        if c.base_dof() != m || c.arm_dof() != n {
+            return Err(SimulationError::Invalid(format!(
+                "plant has {m} base + {n} arm DoF, controller model {} + {}",
+                c.base_dof(),
+                c.arm_dof()
+            )));
+        }
+        if q0.len() != nv || q_dot0.len() != nv {
+            return Err(SimulationError::Invalid(format!(
+                "initial state must have {nv} entries, got {} and {}",
+                q0.len(),
+                q_dot0.len()
+            )));
+        }
+        if q0.iter().chain(q_dot0.iter()).any(|v| !v.is_finite()) {
+            return Err(SimulationError::Invalid("initial state is not finite".into()));
+        }
+        if inputs.target.len() != controller.task().target_len() {
+            return Err(SimulationError::Invalid(format!(
+                "target signal has {} components, the {} task needs {}",
+                inputs.target.len(),
+                controller.task().kind_name(),
+                controller.task().target_len()
+            )));
+        }
+        if inputs.wrench.len() != 6 {
+            return Err(SimulationError::Invalid(format!(
+                "wrench signal must have 6 components (force, moment), got {}",
+                inputs.wrench.len()
+            )));
+        }
+        if inputs.wrench_frame >= plant.frames().len() {
+            return Err(SimulationError::Invalid("wrench frame does not exist".into()));
+        }
+        let s = &settings;
+        if !(s.step.is_finite() && s.step > 0.0 && s.duration.is_finite() && s.duration >= 0.0) {
+            return Err(SimulationError::Invalid(format!(
+                "step {} s and duration {} s must be positive and finite",
+                s.step, s.duration
+            )));
+        }
+        if let ControlMode::Sampled { rate } = s.control {
+            if !(rate.is_finite() && rate > 0.0) {
+                return Err(SimulationError::Invalid(format!("control rate {rate} Hz must be positive")));
+            }
+        }
+        if s.record_every == 0 {
+            return Err(SimulationError::Invalid("record_every must be at least 1".into()));
+        }
+        let steps = (s.duration / s.step).round() as usize;
+        if steps > 50_000_000 {
+            return Err(SimulationError::Invalid(format!("{steps} steps is too many")));
+        }
+        let rows = steps / s.record_every + 1;
+        let trace = Trace::new(&plant, controller.task(), rows);
+        let z = || DVector::zeros(nv);
+        let mut sim = Self {
+            plant_data: Data::new(&plant),
+            inputs,
+            time: 0.0,
+            energy: [0.0; 5],
+            storage_initial: 0.0,
+            stage_q: z(),
+            stage_v: z(),
+            k_q: [z(), z(), z(), z()],
+            k_v: [z(), z(), z(), z()],
+            k_e: [[0.0; 5]; 4],
+            tau_full: z(),
+            tau_ext: z(),
+            theta: DVector::zeros(n),
+            theta_dot: DVector::zeros(n),
+            base_true: DVector::zeros(m),
+            rate_scratch: DVector::zeros(m),
+            target: [0.0; 8],
+            target_rate: [0.0; 8],
+            wrench: [0.0; 8],
+            wrench_rate: [0.0; 8],
+            held_tau: DVector::zeros(n),
+            next_sample: 0,
+            steps_done: 0,
+            last_storage: 0.0,
+            last_powers: PowerTerms::default(),
+            trace,
+            q: q0,
+            q_dot: q_dot0,
+            plant,
+            controller,
+            settings,
+        };
+        // Evaluate at the initial state: storage at t = 0 and the first trace row.
+        sim.evaluate_field_at_state()?;
+        sim.storage_initial = sim.last_storage;
+        sim.record();
+        Ok(sim)
+    }
+
+    /// Time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Plant configuration q (base, then arm).
+    pub fn q(&self) -> &DVector<f64> {
+        &self.q
+    }
+    /// Plant velocity q̇.
+    pub fn q_dot(&self) -> &DVector<f64> {
+        &self.q_dot
+    }
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+    /// The plant model.
+    pub fn plant(&self) -> &Model {
+        &self.plant
+    }
+    /// The recorded trace.
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+    /// Consumes the simulation, returning its trace.
+    pub fn into_trace(self) -> Trace {
+        self.trace
+    }
+    /// Energy-balance residual now: `V(t) − V(0) − ∫ΣP dt` (J).
+    pub fn energy_residual(&self) -> f64 {
+        self.last_storage - self.storage_initial - self.energy.iter().sum::<f64>()
+    }
+    /// Total number of steps of the run.
+    pub fn total_steps(&self) -> usize {
+        (self.settings.duration / self.settings.step).round() as usize
+    }
+    /// Steps taken so far.
+    pub fn steps_done(&self) -> usize {
+        self.steps_done
+    }
+
+    /// The closed-loop vector field at (t, q, q̇): writes q̈ into `plant_data.ddq` and
+    /// returns storage and powers. With `control` false the held torque is used.
+    fn field(
+        &mut self,
+        t: f64,
+        which: Which,
+        control: bool,
+        audit: bool,
+    ) -> Result<FieldSample, SimulationError> {
+        let (m, n) = (self.plant.base_dof(), self.plant.arm_dof());
+        let (q, v) = match which {
+            Which::State => (&self.q, &self.q_dot),
+            Which::Stage => (&self.stage_q, &self.stage_v),
+        };
+        for i in 0..n {
+            self.theta[i] = q[m + i];
+            self.theta_dot[i] = v[m + i];
+        }
+        for i in 0..m {
+            self.base_true[i] = q[i];
+        }
+        let tl = self.inputs.target.len();
+        self.inputs.target.eval(t, &mut self.target[..tl], &mut self.target_rate[..tl]);
+        self.inputs.wrench.eval(t, &mut self.wrench[..6], &mut self.wrench_rate[..6]);
+        if control {
+            let out = self
+                .controller
+                .step(&self.theta, &self.theta_dot, &self.target[..tl], Some(&self.base_true))
+                .map_err(|source| SimulationError::Control { time: t, source })?;
+            self.held_tau.copy_from(&out.tau);
+        }
+        // External joint torques τ_ext = Jᵀ F.
+        forward_kinematics(&self.plant, &mut self.plant_data, q);
+        let jac = frame_jacobian(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
+        for c in 0..m + n {
+            let mut s = 0.0;
+            for r in 0..6 {
+                s += jac[(r, c)] * self.wrench[r];
+            }
+            self.tau_ext[c] = s;
+        }
+        let kb = self.plant.base_stiffness();
+        let db = self.plant.base_damping();
+        for i in 0..m {
+            let mut s = 0.0;
+            for j in 0..m {
+                s += kb[(i, j)] * q[j] + db[(i, j)] * v[j];
+            }
+            self.tau_full[i] = -s + self.tau_ext[i];
+        }
+        for i in 0..n {
+            self.tau_full[m + i] = self.held_tau[i] + self.tau_ext[m + i];
+        }
+        let mut sample = FieldSample::default();
+        if audit {
+            sample.storage = storage_function(
+                &self.plant,
+                &mut self.plant_data,
+                q,
+                v,
+                self.controller.output(),
+            );
+            sample.powers = self.controller.power_terms(
+                &self.plant,
+                q,
+                v,
+                &self.tau_ext,
+                &self.target[..tl],
+                &self.target_rate[..tl],
+                &mut self.rate_scratch,
+            );
+        }
+        forward_dynamics(&self.plant, &mut self.plant_data, q, v, &self.tau_full)
+            .map_err(|source| SimulationError::Dynamics { time: t, source })?;
+        Ok(sample)
+    }
+
+    fn evaluate_field_at_state(&mut self) -> Result<(), SimulationError> {
+        let control = self.control_due();
+        let s = self.field(self.time, Which::State, control, true)?;
+        self.last_storage = s.storage;
+        self.last_powers = s.powers;
+        self.k_q[0].copy_from(&self.q_dot);
+        self.k_v[0].copy_from(&self.plant_data.ddq);
+        self.k_e[0] = powers_array(&s.powers);
+        Ok(())
+    }
+
+    fn control_due(&mut self) -> bool {
+        match self.settings.control {
+            ControlMode::Continuous => true,
+            ControlMode::Sampled { rate } => {
+                // Sample k happens at t = k / rate; compare step counts to stay exact.
+                let t_sample = self.next_sample as f64 / rate;
+                if self.time + 0.5 * self.settings.step >= t_sample {
+                    self.next_sample += 1;
+                    while (self.next_sample as f64 / rate) <= self.time {
+                        self.next_sample += 1;
+                    }
+                    true
+                } else {
+                    false
+                }
+            }
+        }
+    }
+
+    /// Advances one integrator step. The first stage reuses the evaluation made at the end
+    /// of the previous step.
+    ///
+    /// # Errors
+    /// A controller or dynamics failure, or a non-finite state.
+    pub fn step(&mut self) -> Result<(), SimulationError> {
+        let h = self.settings.step;
+        let t = self.time;
+        let continuous = matches!(self.settings.control, ControlMode::Continuous);
+        let nv = self.plant.dof();
+        match self.settings.integrator {
+            Integrator::Rk4 => {
+                let coefficients = [0.5, 0.5, 1.0];
+                for stage in 1..4 {
+                    let c = coefficients[stage - 1];
+                    for i in 0..nv {
+                        self.stage_q[i] = self.q[i] + c * h * self.k_q[stage - 1][i];
+                        self.stage_v[i] = self.q_dot[i] + c * h * self.k_v[stage - 1][i];
+                    }
+                    let s = self.field(t + c * h, Which::Stage, continuous, true)?;
+                    self.k_q[stage].copy_from(&self.stage_v);
+                    self.k_v[stage].copy_from(&self.plant_data.ddq);
+                    self.k_e[stage] = powers_array(&s.powers);
+                }
+                for i in 0..nv {
+                    self.q[i] += h / 6.0
+                        * (self.k_q[0][i] + 2.0 * self.k_q[1][i] + 2.0 * self.k_q[2][i] + self.k_q[3][i]);
+                    self.q_dot[i] += h / 6.0
+                        * (self.k_v[0][i] + 2.0 * self.k_v[1][i] + 2.0 * self.k_v[2][i] + self.k_v[3][i]);
+                }
+                for j in 0..5 {
+                    self.energy[j] += h / 6.0
+                        * (self.k_e[0][j] + 2.0 * self.k_e[1][j] + 2.0 * self.k_e[2][j] + self.k_e[3][j]);
+                }
+            }
+            Integrator::SemiImplicitEuler => {
+                for i in 0..nv {
+                    self.q_dot[i] += h * self.k_v[0][i];
+                    self.q[i] += h * self.q_dot[i];
+                }
+                for j in 0..5 {
+                    self.energy[j] += h * self.k_e[0][j];
+                }
+            }
+        }
+        self.steps_done += 1;
+        self.time = self.steps_done as f64 * h;
+        if self.q.iter().chain(self.q_dot.iter()).any(|v| !v.is_finite()) {
+            return Err(SimulationError::NonFinite { time: self.time });
+        }
+        self.evaluate_field_at_state()?;
+        if self.steps_done % self.settings.record_every == 0 {
+            self.record();
+        }
+        Ok(())
+    }
+
+    /// Runs to the end, calling `progress(steps_done, total)` every 1000 steps.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`].
+    pub fn run(&mut self, mut progress: impl FnMut(usize, usize)) -> Result<(), SimulationError> {
+        let total = self.total_steps();
+        while self.steps_done < total {
+            self.step()?;
+            if self.steps_done % 1000 == 0 {
+                progress(self.steps_done, total);
+            }
+        }
+        progress(total, total);
+        Ok(())
+    }
+
+    fn record(&mut self) {
+        let out = self.controller.output();
+        let tl = self.inputs.target.len();
+        self.trace.push(&trace::Row {
+            time: self.time,
+            q: &self.q,
+            q_dot: &self.q_dot,
+            output: out,
+            target: &self.target[..tl],
+            storage: self.last_storage,
+            energy: &self.energy,
+            residual: self.energy_residual(),
+            variant: self.controller.settings().variant,
+        });
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    State,
+    Stage,
+}
+
+fn powers_array(p: &PowerTerms) -> [f64; 5] {
+    [p.arm_damping, p.base_damping, p.port, p.moving_target, p.finite_n]
+}
+
+/// Names of the five power terms, in the order of the energy integrals.
+pub const POWER_TERM_NAMES: [&str; 5] =
+    ["arm_damping", "base_damping", "port", "moving_target", "finite_n"];
+

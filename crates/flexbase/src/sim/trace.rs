@@ -1,0 +1,216 @@
+//! Preallocated simulation traces: one column per signal, with units.
+
+use nalgebra::DVector;
+
+use crate::controller::{ControlOutput, Task, TaskPotential, Variant};
+use crate::model::{JointKind, Model};
+
+/// One column of a [`Trace`].
+#[derive(Clone, Debug)]
+pub struct Column {
+    /// Signal name, e.g. `q_joint1`.
+    pub name: String,
+    /// Unit, e.g. `rad`.
+    pub unit: &'static str,
+    /// Samples (one per recorded step).
+    pub values: Vec<f64>,
+}
+
+/// All recorded signals of a run, column-wise. Capacity is reserved up front, so
+/// recording allocates nothing.
+#[derive(Clone, Debug)]
+pub struct Trace {
+    /// The columns, in a fixed order (see [`Trace::new`]).
+    pub columns: Vec<Column>,
+    nv: usize,
+    m: usize,
+    n: usize,
+    r: usize,
+    target_len: usize,
+    planar: bool,
+}
+
+/// One row to record.
+pub(crate) struct Row<'a> {
+    pub time: f64,
+    pub q: &'a DVector<f64>,
+    pub q_dot: &'a DVector<f64>,
+    pub output: &'a ControlOutput,
+    pub target: &'a [f64],
+    pub storage: f64,
+    pub energy: &'a [f64; 5],
+    pub residual: f64,
+    pub variant: Variant,
+}
+
+impl Trace {
+    /// An empty trace for `plant` and `task` with room for `rows` rows. Columns: `time`,
+    /// `q_*`, `qd_*` (per joint), `tau_*` (arm), `base_estimate_*`, `target_*`,
+    /// `error_*`, `e_t`, `e_r`, `iterations`, `estimate_residual`, `contraction`,
+    /// `storage`, `energy_<term>` (5 integrals), `energy_residual`.
+    pub fn new(plant: &Model, task: &Task, rows: usize) -> Self {
+        let (nv, m, n, r) = (plant.dof(), plant.base_dof(), plant.arm_dof(), task.dim());
+        let mut columns = Vec::new();
+        let mut col = |name: String, unit: &'static str| {
+            columns.push(Column { name, unit, values: Vec::with_capacity(rows) })
+        };
+        col("time".into(), "s");
+        let units = |k: JointKind| match k {
+            JointKind::Revolute => ("rad", "rad/s", "N*m"),
+            JointKind::Prismatic => ("m", "m/s", "N"),
+        };
+        for j in plant.joints() {
+            col(format!("q_{}", j.name), units(j.kind).0);
+        }
+        for j in plant.joints() {
+            col(format!("qd_{}", j.name), units(j.kind).1);
+        }
+        for j in &plant.joints()[m..] {
+            col(format!("tau_{}", j.name), units(j.kind).2);
+        }
+        for j in &plant.joints()[..m] {
+            col(format!("base_estimate_{}", j.name), units(j.kind).0);
+        }
+        let (target_names, error_names): (&[&str], &[&str]) = match task {
+            Task::Planar(_) => (&["u", "w", "angle"], &["u", "w", "angle"]),
+            Task::Pose(_) => (&["x", "y", "z", "qw", "qx", "qy", "qz"], &["x", "y", "z", "rx", "ry", "rz"]),
+            Task::Position(_) => (&["x", "y", "z"], &["x", "y", "z"]),
+        };
+        let target_unit = |s: &str| match s {
+            "angle" | "rx" | "ry" | "rz" => "rad",
+            "qw" | "qx" | "qy" | "qz" => "1",
+            _ => "m",
+        };
+        for s in target_names {
+            col(format!("target_{s}"), target_unit(s));
+        }
+        for s in error_names {
+            col(format!("error_{s}"), target_unit(s));
+        }
+        col("e_t".into(), "m");
+        col("e_r".into(), "rad");
+        col("iterations".into(), "1");
+        col("estimate_residual".into(), "sqrt(J)");
+        col("contraction".into(), "1");
+        col("storage".into(), "J");
+        for name in super::POWER_TERM_NAMES {
+            col(format!("energy_{name}"), "J");
+        }
+        col("energy_residual".into(), "J");
+        let _ = n;
+        Trace {
+            columns,
+            nv,
+            m,
+            n: plant.arm_dof(),
+            r,
+            target_len: task.target_len(),
+            planar: matches!(task, Task::Planar(_)),
+        }
+    }
+
+    /// Number of recorded rows.
+    pub fn len(&self) -> usize {
+        self.columns[0].values.len()
+    }
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The column named `name`.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns.iter().find(|c| c.name == name).map(|c| c.values.as_slice())
+    }
+    /// Whether the task is planar (then `e_r` is the signed angle error).
+    pub fn is_planar(&self) -> bool {
+        self.planar
+    }
+    /// Numbers of DoF: (all, base, arm, task).
+    pub fn dims(&self) -> (usize, usize, usize, usize) {
+        (self.nv, self.m, self.n, self.r)
+    }
+
+    pub(crate) fn push(&mut self, row: &Row<'_>) {
+        let mut c = 0;
+        let mut put = |cols: &mut Vec<Column>, v: f64| {
+            cols[c].values.push(v);
+            c += 1;
+        };
+        let cols = &mut self.columns;
+        put(cols, row.time);
+        for v in row.q.iter() {
+            put(cols, *v);
+        }
+        for v in row.q_dot.iter() {
+            put(cols, *v);
+        }
+        for v in row.output.tau.iter() {
+            put(cols, *v);
+        }
+        for v in row.output.base_estimate.iter() {
+            put(cols, *v);
+        }
+        for v in &row.target[..self.target_len] {
+            put(cols, *v);
+        }
+        let e = &row.output.task_error;
+        for v in e.iter() {
+            put(cols, *v);
+        }
+        let (e_t, e_r) = if self.planar {
+            ((e[0] * e[0] + e[1] * e[1]).sqrt(), e[2])
+        } else if self.r == 6 {
+            (
+                (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
+                // 2ε ≈ ϑ for small angles; the exact angle is 2 asin(|ε|).
+                2.0 * (0.5 * (e[3] * e[3] + e[4] * e[4] + e[5] * e[5]).sqrt()).min(1.0).asin(),
+            )
+        } else {
+            (e.norm(), 0.0)
+        };
+        put(cols, e_t);
+        put(cols, e_r);
+        let d = &row.output.diagnostics;
+        let estimated = row.variant == Variant::Proposed;
+        put(cols, if estimated { d.iterations as f64 } else { 0.0 });
+        put(cols, d.residual);
+        put(cols, d.contraction_estimate.unwrap_or(0.0));
+        put(cols, row.storage);
+        for v in row.energy {
+            put(cols, *v);
+        }
+        put(cols, row.residual);
+    }
+
+    /// The last value of column `name`.
+    pub fn last(&self, name: &str) -> Option<f64> {
+        self.column(name).and_then(|c| c.last().copied())
+    }
+
+    /// The largest absolute value of column `name`.
+    pub fn max_abs(&self, name: &str) -> Option<f64> {
+        self.column(name).map(|c| c.iter().fold(0.0_f64, |a, v| a.max(v.abs())))
+    }
+
+    /// Writes the trace as CSV: a header of `name [unit]`, then one row per sample, with
+    /// numbers in Rust's shortest round-trip form.
+    pub fn write_csv(&self, out: &mut impl std::fmt::Write) -> std::fmt::Result {
+        for (i, c) in self.columns.iter().enumerate() {
+            if i > 0 {
+                out.write_char(',')?;
+            }
+            write!(out, "{} [{}]", c.name, c.unit)?;
+        }
+        out.write_char('\n')?;
+        for row in 0..self.len() {
+            for (i, c) in self.columns.iter().enumerate() {
+                if i > 0 {
+                    out.write_char(',')?;
+                }
+                write!(out, "{}", c.values[row])?;
+            }
+            out.write_char('\n')?;
+        }
+        Ok(())
+    }
+}
