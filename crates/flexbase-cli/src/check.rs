@@ -70,11 +70,8 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
     let report = check_assumptions(c, &region);
     let theta0 = DVector::from_iterator(n, s.q0.iter().skip(m).copied());
     let at_initial = local_report(c, &theta0, &initial_target);
-    let final_posture = if c.task().dim() == n {
-        rigid_base_posture(c, &final_target, &theta0)
-    } else {
-        None
-    };
+    let final_posture =
+        if c.task().dim() == n { rigid_base_posture(c, &final_target, &theta0) } else { None };
     let at_final = final_posture.as_ref().and_then(|t| local_report(c, t, &final_target));
     let ok = report.assumption1 && report.assumption2;
     if args.json {
@@ -94,19 +91,36 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
         println!("scenario `{}`: {} sampled configurations (arm limits or ±π, base box ±{}, initial and final target)", s.name, report.samples, args.base_box);
-        println!("Assumption 1  α_g = sup ‖H_g‖_K = {:.4}  (< 1: {})", report.alpha_g, yes(report.assumption1));
-        println!("Assumption 2  α_c = sup ‖H_c‖_K = {:.4}  (< 1 − α_g = {:.4}: {})", report.alpha_c, 1.0 - report.alpha_g, yes(report.assumption2));
+        println!(
+            "Assumption 1  α_g = sup ‖H_g‖_K = {:.4}  (< 1: {})",
+            report.alpha_g,
+            yes(report.assumption1)
+        );
+        println!(
+            "Assumption 2  α_c = sup ‖H_c‖_K = {:.4}  (< 1 − α_g = {:.4}: {})",
+            report.alpha_c,
+            1.0 - report.alpha_g,
+            yes(report.assumption2)
+        );
         println!("contraction bound α_g + α_c = {:.4}", report.contraction_bound);
-        for (label, r) in [("at the initial posture", &at_initial), ("at the rigid-base posture of the final target", &at_final)] {
+        for (label, r) in [
+            ("at the initial posture", &at_initial),
+            ("at the rigid-base posture of the final target", &at_final),
+        ] {
             match r {
                 None => println!("{label}: estimate did not converge (or not r = n)"),
                 Some(r) => {
                     println!("{label}:");
                     println!("  x̄_b = {:?}", r.base_estimate.as_slice());
                     println!("  local contraction factor ‖∂T/∂x‖_K = {:.4}", r.contraction_factor);
-                    println!("  λ_min(H_0) in the K_b metric = {:.4} (> 0: x̄_b minimises V_0)", r.h0_min_eigenvalue);
+                    println!(
+                        "  λ_min(H_0) in the K_b metric = {:.4} (> 0: x̄_b minimises V_0)",
+                        r.h0_min_eigenvalue
+                    );
                     if let (Some(d), Some(mg)) = (r.stability_determinant, r.stability_margin) {
-                        println!("  stability: det(de/dθ) = {d:.4e}, smallest singular value {mg:.4e}");
+                        println!(
+                            "  stability: det(de/dθ) = {d:.4e}, smallest singular value {mg:.4e}"
+                        );
                     }
                     if let Some(k) = r.iterations_for(1e-6, r.contraction_factor) {
                         println!("  iterations for 1e-6 √J (local factor): {k}");
@@ -114,7 +128,14 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
                 }
             }
         }
-        println!("{}", if ok { "assumptions hold on the samples" } else { "ASSUMPTIONS FAIL: the estimate may not contract" });
+        println!(
+            "{}",
+            if ok {
+                "assumptions hold on the samples"
+            } else {
+                "ASSUMPTIONS FAIL: the estimate may not contract"
+            }
+        );
     }
     if ok {
         Ok(())

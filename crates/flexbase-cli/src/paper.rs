@@ -38,7 +38,12 @@ struct Job {
     scenario: Scenario,
 }
 
-fn variant_of(spec: &ScenarioSpec, variant: &str, iterations: Option<usize>, tolerance: Option<f64>) -> ScenarioSpec {
+fn variant_of(
+    spec: &ScenarioSpec,
+    variant: &str,
+    iterations: Option<usize>,
+    tolerance: Option<f64>,
+) -> ScenarioSpec {
     let mut s = spec.clone();
     s.controller.variant = Some(variant.to_string());
     s.controller.iterations = iterations;
@@ -53,7 +58,8 @@ fn variant_of(spec: &ScenarioSpec, variant: &str, iterations: Option<usize>, tol
 fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
     let n = jobs.len();
     let jobs: Vec<Mutex<Option<Job>>> = jobs.into_iter().map(|j| Mutex::new(Some(j))).collect();
-    let results: Vec<Mutex<Option<Result<Run, Failure>>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    let results: Vec<Mutex<Option<Result<Run, Failure>>>> =
+        (0..n).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let threads = std::thread::available_parallelism().map(|p| p.get()).unwrap_or(1).min(n).max(1);
     std::thread::scope(|scope| {
@@ -86,17 +92,29 @@ struct Claim {
 pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     let start = Instant::now();
     let out = &args.out;
-    std::fs::create_dir_all(out).map_err(|e| Failure::input(format!("cannot create `{}`: {e}", out.display())))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", out.display())))?;
     let sim1 = scenario_arg::load("paper_sim1")?;
     let sim2 = scenario_arg::load("paper_sim2")?;
     let build = |spec: ScenarioSpec| scenario_arg::build(&spec, None);
 
-    eprintln!("flexbase paper: simulation 1 (proposed N = 3, reference, ideal, converged), 30 s each ...");
+    eprintln!(
+        "flexbase paper: simulation 1 (proposed N = 3, reference, ideal, converged), 30 s each ..."
+    );
     let jobs1 = vec![
-        Job { name: "sim1_proposed_n3", scenario: build(variant_of(&sim1.spec, "proposed", Some(3), None))? },
-        Job { name: "sim1_reference", scenario: build(variant_of(&sim1.spec, "reference", None, None))? },
+        Job {
+            name: "sim1_proposed_n3",
+            scenario: build(variant_of(&sim1.spec, "proposed", Some(3), None))?,
+        },
+        Job {
+            name: "sim1_reference",
+            scenario: build(variant_of(&sim1.spec, "reference", None, None))?,
+        },
         Job { name: "sim1_ideal", scenario: build(variant_of(&sim1.spec, "ideal", None, None))? },
-        Job { name: "sim1_proposed_converged", scenario: build(variant_of(&sim1.spec, "proposed", None, Some(1e-12)))? },
+        Job {
+            name: "sim1_proposed_converged",
+            scenario: build(variant_of(&sim1.spec, "proposed", None, Some(1e-12)))?,
+        },
     ];
     let runs1 = run_parallel(jobs1)?;
     let from = &runs1[0];
@@ -129,7 +147,8 @@ pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     });
     write_json(&out.join("summary.json"), &summary)?;
     let md = summary_markdown(&all, &claims);
-    std::fs::write(out.join("summary.md"), &md).map_err(|e| Failure::run(format!("cannot write summary.md: {e}")))?;
+    std::fs::write(out.join("summary.md"), &md)
+        .map_err(|e| Failure::run(format!("cannot write summary.md: {e}")))?;
     println!("{md}");
     println!("wrote {} in {:.2} s", out.display(), start.elapsed().as_secs_f64());
     Ok(())
@@ -150,7 +169,7 @@ fn summary_markdown(runs: &[&Run], claims: &[Claim]) -> String {
             "| {} | {} | {} | {:.3e} | {:.3e} | {} | {} | {:.1e} | {:.0} |\n",
             r.name,
             r.variant.name(),
-            if r.tolerance.is_some() { "conv." .to_string() } else { r.iterations.to_string() },
+            if r.tolerance.is_some() { "conv.".to_string() } else { r.iterations.to_string() },
             r.e_t(),
             r.e_r(),
             fmt_vec(&xb),
@@ -159,9 +178,17 @@ fn summary_markdown(runs: &[&Run], claims: &[Claim]) -> String {
             r.duration / r.wall_time.max(1e-12)
         ));
     }
-    s.push_str("\n## The paper's claims\n\n| claim | paper | measured | reproduced |\n|---|---|---|---|\n");
+    s.push_str(
+        "\n## The paper's claims\n\n| claim | paper | measured | reproduced |\n|---|---|---|---|\n",
+    );
     for c in claims {
-        s.push_str(&format!("| {} | {} | {} | {} |\n", c.claim, c.paper, c.measured, if c.reproduced { "yes" } else { "**no**" }));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            c.claim,
+            c.paper,
+            c.measured,
+            if c.reproduced { "yes" } else { "**no**" }
+        ));
     }
     s
 }
@@ -202,15 +229,23 @@ fn claims(runs1: &[Run], runs2: &[Run]) -> Vec<Claim> {
     c.push(Claim {
         claim: "with a converged estimate the residual error is below 10⁻⁹ m".into(),
         paper: "smaller with more iterations".into(),
-        measured: format!("e_t = {:.3e} m (tolerance 1e-12 √J); ideal controller e_t = {:.3e} m", cv.e_t(), id.e_t()),
+        measured: format!(
+            "e_t = {:.3e} m (tolerance 1e-12 √J); ideal controller e_t = {:.3e} m",
+            cv.e_t(),
+            id.e_t()
+        ),
         reproduced: cv.e_t() < 1e-9,
     });
     // Transients similar: largest difference of the tool error paths over the 0.5 m move.
-    let diff = max_diff(&p3.trace, &rf.trace, "error_u").max(max_diff(&p3.trace, &rf.trace, "error_w"));
+    let diff =
+        max_diff(&p3.trace, &rf.trace, "error_u").max(max_diff(&p3.trace, &rf.trace, "error_w"));
     c.push(Claim {
         claim: "transients of the proposed and the reference controller are similar".into(),
         paper: "similar transients (Figs. 4–6)".into(),
-        measured: format!("largest difference of the task error paths {:.3e} m (1 % of the 0.5 m step is 5e-3 m)", diff),
+        measured: format!(
+            "largest difference of the task error paths {:.3e} m (1 % of the 0.5 m step is 5e-3 m)",
+            diff
+        ),
         reproduced: diff < 5e-3,
     });
     let (xb, est) = p3.final_base();
@@ -218,12 +253,18 @@ fn claims(runs1: &[Run], runs2: &[Run]) -> Vec<Claim> {
     c.push(Claim {
         claim: "the estimate x̄_b tracks x_b in steady state".into(),
         paper: "Fig. 7".into(),
-        measured: format!("x_b = {:.5e} rad, x̄_b = {:.5e} rad (relative difference {:.2e})", xb[0], est[0], track),
+        measured: format!(
+            "x_b = {:.5e} rad, x̄_b = {:.5e} rad (relative difference {:.2e})",
+            xb[0], est[0], track
+        ),
         reproduced: track < 1e-2,
     });
     for r in [s3, s5] {
         c.push(Claim {
-            claim: format!("simulation 2 ({}): e_r settles at 5/50 = 0.1 rad within 10⁻³ rad", r.name),
+            claim: format!(
+                "simulation 2 ({}): e_r settles at 5/50 = 0.1 rad within 10⁻³ rad",
+                r.name
+            ),
             paper: "0.1 rad (Fig. 8)".into(),
             measured: format!("e_r = {:.6} rad", r.e_r()),
             reproduced: (r.e_r() - 0.1).abs() < 1e-3,
@@ -273,7 +314,14 @@ fn paper_figures(
     // Fig. 3: initial posture (dashed) and the rigid-base posture of the final target.
     let m = model.base_dof();
     let theta0 = DVector::from_iterator(model.arm_dof(), sim1.q0.iter().skip(m).copied());
-    let final_target: Vec<f64> = sim1.inputs.target.offset.iter().zip(&sim1.inputs.target.amplitude).map(|(o, a)| o + a).collect();
+    let final_target: Vec<f64> = sim1
+        .inputs
+        .target
+        .offset
+        .iter()
+        .zip(&sim1.inputs.target.amplitude)
+        .map(|(o, a)| o + a)
+        .collect();
     let mut postures = vec![("initial posture".to_string(), sim1.q0.clone(), true)];
     if let Some(theta) = rigid_base_posture(&sim1.controller, &final_target, &theta0) {
         let mut q = DVector::zeros(model.dof());
@@ -281,7 +329,12 @@ fn paper_figures(
         postures.push(("final target reached, base rigid".to_string(), q, false));
     }
     figures::arm_figure(&out.join("fig3_postures"), "Fig. 3: the planar arm on its elastic column", "Fig. 3: initial posture (dashed) and the posture reaching the final target with a rigid base (solid), computed by inverse kinematics", model, tool, &postures).map_err(fig)?;
-    let plot = |stem: &str, title: &str, caption: &str, y: &str, series: Vec<Option<Series<'_>>>, log: bool| {
+    let plot = |stem: &str,
+                title: &str,
+                caption: &str,
+                y: &str,
+                series: Vec<Option<Series<'_>>>,
+                log: bool| {
         let s: Vec<Series<'_>> = series.into_iter().flatten().collect();
         figures::line_plot(&out.join(stem), title, caption, "time [s]", y, &s, log).map_err(fig)
     };
@@ -301,17 +354,46 @@ fn paper_figures(
         false,
     )?;
     plot("fig5_translational_error", "Fig. 5: translational error e_t", "Fig. 5: simulation 1, e_t = √(e_x² + e_y²), proposed (N = 3) vs reference controller (log scale)", "e_t [m]", vec![ts(p3, "e_t", "proposed, N = 3", false), ts(rf, "e_t", "reference", true)], true)?;
-    plot("fig6_orientation_error", "Fig. 6: orientation error e_r", "Fig. 6: simulation 1, orientation error e_r, proposed (N = 3) vs reference", "e_r [rad]", vec![ts(p3, "e_r", "proposed, N = 3", false), ts(rf, "e_r", "reference", true)], false)?;
+    plot(
+        "fig6_orientation_error",
+        "Fig. 6: orientation error e_r",
+        "Fig. 6: simulation 1, orientation error e_r, proposed (N = 3) vs reference",
+        "e_r [rad]",
+        vec![ts(p3, "e_r", "proposed, N = 3", false), ts(rf, "e_r", "reference", true)],
+        false,
+    )?;
     plot("fig7_base_deflection", "Fig. 7: base deflection", "Fig. 7: simulation 1, base deflection x_b with the proposed and the reference controller, and the estimate x̄_b", "x_b [rad]", vec![ts(p3, "q_base_tilt", "x_b, proposed", false), ts(rf, "q_base_tilt", "x_b, reference", false), ts(p3, "base_estimate_base_tilt", "estimate x̄_b", true), ts(id, "q_base_tilt", "x_b, ideal", true)], false)?;
-    plot("fig8_sim2_orientation_error", "Fig. 8: orientation error, simulation 2", "Fig. 8: simulation 2 (5 N·m at the tool), e_r → 5/50 = 0.1 rad", "e_r [rad]", vec![ts(s3, "e_r", "N = 3", false), ts(s5, "e_r", "N = 5", true)], false)?;
-    plot("fig9_sim2_translational_error", "Fig. 9: translational error, simulation 2", "Fig. 9: simulation 2, e_t with N = 3 vs N = 5 (log scale)", "e_t [m]", vec![ts(s3, "e_t", "N = 3", false), ts(s5, "e_t", "N = 5", true)], true)?;
+    plot(
+        "fig8_sim2_orientation_error",
+        "Fig. 8: orientation error, simulation 2",
+        "Fig. 8: simulation 2 (5 N·m at the tool), e_r → 5/50 = 0.1 rad",
+        "e_r [rad]",
+        vec![ts(s3, "e_r", "N = 3", false), ts(s5, "e_r", "N = 5", true)],
+        false,
+    )?;
+    plot(
+        "fig9_sim2_translational_error",
+        "Fig. 9: translational error, simulation 2",
+        "Fig. 9: simulation 2, e_t with N = 3 vs N = 5 (log scale)",
+        "e_t [m]",
+        vec![ts(s3, "e_t", "N = 3", false), ts(s5, "e_t", "N = 5", true)],
+        true,
+    )?;
     let mut energy: Vec<Option<Series<'_>>> = Vec::new();
     for r in runs1.iter().chain(runs2) {
         energy.push(time_series(&r.trace, "energy_residual", &r.name, false));
     }
     plot("energy_balance", "Energy balance of every run", "|V(t) − V(0) − ∫ΣP dt| per run: the storage function against the integrated power terms (arm and base damping, port, moving target, finite N)", "|residual| [J]", energy, true)?;
     if animate {
-        figures::animation(&out.join("sim1_animation.gif"), model, tool, &[("proposed, N = 3".to_string(), &p3.trace), ("reference".to_string(), &rf.trace)], 50.0, 10.0).map_err(fig)?;
+        figures::animation(
+            &out.join("sim1_animation.gif"),
+            model,
+            tool,
+            &[("proposed, N = 3".to_string(), &p3.trace), ("reference".to_string(), &rf.trace)],
+            50.0,
+            10.0,
+        )
+        .map_err(fig)?;
     }
     Ok(())
 }

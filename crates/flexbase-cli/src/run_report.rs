@@ -35,7 +35,11 @@ pub struct Run {
 }
 
 /// Simulates `scenario` (whose initial state is resolved) under the name `name`.
-pub fn simulate(name: &str, scenario: Scenario, mut progress: impl FnMut(usize, usize)) -> Result<Run, Failure> {
+pub fn simulate(
+    name: &str,
+    scenario: Scenario,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Run, Failure> {
     let variant = scenario.controller.settings().variant;
     let (iterations, tolerance) = match scenario.controller.settings().iterations {
         Iterations::Fixed(n) => (n, None),
@@ -146,9 +150,11 @@ pub fn progress_bar(label: &str, total: u64) -> indicatif::ProgressBar {
     }
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>20} [{bar:40}] {percent:>3}% {elapsed_precise}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>20} [{bar:40}] {percent:>3}% {elapsed_precise}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     bar.set_prefix(label.to_string());
     bar
@@ -158,5 +164,6 @@ pub fn progress_bar(label: &str, total: u64) -> indicatif::ProgressBar {
 pub fn write_trace(path: &std::path::Path, trace: &Trace) -> Result<(), Failure> {
     let mut text = String::with_capacity(trace.len() * trace.columns.len() * 12);
     trace.write_csv(&mut text).map_err(|e| Failure::run(format!("formatting CSV: {e}")))?;
-    std::fs::write(path, text).map_err(|e| Failure::run(format!("cannot write `{}`: {e}", path.display())))
+    std::fs::write(path, text)
+        .map_err(|e| Failure::run(format!("cannot write `{}`: {e}", path.display())))
 }

@@ -68,7 +68,11 @@ pub fn build(spec: &ScenarioSpec, dir: Option<&Path>) -> Result<Scenario, Failur
 
 /// Replaces the initial state by the final state of `from_scenario`, recursively (at
 /// most 8 deep). Returns the scenarios simulated on the way.
-pub fn resolve_initial(scenario: &mut Scenario, dir: Option<&Path>, depth: usize) -> Result<(), Failure> {
+pub fn resolve_initial(
+    scenario: &mut Scenario,
+    dir: Option<&Path>,
+    depth: usize,
+) -> Result<(), Failure> {
     let Some(from) = scenario.from_scenario.clone() else { return Ok(()) };
     if depth > 8 {
         return Err(Failure::input(format!("`initial.from_scenario` chain too deep at `{from}`")));

@@ -65,7 +65,12 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure>
 }
 
 /// The standard figures of one run: errors, base deflection, torques, energy balance.
-pub fn run_figures(out: &Path, run: &Run, model: &flexbase::Model, tool: usize) -> Result<(), Failure> {
+pub fn run_figures(
+    out: &Path,
+    run: &Run,
+    model: &flexbase::Model,
+    tool: usize,
+) -> Result<(), Failure> {
     let t = &run.trace;
     let fig = |e: anyhow::Error| Failure::Run(e.context("writing figures"));
     fn some(s: Option<figures::Series<'_>>) -> Vec<figures::Series<'_>> {
@@ -94,15 +99,43 @@ pub fn run_figures(out: &Path, run: &Run, model: &flexbase::Model, tool: usize) 
     let (_, m, _, _) = t.dims();
     let mut base = Vec::new();
     for j in &model.joints()[..m] {
-        base.extend(time_series(t, &format!("q_{}", j.name), &format!("x_b {} (true)", j.name), false));
-        base.extend(time_series(t, &format!("base_estimate_{}", j.name), &format!("x̄_b {} (estimate)", j.name), true));
+        base.extend(time_series(
+            t,
+            &format!("q_{}", j.name),
+            &format!("x_b {} (true)", j.name),
+            false,
+        ));
+        base.extend(time_series(
+            t,
+            &format!("base_estimate_{}", j.name),
+            &format!("x̄_b {} (estimate)", j.name),
+            true,
+        ));
     }
-    figures::line_plot(&out.join("base_deflection"), &format!("{}: base deflection", run.name), "true base deflection x_b and the controller's estimate x̄_b", "time [s]", "x_b [rad or m]", &base, false).map_err(fig)?;
+    figures::line_plot(
+        &out.join("base_deflection"),
+        &format!("{}: base deflection", run.name),
+        "true base deflection x_b and the controller's estimate x̄_b",
+        "time [s]",
+        "x_b [rad or m]",
+        &base,
+        false,
+    )
+    .map_err(fig)?;
     let taus: Vec<_> = model.joints()[m..]
         .iter()
         .filter_map(|j| time_series(t, &format!("tau_{}", j.name), &j.name, false))
         .collect();
-    figures::line_plot(&out.join("torques"), &format!("{}: arm torques", run.name), "commanded arm torques τ", "time [s]", "τ [N·m or N]", &taus, false).map_err(fig)?;
+    figures::line_plot(
+        &out.join("torques"),
+        &format!("{}: arm torques", run.name),
+        "commanded arm torques τ",
+        "time [s]",
+        "τ [N·m or N]",
+        &taus,
+        false,
+    )
+    .map_err(fig)?;
     energy_figure(out, run)?;
     let _ = tool;
     Ok(())

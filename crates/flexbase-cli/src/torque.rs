@@ -103,7 +103,8 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         });
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
-        let fmt = |x: &DVector<f64>| x.iter().map(|v| format!("{v:+.9e}")).collect::<Vec<_>>().join("  ");
+        let fmt =
+            |x: &DVector<f64>| x.iter().map(|v| format!("{v:+.9e}")).collect::<Vec<_>>().join("  ");
         println!("variant               {}", variant.name());
         println!("tau [N·m]             {}", fmt(&out.tau));
         println!("  gravity             {}", fmt(&out.tau_gravity));

@@ -9,8 +9,8 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexbase::{
-    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea,
-    Data, Model,
+    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea, Data,
+    Model,
 };
 use nalgebra::DVector;
 

@@ -21,8 +21,8 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use flexbase::{
-    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea,
-    Data, Model,
+    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea, Data,
+    Model,
 };
 use nalgebra::DVector;
 
@@ -42,7 +42,8 @@ struct State {
 impl State {
     fn new(model: &Model) -> Self {
         let n = model.dof();
-        let wave = |phase: f64, amp: f64| DVector::from_fn(n, |i, _| amp * (1.3 * i as f64 + phase).sin());
+        let wave =
+            |phase: f64, amp: f64| DVector::from_fn(n, |i, _| amp * (1.3 * i as f64 + phase).sin());
         State {
             q: wave(0.4, 0.8),
             v: wave(1.1, 0.5),

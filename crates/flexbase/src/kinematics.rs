@@ -112,7 +112,12 @@ fn turn<const K1: usize, const K2: usize>(r0: &Matrix3<f64>, s: f64, c: f64) -> 
 /// The spatial inertia about the world origin of `body` (given in its joint frame) when
 /// that frame is at rotation `r`, position `p`.
 #[inline]
-fn world_inertia(body: &Inertia, hint: BodyHint, r: &Matrix3<f64>, p: &Vector3<f64>) -> SpatialInertia {
+fn world_inertia(
+    body: &Inertia,
+    hint: BodyHint,
+    r: &Matrix3<f64>,
+    p: &Vector3<f64>,
+) -> SpatialInertia {
     let i = &body.rotational;
     let about_com = match hint {
         BodyHint::Massless => return SpatialInertia::zero(),
@@ -148,7 +153,8 @@ fn world_inertia(body: &Inertia, hint: BodyHint, r: &Matrix3<f64>, p: &Vector3<f
 /// The symmetric `t · rᵀ` (with `t = r · i`, `i` symmetric), from its six distinct entries.
 #[inline]
 fn congruence_upper(t: &Matrix3<f64>, r: &Matrix3<f64>) -> Matrix3<f64> {
-    let e = |a: usize, b: usize| t[(a, 0)] * r[(b, 0)] + t[(a, 1)] * r[(b, 1)] + t[(a, 2)] * r[(b, 2)];
+    let e =
+        |a: usize, b: usize| t[(a, 0)] * r[(b, 0)] + t[(a, 1)] * r[(b, 1)] + t[(a, 2)] * r[(b, 2)];
     let (m00, m01, m02, m11, m12, m22) = (e(0, 0), e(0, 1), e(0, 2), e(1, 1), e(1, 2), e(2, 2));
     Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
 }

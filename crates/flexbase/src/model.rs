@@ -71,8 +71,7 @@ impl Inertia {
         let r = placement.rotation.matrix();
         Self {
             mass: self.mass,
-            center_of_mass: placement.rotation * self.center_of_mass
-                + placement.translation.vector,
+            center_of_mass: placement.rotation * self.center_of_mass + placement.translation.vector,
             rotational: r * self.rotational * r.transpose(),
         }
     }
@@ -288,7 +287,10 @@ impl KernelHints {
             }
         };
         Self {
-            joint_pure_translation: joints.iter().map(|j| identity(&j.placement.rotation)).collect(),
+            joint_pure_translation: joints
+                .iter()
+                .map(|j| identity(&j.placement.rotation))
+                .collect(),
             joint_aligned_axis: joints.iter().map(|j| aligned(&j.axis.into_inner())).collect(),
             bodies: bodies.iter().map(body).collect(),
             frames: frames.iter().map(frame).collect(),
@@ -395,6 +397,7 @@ impl Model {
             }
             body.mass = mass;
         }
+        out.hints = KernelHints::new(&out.joints, &out.bodies, &out.frames);
         Ok(out)
     }
 
@@ -497,12 +500,18 @@ fn validate_base_matrices(
         let eig = stiffness.clone().symmetric_eigen().eigenvalues;
         let min = eig.min();
         if min <= 0.0 {
-            return Err(ModelError::BaseNotPositiveDefinite { matrix: "stiffness", min_eigenvalue: min });
+            return Err(ModelError::BaseNotPositiveDefinite {
+                matrix: "stiffness",
+                min_eigenvalue: min,
+            });
         }
         let eig = damping.clone().symmetric_eigen().eigenvalues;
         let min = eig.min();
         if min < -1e-12 * damping.abs().max() {
-            return Err(ModelError::BaseNotPositiveDefinite { matrix: "damping", min_eigenvalue: min });
+            return Err(ModelError::BaseNotPositiveDefinite {
+                matrix: "damping",
+                min_eigenvalue: min,
+            });
         }
     }
     Ok(())
@@ -534,11 +543,13 @@ impl ModelSpec {
             if !joint_names.insert(js.name.as_str()) {
                 return Err(ModelError::DuplicateName { kind: "joint", name: js.name.clone() });
             }
-            let p = *link_index.get(js.parent.as_str()).ok_or_else(|| {
-                ModelError::UnknownLink { joint: js.name.clone(), link: js.parent.clone() }
+            let p = *link_index.get(js.parent.as_str()).ok_or_else(|| ModelError::UnknownLink {
+                joint: js.name.clone(),
+                link: js.parent.clone(),
             })?;
-            let c = *link_index.get(js.child.as_str()).ok_or_else(|| {
-                ModelError::UnknownLink { joint: js.name.clone(), link: js.child.clone() }
+            let c = *link_index.get(js.child.as_str()).ok_or_else(|| ModelError::UnknownLink {
+                joint: js.name.clone(),
+                link: js.child.clone(),
             })?;
             if let Some(other) = parent_of[c] {
                 return Err(ModelError::MultipleParents {
@@ -549,20 +560,27 @@ impl ModelSpec {
             parent_of[c] = Some(j);
             children[p].push(j);
             if !finite_iso(&js.placement) {
-                return Err(ModelError::NonFinite { what: format!("origin of joint `{}`", js.name) });
+                return Err(ModelError::NonFinite {
+                    what: format!("origin of joint `{}`", js.name),
+                });
             }
             if js.joint_type != JointType::Fixed {
                 if !js.axis.iter().all(|v| v.is_finite()) {
-                    return Err(ModelError::NonFinite { what: format!("axis of joint `{}`", js.name) });
+                    return Err(ModelError::NonFinite {
+                        what: format!("axis of joint `{}`", js.name),
+                    });
                 }
                 if js.axis.norm() < 1e-12 {
                     return Err(ModelError::ZeroAxis { joint: js.name.clone() });
                 }
             }
             let l = &js.limits;
-            for (what, v) in
-                [("lower", l.lower), ("upper", l.upper), ("velocity", l.velocity), ("effort", l.effort)]
-            {
+            for (what, v) in [
+                ("lower", l.lower),
+                ("upper", l.upper),
+                ("velocity", l.velocity),
+                ("effort", l.effort),
+            ] {
                 if let Some(v) = v {
                     if !v.is_finite() {
                         return Err(ModelError::InvalidLimit {
@@ -575,13 +593,21 @@ impl ModelSpec {
             }
             if let (Some(lo), Some(hi)) = (l.lower, l.upper) {
                 if lo > hi {
-                    return Err(ModelError::InvalidLimit { joint: js.name.clone(), limit: "lower", value: lo });
+                    return Err(ModelError::InvalidLimit {
+                        joint: js.name.clone(),
+                        limit: "lower",
+                        value: lo,
+                    });
                 }
             }
             for (what, v) in [("velocity", l.velocity), ("effort", l.effort)] {
                 if let Some(v) = v {
                     if v < 0.0 {
-                        return Err(ModelError::InvalidLimit { joint: js.name.clone(), limit: what, value: v });
+                        return Err(ModelError::InvalidLimit {
+                            joint: js.name.clone(),
+                            limit: what,
+                            value: v,
+                        });
                     }
                 }
             }
@@ -622,12 +648,13 @@ impl ModelSpec {
             if frames.iter().any(|f| f.name == fs.name) {
                 return Err(ModelError::DuplicateName { kind: "frame", name: fs.name.clone() });
             }
-            let l = *link_index.get(fs.link.as_str()).ok_or_else(|| ModelError::UnknownFrameLink {
-                frame: fs.name.clone(),
-                link: fs.link.clone(),
+            let l = *link_index.get(fs.link.as_str()).ok_or_else(|| {
+                ModelError::UnknownFrameLink { frame: fs.name.clone(), link: fs.link.clone() }
             })?;
             if !finite_iso(&fs.placement) {
-                return Err(ModelError::NonFinite { what: format!("origin of frame `{}`", fs.name) });
+                return Err(ModelError::NonFinite {
+                    what: format!("origin of frame `{}`", fs.name),
+                });
             }
             let (body, placement) = owner[l].expect("all links visited");
             frames.push(Frame {
@@ -659,7 +686,11 @@ impl ModelSpec {
                             return Err(ModelError::UnknownJoint { joint: name.clone() });
                         }
                         Some(i) if i != k => {
-                            return Err(ModelError::BaseNotLeading { joint: name.clone(), dof: i, expected: k })
+                            return Err(ModelError::BaseNotLeading {
+                                joint: name.clone(),
+                                dof: i,
+                                expected: k,
+                            })
                         }
                         Some(_) => {}
                     }

@@ -101,7 +101,10 @@ impl RawMatrix {
         let m = match self {
             RawMatrix::Diagonal(d) => {
                 if d.len() != n {
-                    return Err(invalid(path, format!("expected {n} diagonal entries, got {}", d.len())));
+                    return Err(invalid(
+                        path,
+                        format!("expected {n} diagonal entries, got {}", d.len()),
+                    ));
                 }
                 DMatrix::from_diagonal(&DVector::from_column_slice(d))
             }
@@ -349,7 +352,9 @@ impl ScenarioSpec {
                 }
                 Ok(ModelRef::Builtin(b.clone()))
             }
-            (None, Some(f)) => Ok(ModelRef::File { path: f.clone(), overlay: self.model.overlay.clone() }),
+            (None, Some(f)) => {
+                Ok(ModelRef::File { path: f.clone(), overlay: self.model.overlay.clone() })
+            }
             _ => Err(invalid("model", "give exactly one of `builtin` or `file`")),
         }
     }
@@ -370,20 +375,24 @@ impl ScenarioSpec {
         let (m, n) = (model.base_dof(), model.arm_dof());
         let controller = build_controller(&self.controller, controller_model)?;
 
-        let vec_or = |path: &str, v: &Option<Vec<f64>>, len: usize| -> Result<DVector<f64>, ScenarioError> {
-            match v {
-                None => Ok(DVector::zeros(len)),
-                Some(v) => {
-                    if v.len() != len {
-                        return Err(invalid(path, format!("expected {len} values, got {}", v.len())));
+        let vec_or =
+            |path: &str, v: &Option<Vec<f64>>, len: usize| -> Result<DVector<f64>, ScenarioError> {
+                match v {
+                    None => Ok(DVector::zeros(len)),
+                    Some(v) => {
+                        if v.len() != len {
+                            return Err(invalid(
+                                path,
+                                format!("expected {len} values, got {}", v.len()),
+                            ));
+                        }
+                        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                            return Err(invalid(path, format!("non-finite value {x}")));
+                        }
+                        Ok(DVector::from_column_slice(v))
                     }
-                    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                        return Err(invalid(path, format!("non-finite value {x}")));
-                    }
-                    Ok(DVector::from_column_slice(v))
                 }
-            }
-        };
+            };
         let i = &self.initial;
         let theta = vec_or("initial.theta", &i.theta, n)?;
         let mut q0 = DVector::zeros(m + n);
@@ -393,7 +402,10 @@ impl ScenarioSpec {
         q_dot0.rows_mut(0, m).copy_from(&vec_or("initial.base_rate", &i.base_rate, m)?);
         q_dot0.rows_mut(m, n).copy_from(&vec_or("initial.theta_dot", &i.theta_dot, n)?);
         if i.from_scenario.is_some() && (i.theta.is_some() || i.base_deflection.is_some()) {
-            return Err(invalid("initial.from_scenario", "give either `from_scenario` or an explicit state"));
+            return Err(invalid(
+                "initial.from_scenario",
+                "give either `from_scenario` or an explicit state",
+            ));
         }
 
         let s = &self.simulation;
@@ -407,22 +419,38 @@ impl ScenarioSpec {
         let duration = positive("simulation.duration", s.duration, 10.0)?;
         let step = positive("simulation.step", s.step, 1e-3)?;
         if step > duration {
-            return Err(invalid("simulation.step", format!("{step} s is longer than the duration {duration} s")));
+            return Err(invalid(
+                "simulation.step",
+                format!("{step} s is longer than the duration {duration} s"),
+            ));
         }
         if duration / step > 5e7 {
-            return Err(invalid("simulation.duration", format!("{duration} s at {step} s is more than 5e7 steps")));
+            return Err(invalid(
+                "simulation.duration",
+                format!("{duration} s at {step} s is more than 5e7 steps"),
+            ));
         }
         let integrator = match s.integrator.as_deref().unwrap_or("rk4") {
             "rk4" => Integrator::Rk4,
             "semi_implicit_euler" => Integrator::SemiImplicitEuler,
             other => {
-                return Err(invalid("simulation.integrator", format!("`{other}` is not `rk4` or `semi_implicit_euler`")))
+                return Err(invalid(
+                    "simulation.integrator",
+                    format!("`{other}` is not `rk4` or `semi_implicit_euler`"),
+                ))
             }
         };
         let control = match s.control.as_deref().unwrap_or("sampled") {
             "continuous" => ControlMode::Continuous,
-            "sampled" => ControlMode::Sampled { rate: positive("simulation.control_rate", s.control_rate, 1000.0)? },
-            other => return Err(invalid("simulation.control", format!("`{other}` is not `continuous` or `sampled`"))),
+            "sampled" => ControlMode::Sampled {
+                rate: positive("simulation.control_rate", s.control_rate, 1000.0)?,
+            },
+            other => {
+                return Err(invalid(
+                    "simulation.control",
+                    format!("`{other}` is not `continuous` or `sampled`"),
+                ))
+            }
         };
         let record_every = s.record_every.unwrap_or(1);
         if record_every == 0 {
@@ -439,7 +467,10 @@ impl ScenarioSpec {
         let mut default_target = c.target_at(&at);
         if let Some(shift) = &self.target.offset_shift {
             if self.target.offset.is_some() {
-                return Err(invalid("target.offset_shift", "give either `offset` or `offset_shift`"));
+                return Err(invalid(
+                    "target.offset_shift",
+                    "give either `offset` or `offset_shift`",
+                ));
             }
             let shift = vec_or("target.offset_shift", &Some(shift.clone()), default_target.len())?;
             for (t, s) in default_target.iter_mut().zip(shift.iter()) {
@@ -453,12 +484,17 @@ impl ScenarioSpec {
                 return Err(invalid("target.amplitude", "the orientation part of a pose target cannot move; give zeros for qw, qx, qy, qz"));
             }
             if !controller.task().target_is_valid(&target.offset) {
-                return Err(invalid("target.offset", "the quaternion (qw, qx, qy, qz) must have unit norm"));
+                return Err(invalid(
+                    "target.offset",
+                    "the quaternion (qw, qx, qy, qz) must have unit norm",
+                ));
             }
         }
         let wrench = build_signal(&self.wrench, "wrench", 6, None)?;
         let wrench_frame = match &self.wrench.frame {
-            Some(f) => plant.frame_index(f).ok_or_else(|| invalid("wrench.frame", format!("unknown frame `{f}`")))?,
+            Some(f) => plant
+                .frame_index(f)
+                .ok_or_else(|| invalid("wrench.frame", format!("unknown frame `{f}`")))?,
             None => controller.task().frame(),
         };
         Ok(Scenario {
@@ -483,18 +519,22 @@ fn build_signal(
     len: usize,
     default_offset: Option<&[f64]>,
 ) -> Result<Signal, ScenarioError> {
-    let read = |key: &str, v: &Option<Vec<f64>>, default: Vec<f64>| -> Result<Vec<f64>, ScenarioError> {
-        let p = format!("{path}.{key}");
-        match v {
-            None => Ok(default),
-            Some(v) if v.len() != len => Err(invalid(&p, format!("expected {len} values, got {}", v.len()))),
-            Some(v) => match v.iter().find(|x| !x.is_finite()) {
-                Some(x) => Err(invalid(&p, format!("non-finite value {x}"))),
-                None => Ok(v.clone()),
-            },
-        }
-    };
-    let offset = read("offset", &raw.offset, default_offset.map(|d| d.to_vec()).unwrap_or(vec![0.0; len]))?;
+    let read =
+        |key: &str, v: &Option<Vec<f64>>, default: Vec<f64>| -> Result<Vec<f64>, ScenarioError> {
+            let p = format!("{path}.{key}");
+            match v {
+                None => Ok(default),
+                Some(v) if v.len() != len => {
+                    Err(invalid(&p, format!("expected {len} values, got {}", v.len())))
+                }
+                Some(v) => match v.iter().find(|x| !x.is_finite()) {
+                    Some(x) => Err(invalid(&p, format!("non-finite value {x}"))),
+                    None => Ok(v.clone()),
+                },
+            }
+        };
+    let offset =
+        read("offset", &raw.offset, default_offset.map(|d| d.to_vec()).unwrap_or(vec![0.0; len]))?;
     let amplitude = read("amplitude", &raw.amplitude, vec![0.0; len])?;
     let start = raw.start.unwrap_or(0.0);
     if !start.is_finite() {
@@ -506,7 +546,10 @@ fn build_signal(
         "ramp" => {
             let d = raw.duration.unwrap_or(1.0);
             if !(d.is_finite() && d > 0.0) {
-                return Err(invalid(&format!("{path}.duration"), format!("must be positive, got {d}")));
+                return Err(invalid(
+                    &format!("{path}.duration"),
+                    format!("must be positive, got {d}"),
+                ));
             }
             Shape::Ramp { start, duration: d }
         }
@@ -538,25 +581,38 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
     };
     if let Some(s) = o.base_stiffness_scale {
         if !(s.is_finite() && s > 0.0) {
-            return Err(invalid(&format!("{path}.base_stiffness_scale"), format!("must be positive, got {s}")));
+            return Err(invalid(
+                &format!("{path}.base_stiffness_scale"),
+                format!("must be positive, got {s}"),
+            ));
         }
         k *= s;
     }
-    let mut out = model
-        .with_base(k, d)
-        .map_err(|source| ScenarioError::Model { path: format!("{path}.base_stiffness"), source })?;
+    let mut out = model.with_base(k, d).map_err(|source| ScenarioError::Model {
+        path: format!("{path}.base_stiffness"),
+        source,
+    })?;
     if let Some(masses) = &o.arm_masses {
         let p = format!("{path}.arm_masses");
         if masses.len() != model.arm_dof() {
-            return Err(invalid(&p, format!("expected {} masses, got {}", model.arm_dof(), masses.len())));
+            return Err(invalid(
+                &p,
+                format!("expected {} masses, got {}", model.arm_dof(), masses.len()),
+            ));
         }
-        out = out.with_arm_masses(masses).map_err(|source| ScenarioError::Model { path: p, source })?;
+        out = out
+            .with_arm_masses(masses)
+            .map_err(|source| ScenarioError::Model { path: p, source })?;
     }
     if let Some(pl) = &o.payload {
         let p = format!("{path}.payload");
         let frame = match &pl.frame {
-            Some(f) => out.frame_index(f).ok_or_else(|| invalid(&format!("{p}.frame"), format!("unknown frame `{f}`")))?,
-            None => out.tool_frame().ok_or_else(|| invalid(&format!("{p}.frame"), "the model has no tool frame"))?,
+            Some(f) => out
+                .frame_index(f)
+                .ok_or_else(|| invalid(&format!("{p}.frame"), format!("unknown frame `{f}`")))?,
+            None => out
+                .tool_frame()
+                .ok_or_else(|| invalid(&format!("{p}.frame"), "the model has no tool frame"))?,
         };
         if pl.position.iter().any(|v| !v.is_finite()) {
             return Err(invalid(&format!("{p}.position"), "non-finite value"));
@@ -572,17 +628,27 @@ fn build_controller(raw: &RawController, model: Model) -> Result<Controller, Sce
     let variant = match raw.variant.as_deref() {
         None => Variant::Proposed,
         Some(v) => Variant::from_name(v).ok_or_else(|| {
-            invalid("controller.variant", format!("`{v}` is not `proposed`, `reference` or `ideal`"))
+            invalid(
+                "controller.variant",
+                format!("`{v}` is not `proposed`, `reference` or `ideal`"),
+            )
         })?,
     };
     let frame = match &raw.frame {
-        Some(f) => model.frame_index(f).ok_or_else(|| invalid("controller.frame", format!("unknown frame `{f}`")))?,
-        None => model.tool_frame().ok_or_else(|| invalid("controller.frame", "the model has no tool frame; name one"))?,
+        Some(f) => model
+            .frame_index(f)
+            .ok_or_else(|| invalid("controller.frame", format!("unknown frame `{f}`")))?,
+        None => model
+            .tool_frame()
+            .ok_or_else(|| invalid("controller.frame", "the model has no tool frame; name one"))?,
     };
     let kind = raw.task.as_deref().unwrap_or("planar");
     let task = match kind {
         "planar" => {
-            let axis = |path: &str, v: Option<[f64; 3]>, d: Vector3<f64>| -> Result<Vector3<f64>, ScenarioError> {
+            let axis = |path: &str,
+                        v: Option<[f64; 3]>,
+                        d: Vector3<f64>|
+             -> Result<Vector3<f64>, ScenarioError> {
                 let v = v.map(Vector3::from).unwrap_or(d);
                 let norm = v.norm();
                 if !(norm.is_finite() && norm > 1e-12) {
@@ -612,8 +678,13 @@ fn build_controller(raw: &RawController, model: Model) -> Result<Controller, Sce
         }),
         "pose" => {
             let k = raw.stiffness.to_matrix("controller.stiffness", 6)?;
-            if k.view((0, 3), (3, 3)).iter().any(|v| *v != 0.0) || k.view((3, 0), (3, 3)).iter().any(|v| *v != 0.0) {
-                return Err(invalid("controller.stiffness", "a pose stiffness must be block-diagonal (K_t, K_o)"));
+            if k.view((0, 3), (3, 3)).iter().any(|v| *v != 0.0)
+                || k.view((3, 0), (3, 3)).iter().any(|v| *v != 0.0)
+            {
+                return Err(invalid(
+                    "controller.stiffness",
+                    "a pose stiffness must be block-diagonal (K_t, K_o)",
+                ));
             }
             Task::Pose(SpatialPoseTask {
                 frame,
@@ -622,15 +693,27 @@ fn build_controller(raw: &RawController, model: Model) -> Result<Controller, Sce
                 damping: raw.damping.to_matrix("controller.damping", 6)?,
             })
         }
-        other => return Err(invalid("controller.task", format!("`{other}` is not `planar`, `pose` or `position`"))),
+        other => {
+            return Err(invalid(
+                "controller.task",
+                format!("`{other}` is not `planar`, `pose` or `position`"),
+            ))
+        }
     };
     let iterations = match (raw.iterations, raw.tolerance) {
         (Some(_), Some(_)) => {
             return Err(invalid("controller.tolerance", "give either `iterations` or `tolerance`"))
         }
-        (_, Some(t)) => Iterations::Tolerance { tolerance: t, max_iterations: raw.max_iterations.unwrap_or(50) },
+        (_, Some(t)) => {
+            Iterations::Tolerance { tolerance: t, max_iterations: raw.max_iterations.unwrap_or(50) }
+        }
         (n, None) => Iterations::Fixed(n.unwrap_or(3)),
     };
-    let settings = ControllerSettings { variant, iterations, warm_start: raw.warm_start, ..Default::default() };
+    let settings = ControllerSettings {
+        variant,
+        iterations,
+        warm_start: raw.warm_start,
+        ..Default::default()
+    };
     Ok(Controller::new(model, task, settings)?)
 }

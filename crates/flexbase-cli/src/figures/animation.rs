@@ -103,7 +103,8 @@ impl Scene {
         }
         let mut columns = Vec::with_capacity(runs.len());
         for (label, trace) in runs {
-            let time = trace.column("time").ok_or_else(|| anyhow!("run `{label}` has no time column"))?;
+            let time =
+                trace.column("time").ok_or_else(|| anyhow!("run `{label}` has no time column"))?;
             ensure!(!time.is_empty(), "run `{label}` recorded no samples");
             let q = model
                 .joints()
@@ -118,7 +119,8 @@ impl Scene {
             columns.push(Columns { time, q, target });
         }
         let start = columns.iter().map(|c| c.time[0]).fold(f64::INFINITY, f64::min);
-        let end = columns.iter().map(|c| c.time[c.time.len() - 1]).fold(f64::NEG_INFINITY, f64::max);
+        let end =
+            columns.iter().map(|c| c.time[c.time.len() - 1]).fold(f64::NEG_INFINITY, f64::max);
         let duration = (end - start).max(0.0);
         let frame_step = (1.0 / fps).max(duration / (MAX_FRAMES - 1) as f64);
         let count = ((duration / frame_step + 1e-9).floor() as usize + 1).min(MAX_FRAMES);
@@ -146,7 +148,10 @@ impl Scene {
                 let picture = ArmPicture::new(model, &mut data, &q, tool_frame);
                 bounds.extend(picture.points());
                 pictures.push(picture);
-                let target = c.target.map(|(u, w)| (u[row], w[row])).filter(|p| p.0.is_finite() && p.1.is_finite());
+                let target = c
+                    .target
+                    .map(|(u, w)| (u[row], w[row]))
+                    .filter(|p| p.0.is_finite() && p.1.is_finite());
                 bounds.extend(target);
                 targets.push(target);
             }
@@ -206,7 +211,8 @@ impl Scene {
                     .legend(move |(x, y)| Cross::new((x + 12, y), 6, cross_style));
             }
             let corner = (x.0 + 0.03 * (x.1 - x.0), y.1 - 0.03 * (y.1 - y.0));
-            let time_style = TextStyle::from((FONT, 18).into_font()).pos(Pos::new(HPos::Left, VPos::Top));
+            let time_style =
+                TextStyle::from((FONT, 18).into_font()).pos(Pos::new(HPos::Left, VPos::Top));
             chart.draw_series(std::iter::once(Text::new(
                 format!("t = {:.2} s", self.times[frame]),
                 corner,
@@ -216,6 +222,7 @@ impl Scene {
                 .configure_series_labels()
                 .position(SeriesLabelPosition::LowerRight)
                 .label_font((FONT, 14))
+                .legend_area_size(36)
                 .background_style(WHITE.mix(0.85))
                 .border_style(RGBColor(160, 160, 160))
                 .draw()?;
@@ -226,38 +233,10 @@ impl Scene {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_support::{assert_file, TempDir};
+    use super::super::test_support::{assert_file, short_run, TempDir};
     use super::*;
     use flexbase::builtin;
-    use flexbase::controller::{Controller, ControllerSettings, Task, Variant};
-    use flexbase::sim::{Inputs, Shape, Signal, Simulation, SimulationSettings};
-
-    /// A short run of the paper's simulation 1 (0.5 m target step in x) with `variant`.
-    fn short_run(variant: Variant, duration: f64) -> Trace {
-        let model = builtin::paper_model();
-        let task = Task::Planar(builtin::paper_task(&model));
-        let settings = ControllerSettings { variant, ..ControllerSettings::default() };
-        let mut controller = Controller::new(model.clone(), task, settings).unwrap();
-        let theta0 = DVector::from_row_slice(&builtin::PAPER_INITIAL_POSTURE);
-        let target0 = controller.target_at(&theta0);
-        let inputs = Inputs {
-            target: Signal {
-                offset: target0,
-                amplitude: vec![0.5, 0.0, 0.0],
-                shape: Shape::PrefilteredStep { start: 0.0 },
-            },
-            wrench: Signal::constant(vec![0.0; 6]),
-            wrench_frame: model.tool_frame().unwrap(),
-        };
-        let sim_settings =
-            SimulationSettings { duration, step: 2e-3, record_every: 5, ..Default::default() };
-        let mut q0 = DVector::zeros(model.dof());
-        q0.rows_mut(1, 3).copy_from(&theta0);
-        let qd0 = DVector::zeros(model.dof());
-        let mut sim = Simulation::new(model, controller, inputs, sim_settings, q0, qd0).unwrap();
-        sim.run(|_, _| {}).unwrap();
-        sim.into_trace()
-    }
+    use flexbase::controller::Variant;
 
     #[test]
     fn animation_of_two_runs_writes_a_gif() {
@@ -266,7 +245,8 @@ mod tests {
         let tool = model.tool_frame().unwrap();
         let proposed = short_run(Variant::Proposed, 0.6);
         let reference = short_run(Variant::Reference, 0.6);
-        let runs = [("proposed (N = 3)".to_string(), &proposed), ("reference".to_string(), &reference)];
+        let runs =
+            [("proposed (N = 3)".to_string(), &proposed), ("reference".to_string(), &reference)];
         let gif = dir.path().join("sim1.gif");
         animation(&gif, &model, tool, &runs, 50.0, 20.0).unwrap();
         assert_file(&gif, 30_000);

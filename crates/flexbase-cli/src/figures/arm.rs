@@ -102,8 +102,17 @@ where
             picture.column.iter().map(|s| DashedPathElement::new(s.to_vec(), 24, 12, style)),
         )?;
     } else {
-        let style = ShapeStyle::from(column_color).stroke_width(COLUMN_WIDTH);
-        chart.draw_series(picture.column.iter().map(|s| PathElement::new(s.to_vec(), style)))?;
+        // A filled band: plotters rasterises wide, slanted lines with visible steps.
+        let (w, _) = chart.plotting_area().dim_in_pixel();
+        let x = chart.x_range();
+        let half_width = 0.5 * f64::from(COLUMN_WIDTH) * (x.end - x.start) / f64::from(w.max(1));
+        chart.draw_series(
+            picture
+                .column
+                .iter()
+                .filter_map(|s| band(s, half_width))
+                .map(|corners| Polygon::new(corners, column_color.filled())),
+        )?;
     }
     segments(chart, &picture.links, LINK_WIDTH)?;
     chart.draw_series(picture.joints.iter().map(|&p| Circle::new(p, 6, WHITE.filled())))?;
@@ -112,6 +121,18 @@ where
     )?;
     chart.draw_series(std::iter::once(Circle::new(picture.tool, 4, color.filled())))?;
     Ok(())
+}
+
+/// The corners of a band of `half_width` (m) either side of `segment`, or `None` for a
+/// segment of zero length.
+fn band(segment: &[Point; 2], half_width: f64) -> Option<Vec<Point>> {
+    let [(x0, y0), (x1, y1)] = *segment;
+    let length = (x1 - x0).hypot(y1 - y0);
+    if length.is_nan() || length <= 0.0 {
+        return None;
+    }
+    let (nx, ny) = (-(y1 - y0) / length * half_width, (x1 - x0) / length * half_width);
+    Some(vec![(x0 + nx, y0 + ny), (x1 + nx, y1 + ny), (x1 - nx, y1 - ny), (x0 - nx, y0 - ny)])
 }
 
 /// Draws the ground at the world origin: a line with hatching below, `width` (m) wide.
@@ -248,9 +269,11 @@ where
         let style = ShapeStyle::from(c).stroke_width(LINK_WIDTH);
         let anno = chart.draw_series(std::iter::empty::<PathElement<Point>>())?.label(*label);
         if *dashed {
-            anno.legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 30, y)], 9, 5, style));
+            anno.legend(move |(x, y)| {
+                DashedPathElement::new(vec![(x, y), (x + 32, y)], 9, 5, style)
+            });
         } else {
-            anno.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], style));
+            anno.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 32, y)], style));
         }
     }
     if !pictures.is_empty() {
@@ -258,6 +281,7 @@ where
             .configure_series_labels()
             .position(SeriesLabelPosition::LowerRight)
             .label_font((FONT, 16))
+            .legend_area_size(44)
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(160, 160, 160))
             .margin(10)

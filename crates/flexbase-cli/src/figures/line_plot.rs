@@ -101,14 +101,21 @@ struct Prepared<'s> {
     caption: &'s str,
     x_label: &'s str,
     y_label: String,
-    /// Per series: label, dashed, and its finite stretches of points.
-    curves: Vec<(&'s str, bool, Vec<Vec<(f64, f64)>>)>,
+    curves: Vec<Curve<'s>>,
     x_range: (f64, f64),
     /// In data units (also for a log axis).
     y_range: (f64, f64),
     log_y: bool,
     /// No series has a finite point.
     empty: bool,
+}
+
+/// One series, cleaned up.
+struct Curve<'s> {
+    label: &'s str,
+    dashed: bool,
+    /// The runs of consecutive finite points (the line breaks between them).
+    stretches: Vec<Vec<(f64, f64)>>,
 }
 
 impl<'s> Prepared<'s> {
@@ -139,10 +146,10 @@ impl<'s> Prepared<'s> {
                     }
                 }
                 stretches.retain(|s| !s.is_empty());
-                (s.label.as_str(), s.dashed, stretches)
+                Curve { label: s.label.as_str(), dashed: s.dashed, stretches }
             })
             .collect();
-        let points = || curves.iter().flat_map(|c| c.2.iter().flatten());
+        let points = || curves.iter().flat_map(|c| c.stretches.iter().flatten());
         let x_bounds = finite_bounds(points().map(|p| p.0));
         let y_bounds = finite_bounds(points().map(|p| p.1));
         let empty = x_bounds.is_none();
@@ -216,7 +223,7 @@ impl<'s> Prepared<'s> {
             .light_line_style(RGBColor(235, 235, 235))
             .bold_line_style(RGBColor(205, 205, 205))
             .draw()?;
-        for (k, (label, dashed, stretches)) in self.curves.iter().enumerate() {
+        for (k, Curve { label, dashed, stretches }) in self.curves.iter().enumerate() {
             let style = ShapeStyle::from(color(k)).stroke_width(2);
             let first = stretches.first().map_or(&[][..], |s| s.as_slice());
             // The first stretch carries the legend entry (an empty one if the series has no
@@ -237,12 +244,18 @@ impl<'s> Prepared<'s> {
                     )
                 });
             } else {
-                anno.label(*label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 28, y)], legend_style));
+                anno.label(*label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 28, y)], legend_style)
+                });
             }
             for stretch in stretches.iter().skip(1) {
                 if *dashed {
-                    chart.draw_series(DashedLineSeries::new(stretch.iter().copied(), 10, 6, style))?;
+                    chart.draw_series(DashedLineSeries::new(
+                        stretch.iter().copied(),
+                        10,
+                        6,
+                        style,
+                    ))?;
                 } else {
                     chart.draw_series(LineSeries::new(stretch.iter().copied(), style))?;
                 }
@@ -254,14 +267,18 @@ impl<'s> Prepared<'s> {
             let style = TextStyle::from((FONT, 20).into_font())
                 .color(&RGBColor(120, 120, 120))
                 .pos(Pos::new(HPos::Center, VPos::Center));
-            area.strip_coord_spec()
-                .draw(&Text::new("no finite data", ((w / 2) as i32, (h / 2) as i32), style))?;
+            area.strip_coord_spec().draw(&Text::new(
+                "no finite data",
+                ((w / 2) as i32, (h / 2) as i32),
+                style,
+            ))?;
         }
         if !self.curves.is_empty() {
             chart
                 .configure_series_labels()
                 .position(SeriesLabelPosition::UpperRight)
                 .label_font((FONT, 16))
+                .legend_area_size(42)
                 .background_style(WHITE.mix(0.85))
                 .border_style(RGBColor(160, 160, 160))
                 .margin(10)
@@ -295,8 +312,19 @@ fn linear_ticks(range: (f64, f64)) -> impl Fn(&f64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_support::{assert_file, TempDir};
+    use super::super::test_support::{assert_file, short_run, TempDir};
     use super::*;
+    use flexbase::controller::Variant;
+
+    #[test]
+    fn time_series_reads_a_trace_column_against_time() {
+        let trace = short_run(Variant::Proposed, 0.1);
+        let s = time_series(&trace, "e_t", "e_t, proposed", true).unwrap();
+        assert_eq!(s.x, trace.column("time").unwrap());
+        assert_eq!(s.y.len(), s.x.len());
+        assert!(s.dashed && s.label == "e_t, proposed");
+        assert!(time_series(&trace, "no_such_column", "x", false).is_none());
+    }
 
     #[test]
     fn line_plot_writes_png_and_svg() {
@@ -350,7 +378,8 @@ mod tests {
         assert_file(&stem.with_extension("png"), 20_000);
         // A flat series alone, linear, and one with no finite data.
         let nan = vec![f64::NAN; t.len()];
-        for (name, y, log_y) in [("flat", &flat, false), ("flat_log", &flat, true), ("nan", &nan, true)]
+        for (name, y, log_y) in
+            [("flat", &flat, false), ("flat_log", &flat, true), ("nan", &nan, true)]
         {
             let stem = dir.path().join(name);
             let series = [Series { label: name.into(), x: &t, y, dashed: false }];
@@ -363,7 +392,8 @@ mod tests {
     fn mismatched_lengths_are_an_error() {
         let dir = TempDir::new("mismatch");
         let series = [Series { label: "bad".into(), x: &[0.0, 1.0], y: &[0.0], dashed: false }];
-        let err = line_plot(&dir.path().join("bad"), "t", "c", "x", "y", &series, false).unwrap_err();
+        let err =
+            line_plot(&dir.path().join("bad"), "t", "c", "x", "y", &series, false).unwrap_err();
         assert!(err.to_string().contains("bad"), "{err}");
     }
 

@@ -10,9 +10,6 @@
 //! - [`arm_figure`]: postures of the arm projected on the world xy plane.
 //! - [`animation`]: runs side by side, the arm moving with the base deflection magnified.
 
-// The subcommand that writes figures lands separately; until then only the tests call in.
-#![cfg_attr(not(test), allow(dead_code))]
-
 mod animation;
 mod arm;
 mod line_plot;
@@ -24,12 +21,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-#[allow(unused_imports)] // Until the subcommand that writes figures uses them.
-pub use {
-    animation::animation,
-    arm::arm_figure,
-    line_plot::{line_plot, time_series, Series},
-};
+pub use animation::animation;
+pub use arm::arm_figure;
+pub use line_plot::{line_plot, time_series, Series};
 
 /// The font family every figure uses; the embedded font is registered under this name.
 const FONT: &str = "sans-serif";
@@ -40,8 +34,9 @@ static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 /// Registers the embedded font with plotters once; every figure calls this first.
 fn ensure_font() -> anyhow::Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED
-        .get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
+    });
     if ok {
         Ok(())
     } else {
@@ -139,7 +134,7 @@ fn format_factor(factor: f64) -> String {
 fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
     let span = hi - lo;
     let scale = lo.abs().max(hi.abs());
-    if !(span > 1e-12 * scale) || span == 0.0 {
+    if span.is_nan() || span <= 1e-12 * scale {
         let pad = if scale > 0.0 { 0.1 * scale } else { 1.0 };
         (lo - pad, hi + pad)
     } else {
@@ -175,6 +170,11 @@ fn equal_aspect(x: (f64, f64), y: (f64, f64), pixels: (u32, u32)) -> ((f64, f64)
 mod test_support {
     use std::path::{Path, PathBuf};
 
+    use flexbase::builtin;
+    use flexbase::controller::{Controller, ControllerSettings, Task, Variant};
+    use flexbase::sim::{Inputs, Shape, Signal, Simulation, SimulationSettings, Trace};
+    use nalgebra::DVector;
+
     /// A fresh directory under the system temp dir, removed on drop unless
     /// `FLEXBASE_KEEP_FIGURES` is set (to look at the figures).
     pub struct TempDir(PathBuf);
@@ -200,11 +200,43 @@ mod test_support {
         }
     }
 
+    /// A short run of the paper's simulation 1 (0.5 m target step in x) with `variant`.
+    pub fn short_run(variant: Variant, duration: f64) -> Trace {
+        let model = builtin::paper_model();
+        let task = Task::Planar(builtin::paper_task(&model));
+        let settings = ControllerSettings { variant, ..ControllerSettings::default() };
+        let mut controller = Controller::new(model.clone(), task, settings).unwrap();
+        let theta0 = DVector::from_row_slice(&builtin::PAPER_INITIAL_POSTURE);
+        let target0 = controller.target_at(&theta0);
+        let inputs = Inputs {
+            target: Signal {
+                offset: target0,
+                amplitude: vec![0.5, 0.0, 0.0],
+                shape: Shape::PrefilteredStep { start: 0.0 },
+            },
+            wrench: Signal::constant(vec![0.0; 6]),
+            wrench_frame: model.tool_frame().unwrap(),
+        };
+        let sim_settings =
+            SimulationSettings { duration, step: 2e-3, record_every: 5, ..Default::default() };
+        let mut q0 = DVector::zeros(model.dof());
+        q0.rows_mut(1, 3).copy_from(&theta0);
+        let qd0 = DVector::zeros(model.dof());
+        let mut sim = Simulation::new(model, controller, inputs, sim_settings, q0, qd0).unwrap();
+        sim.run(|_, _| {}).unwrap();
+        sim.into_trace()
+    }
+
     /// Asserts that `path` exists and has at least `min_bytes`.
     #[track_caller]
     pub fn assert_file(path: &Path, min_bytes: u64) {
-        let len = std::fs::metadata(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).len();
-        assert!(len >= min_bytes, "{} has {len} bytes, expected at least {min_bytes}", path.display());
+        let len =
+            std::fs::metadata(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).len();
+        assert!(
+            len >= min_bytes,
+            "{} has {len} bytes, expected at least {min_bytes}",
+            path.display()
+        );
     }
 }
 

@@ -91,7 +91,11 @@ impl LocalReport {
 }
 
 /// `(g_b, ∂V_c/∂x_b)` at configuration `q` for `target`, from the controller's model.
-fn base_terms(c: &mut Controller, q: &DVector<f64>, target: &[f64]) -> (DVector<f64>, DVector<f64>) {
+fn base_terms(
+    c: &mut Controller,
+    q: &DVector<f64>,
+    target: &[f64],
+) -> (DVector<f64>, DVector<f64>) {
     let m = c.model.base_dof();
     forward_kinematics(&c.model, &mut c.data, q);
     frame_jacobian(&c.model, &mut c.data, c.task.frame());
@@ -206,7 +210,11 @@ pub fn check_assumptions(controller: &Controller, region: &SampleRegion) -> Assu
 /// The local contraction factor, Hessian of V_0 and stability condition at arm angles
 /// `theta` and `target`, with a converged estimate (tolerance 1e-13 √J, ≤ 200
 /// iterations). `None` if the estimate does not converge there.
-pub fn local_report(controller: &Controller, theta: &DVector<f64>, target: &[f64]) -> Option<LocalReport> {
+pub fn local_report(
+    controller: &Controller,
+    theta: &DVector<f64>,
+    target: &[f64],
+) -> Option<LocalReport> {
     let mut c = controller.clone();
     c.settings.variant = Variant::Proposed;
     c.settings.warm_start = false;

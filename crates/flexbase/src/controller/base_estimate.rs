@@ -8,7 +8,7 @@
 //! For a contraction with factor ρ: a priori `‖x⁽ᴺ⁾ − x̄‖_K ≤ ρᴺ‖x̄‖_K` (from 0), a
 //! posteriori `‖x⁽ᵏ⁾ − x̄‖_K ≤ ‖x⁽ᵏ⁺¹⁾ − x⁽ᵏ⁾‖_K / (1 − ρ)`.
 
-use super::{ControllerConfigError, Controller};
+use super::{Controller, ControllerConfigError};
 
 /// How many iterations the estimator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -123,6 +123,28 @@ pub struct EstimatorDiagnostics {
 }
 
 impl Controller {
+    /// The map `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))` of (8) at base deflection
+    /// `x` (m, rad), arm angles `theta` and `target`, written to `out`. Its fixed point is
+    /// the quasi-static estimate. Allocation-free.
+    ///
+    /// # Panics
+    /// If a length is wrong (a caller bug).
+    #[track_caller]
+    pub fn fixed_point_map(
+        &mut self,
+        x: &nalgebra::DVector<f64>,
+        theta: &nalgebra::DVector<f64>,
+        target: &[f64],
+        out: &mut nalgebra::DVector<f64>,
+    ) {
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        assert!(x.len() == m && theta.len() == n && out.len() == m, "wrong lengths");
+        self.q.rows_mut(m, n).copy_from(theta);
+        self.x.copy_from(x);
+        self.evaluate_at_x(target);
+        out.copy_from(&self.x_new);
+    }
+
     fn k_norm_of_x_new(&self) -> f64 {
         let k = self.model.base_stiffness();
         let m = self.x_new.len();
@@ -141,7 +163,11 @@ impl Controller {
     ///
     /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
     /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate).
-    pub(super) fn estimate(&mut self, target: &[f64], final_pass: bool) -> super::EstimatorDiagnostics {
+    pub(super) fn estimate(
+        &mut self,
+        target: &[f64],
+        final_pass: bool,
+    ) -> super::EstimatorDiagnostics {
         let mut d = EstimatorDiagnostics::default();
         if self.settings.warm_start {
             self.x.copy_from(&self.warm);
@@ -150,7 +176,9 @@ impl Controller {
         }
         let (fixed, cap, tol) = match self.settings.iterations {
             Iterations::Fixed(n) => (true, n, self.settings.convergence_tolerance),
-            Iterations::Tolerance { tolerance, max_iterations } => (false, max_iterations, tolerance),
+            Iterations::Tolerance { tolerance, max_iterations } => {
+                (false, max_iterations, tolerance)
+            }
         };
         let mut prev_step = f64::NAN;
         let mut k = 0;

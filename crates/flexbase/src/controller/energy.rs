@@ -13,7 +13,7 @@
 
 use nalgebra::DVector;
 
-use super::{Controller, ControlOutput, EstimateStatus, TaskPotential, Variant};
+use super::{ControlOutput, Controller, EstimateStatus, TaskPotential, Variant};
 use crate::data::Data;
 use crate::dynamics::energy::kinetic_energy;
 use crate::gravity::potential_energy;

@@ -38,7 +38,9 @@ pub mod task;
 use nalgebra::{DMatrix, DVector};
 
 pub use base_estimate::{EstimateStatus, EstimatorDiagnostics, Iterations};
-pub use task::{PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential};
+pub use task::{
+    PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
+};
 
 use crate::data::Data;
 use crate::dynamics::forward::cholesky_in_place;
@@ -561,9 +563,12 @@ impl Controller {
         }
         let scale = (0..r).map(|i| self.jjt[(i, i)]).fold(0.0, f64::max).max(1e-300);
         diag.jacobian_margin = match cholesky_in_place(&mut self.jjt) {
-            Ok(()) => (0..r).map(|i| self.jjt[(i, i)].powi(2)).fold(f64::INFINITY, f64::min) / scale,
+            Ok(()) => {
+                (0..r).map(|i| self.jjt[(i, i)].powi(2)).fold(f64::INFINITY, f64::min) / scale
+            }
             Err(_) => 0.0,
         };
-        diag.singular_jacobian = r <= n && diag.jacobian_margin < self.settings.singularity_threshold;
+        diag.singular_jacobian =
+            r <= n && diag.jacobian_margin < self.settings.singularity_threshold;
     }
 }

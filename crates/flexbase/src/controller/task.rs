@@ -318,7 +318,8 @@ impl TaskPotential for SpatialPoseTask {
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         let dp = Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
-        let trans = -Vector3::new(rate[0], rate[1], rate[2]).dot(&(self.translational_stiffness * dp));
+        let trans =
+            -Vector3::new(rate[0], rate[1], rate[2]).dot(&(self.translational_stiffness * dp));
         // Target angular velocity (world): ω₀ = 2 vec(q̇₀ ⊗ q₀*). A target rotating at ω₀
         // changes R₀ᵀR as the tool rotating at −ω₀ would.
         let q0 = nalgebra::Quaternion::new(target[3], target[4], target[5], target[6]);

@@ -11,7 +11,13 @@ use crate::spatial::Motion;
 /// `data.kinetic_energy`.
 #[track_caller]
 pub fn kinetic_energy(model: &Model, data: &mut Data, v: &DVector<f64>) -> f64 {
-    assert_eq!(v.len(), model.dof(), "v has {} entries, the model has {} DoF", v.len(), model.dof());
+    assert_eq!(
+        v.len(),
+        model.dof(),
+        "v has {} entries, the model has {} DoF",
+        v.len(),
+        model.dof()
+    );
     let mut twice = 0.0;
     for i in 0..model.dof() {
         let s = data.motion_subspaces[i];

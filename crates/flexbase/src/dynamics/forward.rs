@@ -36,7 +36,13 @@ pub fn forward_dynamics<'d>(
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
-    assert_eq!(tau.len(), model.dof(), "tau has {} entries, the model has {} DoF", tau.len(), model.dof());
+    assert_eq!(
+        tau.len(),
+        model.dof(),
+        "tau has {} entries, the model has {} DoF",
+        tau.len(),
+        model.dof()
+    );
     forward_kinematics(model, data, q);
     let zero = std::mem::take(&mut data.zero_dof);
     rnea_after_kinematics(model, data, v, &zero);

@@ -233,7 +233,9 @@ impl Simulation {
         }
         if let ControlMode::Sampled { rate } = s.control {
             if !(rate.is_finite() && rate > 0.0) {
-                return Err(SimulationError::Invalid(format!("control rate {rate} Hz must be positive")));
+                return Err(SimulationError::Invalid(format!(
+                    "control rate {rate} Hz must be positive"
+                )));
             }
         }
         if s.record_every == 0 {
@@ -382,13 +384,8 @@ impl Simulation {
         }
         let mut sample = FieldSample::default();
         if audit {
-            sample.storage = storage_function(
-                &self.plant,
-                &mut self.plant_data,
-                q,
-                v,
-                self.controller.output(),
-            );
+            sample.storage =
+                storage_function(&self.plant, &mut self.plant_data, q, v, self.controller.output());
             sample.powers = self.controller.power_terms(
                 &self.plant,
                 q,
@@ -460,13 +457,22 @@ impl Simulation {
                 }
                 for i in 0..nv {
                     self.q[i] += h / 6.0
-                        * (self.k_q[0][i] + 2.0 * self.k_q[1][i] + 2.0 * self.k_q[2][i] + self.k_q[3][i]);
+                        * (self.k_q[0][i]
+                            + 2.0 * self.k_q[1][i]
+                            + 2.0 * self.k_q[2][i]
+                            + self.k_q[3][i]);
                     self.q_dot[i] += h / 6.0
-                        * (self.k_v[0][i] + 2.0 * self.k_v[1][i] + 2.0 * self.k_v[2][i] + self.k_v[3][i]);
+                        * (self.k_v[0][i]
+                            + 2.0 * self.k_v[1][i]
+                            + 2.0 * self.k_v[2][i]
+                            + self.k_v[3][i]);
                 }
                 for j in 0..5 {
                     self.energy[j] += h / 6.0
-                        * (self.k_e[0][j] + 2.0 * self.k_e[1][j] + 2.0 * self.k_e[2][j] + self.k_e[3][j]);
+                        * (self.k_e[0][j]
+                            + 2.0 * self.k_e[1][j]
+                            + 2.0 * self.k_e[2][j]
+                            + self.k_e[3][j]);
                 }
             }
             Integrator::SemiImplicitEuler => {
@@ -537,4 +543,3 @@ fn powers_array(p: &PowerTerms) -> [f64; 5] {
 /// Names of the five power terms, in the order of the energy integrals.
 pub const POWER_TERM_NAMES: [&str; 5] =
     ["arm_damping", "base_damping", "port", "moving_target", "finite_n"];
-

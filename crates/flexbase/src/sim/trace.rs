@@ -73,7 +73,9 @@ impl Trace {
         }
         let (target_names, error_names): (&[&str], &[&str]) = match task {
             Task::Planar(_) => (&["u", "w", "angle"], &["u", "w", "angle"]),
-            Task::Pose(_) => (&["x", "y", "z", "qw", "qx", "qy", "qz"], &["x", "y", "z", "rx", "ry", "rz"]),
+            Task::Pose(_) => {
+                (&["x", "y", "z", "qw", "qx", "qy", "qz"], &["x", "y", "z", "rx", "ry", "rz"])
+            }
             Task::Position(_) => (&["x", "y", "z"], &["x", "y", "z"]),
         };
         let target_unit = |s: &str| match s {

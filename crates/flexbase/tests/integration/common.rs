@@ -167,7 +167,8 @@ pub fn random_spec(rng: &mut Rng, name: &str, shape: RandomShape) -> ModelSpec {
         let parent = links.len() - 1;
         push(rng, &mut links, jt, parent);
     }
-    let mut kinds: Vec<JointType> = (shape.base_dof..shape.movable).map(|_| movable_type(rng)).collect();
+    let mut kinds: Vec<JointType> =
+        (shape.base_dof..shape.movable).map(|_| movable_type(rng)).collect();
     for _ in 0..shape.fixed {
         let at = (rng.uniform(0.0, 1.0) * (kinds.len() + 1) as f64) as usize;
         kinds.insert(at.min(kinds.len()), JointType::Fixed);
@@ -237,8 +238,8 @@ pub fn is_branching(model: &Model) -> bool {
     model.joints().iter().enumerate().skip(1).any(|(i, j)| j.parent != Some(i - 1))
 }
 
-/// Every model the identity tests run on: the shipped ones, the benchmark chains and the
-/// random chain and trees.
+/// Every model the identity tests run on: the shipped ones, the benchmark chains, the
+/// random chain and trees, and models derived with a payload or new arm masses.
 pub fn identity_models() -> Vec<Model> {
     let mut models = shipped_models();
     models.push(bench_models::bench_1p3());
@@ -246,6 +247,15 @@ pub fn identity_models() -> Vec<Model> {
     models.push(random_chain());
     models.push(random_tree());
     models.push(random_tree_13());
+    // Derived models: their bodies change after the build, so the kernels' cached
+    // per-body shortcuts must be refreshed (a point mass plus an offset payload is no
+    // longer a point mass).
+    let paper = flexbase::builtin::paper_model();
+    let tool = paper.tool_frame().unwrap();
+    models.push(paper.with_payload(tool, 2.0, Vector3::new(0.05, 0.1, 0.0)).unwrap());
+    let chain = random_chain();
+    let masses: Vec<f64> = (0..chain.arm_dof()).map(|k| 0.5 + 0.4 * k as f64).collect();
+    models.push(chain.with_arm_masses(&masses).unwrap());
     models
 }
 

@@ -71,7 +71,10 @@ fn states(model: &Model, seed: u64) -> Vec<(DVector<f64>, DVector<f64>, DVector<
 fn the_random_models_cover_chains_trees_and_bases() {
     let models = identity_models();
     assert!(models.iter().any(is_branching), "a branching tree");
-    assert!(models.iter().any(|m| !is_branching(m) && m.base_dof() == 2), "a chain on a 2-DoF base");
+    assert!(
+        models.iter().any(|m| !is_branching(m) && m.base_dof() == 2),
+        "a chain on a 2-DoF base"
+    );
     assert!(random_tree().joints().iter().any(|j| j.kind == flexbase::JointKind::Prismatic));
     assert_eq!(random_tree_13().dof(), 13);
 }
@@ -107,8 +110,18 @@ fn frame_jacobian_matches_finite_differences_of_kinematics() {
                     worst = worst.max((jac.fixed_view::<3, 1>(3, i) - ang).amax());
                     for r in 0..3 {
                         let what = format!("{} frame {f} column {i}", model.name());
-                        assert!((jac[(r, i)] - lin[r]).abs() < FD_TOL, "{what} linear {r}: {} vs {}", jac[(r, i)], lin[r]);
-                        assert!((jac[(r + 3, i)] - ang[r]).abs() < FD_TOL, "{what} angular {r}: {} vs {}", jac[(r + 3, i)], ang[r]);
+                        assert!(
+                            (jac[(r, i)] - lin[r]).abs() < FD_TOL,
+                            "{what} linear {r}: {} vs {}",
+                            jac[(r, i)],
+                            lin[r]
+                        );
+                        assert!(
+                            (jac[(r + 3, i)] - ang[r]).abs() < FD_TOL,
+                            "{what} angular {r}: {} vs {}",
+                            jac[(r + 3, i)],
+                            ang[r]
+                        );
                     }
                 }
             }
@@ -136,7 +149,12 @@ fn gravity_torques_are_the_gradient_of_potential_energy() {
                 let vm = potential_energy(&model, &mut data);
                 let fd = (vp - vm) / (2.0 * H);
                 worst = worst.max((g[i] - fd).abs() / scale);
-                assert!((g[i] - fd).abs() < FD_TOL * scale, "{} g[{i}] = {} vs ∂V/∂q = {fd}", model.name(), g[i]);
+                assert!(
+                    (g[i] - fd).abs() < FD_TOL * scale,
+                    "{} g[{i}] = {} vs ∂V/∂q = {fd}",
+                    model.name(),
+                    g[i]
+                );
             }
         }
     }
@@ -160,16 +178,30 @@ fn mass_matrix_matches_rnea_columns_and_kinetic_energy() {
                 let col = rnea(&model, &mut data, &q, &zero, &unit(n, i)) - &g;
                 worst = worst.max((m.column(i) - &col).amax() / scale);
                 for r in 0..n {
-                    assert!((m[(r, i)] - col[r]).abs() < ALG_TOL * scale, "{} M[{r},{i}] = {} vs RNEA {}", model.name(), m[(r, i)], col[r]);
+                    assert!(
+                        (m[(r, i)] - col[r]).abs() < ALG_TOL * scale,
+                        "{} M[{r},{i}] = {} vs RNEA {}",
+                        model.name(),
+                        m[(r, i)],
+                        col[r]
+                    );
                 }
             }
             assert_eq!(m, m.transpose(), "{}: M is symmetric bit for bit", model.name());
             let min_eig = m.clone().symmetric_eigen().eigenvalues.min();
-            assert!(min_eig > 0.0, "{}: M not positive definite (λ_min = {min_eig:e})", model.name());
+            assert!(
+                min_eig > 0.0,
+                "{}: M not positive definite (λ_min = {min_eig:e})",
+                model.name()
+            );
             forward_kinematics(&model, &mut data, &q);
             let t = kinetic_energy(&model, &mut data, &v);
             let quad = 0.5 * v.dot(&(&m * &v));
-            assert!((t - quad).abs() < ALG_TOL * quad.max(1.0), "{}: T = {t} vs ½vᵀMv = {quad}", model.name());
+            assert!(
+                (t - quad).abs() < ALG_TOL * quad.max(1.0),
+                "{}: T = {t} vs ½vᵀMv = {quad}",
+                model.name()
+            );
         }
     }
     eprintln!("largest relative CRBA − RNEA column error: {worst:e}");
@@ -205,7 +237,12 @@ fn coriolis_matrix_from_christoffel_symbols_matches_rnea_and_is_passive() {
             for i in 0..n {
                 let want = h[i] - g[i];
                 worst_cv = worst_cv.max((cv[i] - want).abs() / scale);
-                assert!((cv[i] - want).abs() < FD_TOL * scale, "{} (Cv)[{i}] = {} vs h − g = {want}", model.name(), cv[i]);
+                assert!(
+                    (cv[i] - want).abs() < FD_TOL * scale,
+                    "{} (Cv)[{i}] = {} vs h − g = {want}",
+                    model.name(),
+                    cv[i]
+                );
             }
             let mdot = (mass_matrix(&model, &mut data, &(&q + &v * H)).clone()
                 - mass_matrix(&model, &mut data, &(&q - &v * H)).clone())
@@ -213,7 +250,11 @@ fn coriolis_matrix_from_christoffel_symbols_matches_rnea_and_is_passive() {
             let s = &mdot - &c * 2.0;
             let asym = inf_norm(&(&s + s.transpose()));
             worst_skew = worst_skew.max(asym / scale);
-            assert!(asym < FD_TOL * scale, "{}: Ṁ − 2C not skew (|S + Sᵀ| = {asym:e})", model.name());
+            assert!(
+                asym < FD_TOL * scale,
+                "{}: Ṁ − 2C not skew (|S + Sᵀ| = {asym:e})",
+                model.name()
+            );
         }
     }
     eprintln!("largest relative errors: Cv {worst_cv:e}, Ṁ − 2C symmetric part {worst_skew:e}");
@@ -246,7 +287,13 @@ fn energy(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f64>) ->
 
 /// The largest |E(t) − E(0)| of a passive (τ = 0, undamped, with gravity) motion over
 /// `duration` (s), integrated with classic RK4 at step `dt` (s).
-fn rk4_energy_drift(model: &Model, q0: &DVector<f64>, v0: &DVector<f64>, duration: f64, dt: f64) -> f64 {
+fn rk4_energy_drift(
+    model: &Model,
+    q0: &DVector<f64>,
+    v0: &DVector<f64>,
+    duration: f64,
+    dt: f64,
+) -> f64 {
     let mut data = Data::new(model);
     let tau = DVector::zeros(model.dof());
     let mut acc = |q: &DVector<f64>, v: &DVector<f64>| -> DVector<f64> {
@@ -282,25 +329,45 @@ fn rk4_energy_drift(model: &Model, q0: &DVector<f64>, v0: &DVector<f64>, duratio
 /// asymptotic regime.
 #[test]
 fn passive_chain_conserves_energy_with_fourth_order_rk4() {
-    let models = [flexbase::builtin::paper_model(), crate::common::random_chain(), bench_models::bench_1p3()];
+    let models = [
+        flexbase::builtin::paper_model(),
+        crate::common::random_chain(),
+        bench_models::bench_1p3(),
+    ];
     for model in &models {
         let mut rng = Rng::new(99);
         let q0 = random_q(&mut rng, model);
         let v0 = rng.vector(model.dof(), -0.5, 0.5);
         let dts = [4e-3, 2e-3, 1e-3];
-        let drifts: Vec<f64> = dts.iter().map(|&dt| rk4_energy_drift(model, &q0, &v0, 0.5, dt)).collect();
+        let drifts: Vec<f64> =
+            dts.iter().map(|&dt| rk4_energy_drift(model, &q0, &v0, 0.5, dt)).collect();
         let e0 = energy(model, &mut Data::new(model), &q0, &v0).abs().max(1.0);
-        assert!(drifts[2] < 1e-6 * e0, "{}: energy drift {:e} J at dt = 1 ms", model.name(), drifts[2]);
+        assert!(
+            drifts[2] < 1e-6 * e0,
+            "{}: energy drift {:e} J at dt = 1 ms",
+            model.name(),
+            drifts[2]
+        );
         eprintln!("{}: energy drift {drifts:?} J at dt = {dts:?} s", model.name());
         for w in drifts.windows(2) {
             let ratio = w[0] / w[1];
-            assert!((10.0..=22.0).contains(&ratio), "{}: drifts {drifts:?}, ratio {ratio}", model.name());
+            assert!(
+                (10.0..=22.0).contains(&ratio),
+                "{}: drifts {drifts:?}, ratio {ratio}",
+                model.name()
+            );
         }
     }
 }
 
 /// Everything the kernels compute at one state, as bits.
-fn snapshot(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f64>, a: &DVector<f64>) -> Vec<u64> {
+fn snapshot(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    a: &DVector<f64>,
+) -> Vec<u64> {
     let mut out: Vec<f64> = Vec::new();
     forward_kinematics(model, data, q);
     for f in 0..model.frames().len() {
@@ -373,14 +440,22 @@ fn expect_error(spec: &ModelSpec, culprit: &str, matches: impl Fn(&ModelError) -
 fn negative_mass_is_rejected() {
     let mut spec = valid_spec();
     spec.links[2].inertia.mass = -1.0;
-    expect_error(&spec, "link2", |e| matches!(e, ModelError::InvalidMass { link, value } if link == "link2" && *value == -1.0));
+    expect_error(
+        &spec,
+        "link2",
+        |e| matches!(e, ModelError::InvalidMass { link, value } if link == "link2" && *value == -1.0),
+    );
 }
 
 #[test]
 fn inertia_that_is_not_positive_semidefinite_is_rejected() {
     let mut spec = valid_spec();
     spec.links[3].inertia.rotational = Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, -0.01));
-    expect_error(&spec, "link3", |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link3" && reason.contains("positive semi-definite")));
+    expect_error(
+        &spec,
+        "link3",
+        |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link3" && reason.contains("positive semi-definite")),
+    );
 }
 
 #[test]
@@ -388,8 +463,13 @@ fn inertia_violating_the_triangle_inequality_is_rejected() {
     let mut spec = valid_spec();
     // Positive definite, but no rigid body has I_zz > I_xx + I_yy.
     let r = Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
-    spec.links[4].inertia.rotational = r * Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, 0.25)) * r.transpose();
-    expect_error(&spec, "link4", |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link4" && reason.contains("triangle")));
+    spec.links[4].inertia.rotational =
+        r * Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, 0.25)) * r.transpose();
+    expect_error(
+        &spec,
+        "link4",
+        |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link4" && reason.contains("triangle")),
+    );
 }
 
 #[test]
@@ -406,7 +486,11 @@ fn unknown_parent_link_is_rejected() {
     let mut spec = valid_spec();
     spec.joints[3].parent = "nowhere".into();
     let name = spec.joints[3].name.clone();
-    expect_error(&spec, "nowhere", |e| matches!(e, ModelError::UnknownLink { joint, link } if *joint == name && link == "nowhere"));
+    expect_error(
+        &spec,
+        "nowhere",
+        |e| matches!(e, ModelError::UnknownLink { joint, link } if *joint == name && link == "nowhere"),
+    );
     assert!(spec.build().unwrap_err().to_string().contains(&name));
 }
 
@@ -414,16 +498,25 @@ fn unknown_parent_link_is_rejected() {
 fn frame_on_unknown_link_is_rejected() {
     let mut spec = valid_spec();
     spec.frames[1].link = "ghost".into();
-    expect_error(&spec, "ghost", |e| matches!(e, ModelError::UnknownFrameLink { frame, link } if frame == "frame1" && link == "ghost"));
+    expect_error(
+        &spec,
+        "ghost",
+        |e| matches!(e, ModelError::UnknownFrameLink { frame, link } if frame == "frame1" && link == "ghost"),
+    );
     assert!(spec.build().unwrap_err().to_string().contains("frame1"));
 }
 
 #[test]
 fn base_stiffness_that_is_not_positive_definite_is_rejected() {
-    for k in [DMatrix::from_row_slice(2, 2, &[1e4, 0.0, 0.0, -1.0]), DMatrix::from_row_slice(2, 2, &[1e4, 1e4, 1e4, 1e4])] {
+    for k in [
+        DMatrix::from_row_slice(2, 2, &[1e4, 0.0, 0.0, -1.0]),
+        DMatrix::from_row_slice(2, 2, &[1e4, 1e4, 1e4, 1e4]),
+    ] {
         let mut spec = valid_spec();
         spec.base.as_mut().unwrap().stiffness = k;
-        expect_error(&spec, "stiffness", |e| matches!(e, ModelError::BaseNotPositiveDefinite { matrix: "stiffness", .. }));
+        expect_error(&spec, "stiffness", |e| {
+            matches!(e, ModelError::BaseNotPositiveDefinite { matrix: "stiffness", .. })
+        });
     }
 }
 
@@ -431,7 +524,9 @@ fn base_stiffness_that_is_not_positive_definite_is_rejected() {
 fn asymmetric_base_stiffness_is_rejected() {
     let mut spec = valid_spec();
     spec.base.as_mut().unwrap().stiffness = DMatrix::from_row_slice(2, 2, &[1e4, 10.0, 0.0, 1e4]);
-    expect_error(&spec, "stiffness", |e| matches!(e, ModelError::BaseNotSymmetric { matrix: "stiffness" }));
+    expect_error(&spec, "stiffness", |e| {
+        matches!(e, ModelError::BaseNotSymmetric { matrix: "stiffness" })
+    });
 }
 
 #[test]
@@ -439,7 +534,11 @@ fn nan_placement_is_rejected() {
     let mut spec = valid_spec();
     spec.joints[1].placement.translation.vector.y = f64::NAN;
     let name = spec.joints[1].name.clone();
-    expect_error(&spec, &name, |e| matches!(e, ModelError::NonFinite { what } if what.contains(&name)));
+    expect_error(
+        &spec,
+        &name,
+        |e| matches!(e, ModelError::NonFinite { what } if what.contains(&name)),
+    );
 }
 
 #[test]
@@ -447,12 +546,21 @@ fn base_joints_that_do_not_lead_the_chain_are_rejected() {
     let mut spec = valid_spec();
     let (first, second) = (spec.joints[0].name.clone(), spec.joints[1].name.clone());
     spec.base.as_mut().unwrap().joints = vec![second.clone(), first];
-    expect_error(&spec, &second, |e| matches!(e, ModelError::BaseNotLeading { joint, dof: 1, expected: 0 } if *joint == second));
+    expect_error(
+        &spec,
+        &second,
+        |e| matches!(e, ModelError::BaseNotLeading { joint, dof: 1, expected: 0 } if *joint == second),
+    );
 }
 
 #[test]
 fn disconnected_link_is_rejected() {
     let mut spec = valid_spec();
-    spec.links.push(flexbase::LinkSpec { name: "island".into(), inertia: flexbase::Inertia::zero() });
-    expect_error(&spec, "island", |e| matches!(e, ModelError::NotATree { roots } if roots.iter().any(|r| r == "island")));
+    spec.links
+        .push(flexbase::LinkSpec { name: "island".into(), inertia: flexbase::Inertia::zero() });
+    expect_error(
+        &spec,
+        "island",
+        |e| matches!(e, ModelError::NotATree { roots } if roots.iter().any(|r| r == "island")),
+    );
 }

@@ -1,0 +1,116 @@
+//! The paper's claims on the reconstructed model, from the shipped scenarios, and the
+//! simulator's repeatability. Full 30 s runs (the test profile is optimised).
+
+use flexbase::controller::{Controller, ControllerSettings, Iterations, Variant};
+use flexbase::scenario::{ScenarioSpec, PAPER_SIM1, PAPER_SIM2};
+use flexbase::sim::{Simulation, Trace};
+use nalgebra::DVector;
+
+fn run(
+    text: &str,
+    variant: Variant,
+    n: usize,
+    initial: Option<(DVector<f64>, DVector<f64>)>,
+) -> (Trace, DVector<f64>, DVector<f64>) {
+    let mut spec = ScenarioSpec::from_toml_str(text).unwrap();
+    spec.initial.from_scenario = None;
+    let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+    let c = s.controller.clone();
+    let settings =
+        ControllerSettings { variant, iterations: Iterations::Fixed(n), ..c.settings().clone() };
+    let controller = Controller::new(c.model().clone(), c.task().clone(), settings).unwrap();
+    let (q0, qd0) = initial.unwrap_or((s.q0.clone(), s.q_dot0.clone()));
+    let mut sim = Simulation::new(s.plant, controller, s.inputs, s.settings, q0, qd0).unwrap();
+    sim.run(|_, _| {}).unwrap();
+    let (q, qd) = (sim.q().clone(), sim.q_dot().clone());
+    (sim.into_trace(), q, qd)
+}
+
+#[test]
+fn paper_claims_hold_on_the_reconstructed_model() {
+    let (prop, q, qd) = run(PAPER_SIM1, Variant::Proposed, 3, None);
+    let (reference, _, _) = run(PAPER_SIM1, Variant::Reference, 0, None);
+    let e_ref = reference.last("e_t").unwrap();
+    let e_prop = prop.last("e_t").unwrap();
+    assert!((1e-4..1e-2).contains(&e_ref), "reference static error {e_ref:e} m is not millimetres");
+    assert!(e_prop < 1.8e-5, "proposed N = 3 static error {e_prop:e} m");
+    let (xb, est) =
+        (prop.last("q_base_tilt").unwrap(), prop.last("base_estimate_base_tilt").unwrap());
+    assert!((xb - est).abs() < 1e-2 * xb.abs(), "x̄_b {est:e} does not track x_b {xb:e}");
+    for t in [&prop, &reference] {
+        let r = t.max_abs("energy_residual").unwrap();
+        assert!(r < 1e-8, "energy balance residual {r:e} J");
+    }
+    let (s3, _, _) = run(PAPER_SIM2, Variant::Proposed, 3, Some((q.clone(), qd.clone())));
+    let (s5, _, _) = run(PAPER_SIM2, Variant::Proposed, 5, Some((q, qd)));
+    for t in [&s3, &s5] {
+        let e_r = t.last("e_r").unwrap();
+        assert!((e_r - 0.1).abs() < 1e-3, "simulation 2 e_r = {e_r}");
+        assert!(t.max_abs("energy_residual").unwrap() < 1e-8);
+    }
+    assert!(s5.last("e_t").unwrap() < s3.last("e_t").unwrap());
+}
+
+#[test]
+fn runs_are_bit_for_bit_repeatable() {
+    let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+    spec.simulation.duration = Some(1.0);
+    spec.simulation.control = Some("sampled".into());
+    let go = || {
+        let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+        let mut sim =
+            Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+        sim.run(|_, _| {}).unwrap();
+        sim.into_trace()
+    };
+    let (a, b) = (go(), go());
+    for (x, y) in a.columns.iter().zip(&b.columns) {
+        assert_eq!(x.name, y.name);
+        assert!(
+            x.values.iter().zip(&y.values).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "column {} differs",
+            x.name
+        );
+    }
+}
+
+#[test]
+fn shipped_scenarios_parse_and_build() {
+    for entry in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios")).unwrap()
+    {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let spec = ScenarioSpec::from_toml_str(&text)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        if let Ok(flexbase::scenario::ModelRef::Builtin(name)) = spec.model_ref() {
+            spec.build(flexbase::builtin::model(&name).unwrap())
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+    }
+}
+
+#[test]
+fn scenario_errors_name_the_key_path() {
+    let bad = PAPER_SIM1.replace("iterations = 3", "iterations = 3\nbogus = 1");
+    let e = ScenarioSpec::from_toml_str(&bad).unwrap_err().to_string();
+    assert!(e.contains("bogus"), "{e}");
+    let bad = PAPER_SIM1.replace("stiffness = [100.0, 100.0, 50.0]", "stiffness = [100.0, 100.0]");
+    let e = ScenarioSpec::from_toml_str(&bad)
+        .unwrap()
+        .build(flexbase::builtin::paper_model())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("controller.stiffness"), "{e}");
+    let bad = PAPER_SIM1.replace("step = 0.001", "step = nan");
+    let e = ScenarioSpec::from_toml_str(&bad)
+        .unwrap()
+        .build(flexbase::builtin::paper_model())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("simulation.step"), "{e}");
+}
