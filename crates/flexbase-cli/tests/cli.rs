@@ -225,3 +225,205 @@ fn usage_errors_exit_with_2() {
     fails_with_input_error(&["inspect", "paper", "--bogus"], &["--bogus"]);
     assert_eq!(flexbase(&["--help"]).status.code(), Some(0));
 }
+
+fn scenario_file(name: &str) -> String {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios").join(name);
+    p.to_str().unwrap().to_owned()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("flexbase-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn torque_json_has_exactly_the_documented_keys() {
+    let doc = json_ok(&[
+        "torque",
+        "paper",
+        "--theta",
+        "-0.49,1.74,1.9",
+        "--theta-dot",
+        "0.1,0,-0.1",
+        "--json",
+    ]);
+    for key in [
+        "variant",
+        "tau",
+        "tau_gravity",
+        "tau_stiffness",
+        "tau_damping",
+        "base_estimate",
+        "iterations",
+        "converged",
+        "residual",
+        "contraction_estimate",
+        "task_error",
+    ] {
+        assert!(doc.get(key).is_some(), "missing key {key}");
+    }
+    assert_eq!(doc["variant"], "proposed");
+    assert_eq!(doc["iterations"], 3);
+    let tau = numbers(&doc["tau"]);
+    let parts: Vec<Vec<f64>> =
+        ["tau_gravity", "tau_stiffness", "tau_damping"].iter().map(|k| numbers(&doc[*k])).collect();
+    for i in 0..3 {
+        assert!((tau[i] - parts.iter().map(|p| p[i]).sum::<f64>()).abs() < 1e-9);
+    }
+    let rho = doc["contraction_estimate"].as_f64().unwrap();
+    assert!(rho > 0.1 && rho < 0.2, "contraction {rho}");
+}
+
+#[test]
+fn torque_variants_and_iterations() {
+    let reference = json_ok(&[
+        "torque",
+        "paper",
+        "--theta",
+        "-0.49,1.74,1.9",
+        "--variant",
+        "reference",
+        "--json",
+    ]);
+    assert_eq!(numbers(&reference["base_estimate"]), vec![0.0]);
+    let n0 =
+        json_ok(&["torque", "paper", "--theta", "-0.49,1.74,1.9", "--iterations", "0", "--json"]);
+    assert_eq!(
+        numbers(&n0["tau"]),
+        numbers(&reference["tau"]),
+        "N = 0 is the reference controller"
+    );
+    let ideal = json_ok(&[
+        "torque",
+        "paper",
+        "--theta",
+        "-0.49,1.74,1.9",
+        "--variant",
+        "ideal",
+        "--base-deflection",
+        "-0.004",
+        "--json",
+    ]);
+    assert_eq!(numbers(&ideal["base_estimate"]), vec![-0.004]);
+    let target = json_ok(&[
+        "torque",
+        "paper",
+        "--theta",
+        "-0.49,1.74,1.9",
+        "--target",
+        "-0.1,1.4,-1.57",
+        "--json",
+    ]);
+    assert_eq!(numbers(&target["task_error"]).len(), 3);
+}
+
+#[test]
+fn torque_bad_input_exits_2() {
+    fails_with_input_error(&["torque", "paper", "--theta", "1,2"], &["--theta", "3"]);
+    fails_with_input_error(
+        &["torque", "paper", "--theta", "1,2,3", "--target", "1,2"],
+        &["--target"],
+    );
+    fails_with_input_error(
+        &["torque", "paper", "--theta", "1,2,3", "--variant", "magic"],
+        &["magic"],
+    );
+    fails_with_input_error(&["torque", "nosuch", "--theta", "1,2,3"], &["nosuch"]);
+}
+
+#[test]
+fn check_reports_the_paper_assumptions() {
+    let doc = json_ok(&["check", "paper", "--json", "--samples", "100"]);
+    let alpha_g = doc["alpha_g"].as_f64().unwrap();
+    assert!((alpha_g - 0.12).abs() < 0.01, "α_g = {alpha_g}");
+    let rho = doc["local_final_target"]["contraction_factor"].as_f64().unwrap();
+    assert!((rho - 0.14).abs() < 0.01, "local contraction {rho}");
+    assert_eq!(doc["assumption1"], true);
+    assert_eq!(doc["assumption2"], true);
+}
+
+#[test]
+fn check_fails_for_a_too_soft_base() {
+    let out = flexbase(&["check", &scenario_file("paper_soft_base.toml"), "--samples", "20"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("assumption 1"));
+}
+
+#[test]
+fn check_accepts_every_shipped_scenario() {
+    for name in
+        ["paper_sim1.toml", "paper_sim2.toml", "paper_mismatch.toml", "paper_heavy_arm.toml"]
+    {
+        let out = flexbase(&["check", &scenario_file(name), "--samples", "20"]);
+        assert_eq!(out.status.code(), Some(0), "{name}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn simulate_writes_trace_summary_and_figures() {
+    let dir = temp_dir("simulate");
+    let text = std::fs::read_to_string(scenario_file("paper_sim1.toml"))
+        .unwrap()
+        .replace("duration = 30.0", "duration = 2.0");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let out = flexbase(&["simulate", scenario.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let run = &summary["runs"][0];
+    for key in ["name", "controller", "iterations", "steady_state", "energy_residual_max"] {
+        assert!(run.get(key).is_some(), "missing {key}");
+    }
+    for key in ["e_t", "e_r", "x_b", "x_b_estimate"] {
+        assert!(run["steady_state"].get(key).is_some(), "missing steady_state.{key}");
+    }
+    assert!(run["energy_residual_max"].as_f64().unwrap() < 1e-8);
+    let csv = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert!(csv.starts_with("time [s],q_base_tilt [rad]"), "{}", &csv[..80]);
+    assert_eq!(csv.lines().count(), 2002, "header + 2001 rows");
+    for fig in [
+        "error_translation.png",
+        "error_translation.svg",
+        "base_deflection.png",
+        "energy_balance.png",
+    ] {
+        assert!(dir.join(fig).metadata().unwrap().len() > 1000, "{fig}");
+    }
+}
+
+#[test]
+fn paper_reproduces_every_claim() {
+    let dir = temp_dir("paper");
+    let out = flexbase(&["paper", "--out", dir.to_str().unwrap(), "--no-animation"]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let names: Vec<&str> =
+        summary["runs"].as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap()).collect();
+    for name in
+        ["sim1_proposed_n3", "sim1_reference", "sim1_ideal", "sim2_proposed_n3", "sim2_proposed_n5"]
+    {
+        assert!(names.contains(&name), "missing run {name}");
+    }
+    for claim in summary["claims"].as_array().unwrap() {
+        assert_eq!(claim["reproduced"], true, "{claim}");
+    }
+    for fig in [
+        "fig3_postures",
+        "fig4_position_x",
+        "fig5_translational_error",
+        "fig6_orientation_error",
+        "fig7_base_deflection",
+        "fig8_sim2_orientation_error",
+        "fig9_sim2_translational_error",
+        "energy_balance",
+    ] {
+        for ext in ["png", "svg"] {
+            assert!(dir.join(format!("{fig}.{ext}")).exists(), "{fig}.{ext}");
+        }
+    }
+    assert!(dir.join("summary.md").exists());
+}

@@ -62,6 +62,16 @@ pub enum ModelError {
         /// Links that are nobody's child.
         roots: Vec<String>,
     },
+    /// Links that are not below the root (they form a loop of their own).
+    #[error(
+        "links {links:?} are not connected to the root link `{root}` (a detached kinematic loop)"
+    )]
+    Unreachable {
+        /// The root link.
+        root: String,
+        /// The links not reached from it.
+        links: Vec<String>,
+    },
     /// A negative or non-finite mass.
     #[error("link `{link}`: mass must be finite and non-negative, got {value}")]
     InvalidMass {

@@ -634,7 +634,12 @@ impl ModelSpec {
         };
         walk.visit(root, None, IsometryMatrix3::identity());
         if walk.visited != self.links.len() {
-            return Err(ModelError::NotATree { roots: vec![self.links[root].name.clone()] });
+            // Every link has a parent but some are not below the root: a detached loop.
+            let links = (0..self.links.len())
+                .filter(|&l| walk.owner[l].is_none())
+                .map(|l| self.links[l].name.clone())
+                .collect();
+            return Err(ModelError::Unreachable { root: self.links[root].name.clone(), links });
         }
         let Walk { owner, joints, bodies, subtree_end, .. } = walk;
 

@@ -142,3 +142,52 @@ fn rigid_body_kernels_do_not_allocate_on_a_random_13_dof_tree() {
     assert!(common::is_branching(&model));
     check_kernels(&model);
 }
+
+#[test]
+fn warmed_up_control_steps_do_not_allocate() {
+    use flexbase::controller::{Controller, ControllerSettings, Iterations, Task, Variant};
+    let model = flexbase::builtin::paper_model();
+    let theta = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    let theta_dot = DVector::from_row_slice(&[0.1, -0.2, 0.3]);
+    let base = DVector::from_row_slice(&[0.003]);
+    for (variant, iterations) in [
+        (Variant::Proposed, Iterations::Fixed(3)),
+        (Variant::Proposed, Iterations::Tolerance { tolerance: 1e-12, max_iterations: 50 }),
+        (Variant::Reference, Iterations::Fixed(0)),
+        (Variant::Ideal, Iterations::Fixed(0)),
+    ] {
+        let task = Task::Planar(flexbase::builtin::paper_task(&model));
+        let settings = ControllerSettings { variant, iterations, ..Default::default() };
+        let mut c = Controller::new(model.clone(), task, settings).unwrap();
+        let mut target = c.target_at(&theta);
+        target[0] += 0.2;
+        let (q, qd) = (
+            DVector::from_row_slice(&[0.003, -0.4, 1.7, 1.9]),
+            DVector::from_row_slice(&[0.01, 0.1, -0.2, 0.3]),
+        );
+        let tau_ext = DVector::zeros(4);
+        let rate = [0.1, 0.0, 0.0];
+        let mut scratch = DVector::zeros(1);
+        let plant = model.clone();
+        assert_allocation_free(&format!("{variant:?} control step"), || {
+            black_box(c.step(&theta, &theta_dot, &target, Some(&base)).unwrap());
+            black_box(c.power_terms(&plant, &q, &qd, &tau_ext, &target, &rate, &mut scratch));
+        });
+    }
+}
+
+#[test]
+fn warmed_up_simulation_steps_do_not_allocate() {
+    use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
+    use flexbase::sim::Simulation;
+    for control in ["continuous", "sampled"] {
+        let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+        spec.simulation.control = Some(control.into());
+        let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+        let mut sim =
+            Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+        assert_allocation_free(&format!("{control} simulation step"), || {
+            sim.step().unwrap();
+        });
+    }
+}

@@ -15,7 +15,7 @@ use flexbase::{Data, Model};
 use super::arm::{
     arm_ranges, draw_arm, draw_ground, ArmPicture, Point, MARGIN, X_LABEL_AREA, Y_LABEL_AREA,
 };
-use super::{color, ensure_font, format_factor, FONT};
+use super::{color, ensure_font, format_factor, linear_ticks, FONT};
 
 /// At most this many frames; longer runs are subsampled.
 const MAX_FRAMES: usize = 400;
@@ -186,6 +186,8 @@ impl Scene {
                 .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
             chart
                 .configure_mesh()
+                .x_label_formatter(&linear_ticks(x))
+                .y_label_formatter(&linear_ticks(y))
                 .x_desc("world x (m)")
                 .y_desc("world y (m)")
                 .axis_desc_style((FONT, 16))

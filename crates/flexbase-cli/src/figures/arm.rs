@@ -11,7 +11,7 @@ use plotters::prelude::*;
 
 use flexbase::{forward_kinematics, Data, Model};
 
-use super::{color, ensure_font, equal_aspect, split_caption, FONT};
+use super::{color, ensure_font, equal_aspect, linear_ticks, split_caption, FONT};
 
 /// A point of the world xy plane (m).
 pub(super) type Point = (f64, f64);
@@ -254,6 +254,8 @@ where
         .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
     chart
         .configure_mesh()
+        .x_label_formatter(&linear_ticks(x))
+        .y_label_formatter(&linear_ticks(y))
         .x_desc("world x (m)")
         .y_desc("world y (m)")
         .axis_desc_style((FONT, 18))

@@ -11,7 +11,10 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use flexbase::sim::Trace;
 
-use super::{color, ensure_font, finite_bounds, pad_range, split_caption, FONT};
+use super::{
+    color, ensure_font, finite_bounds, linear_ticks, pad_range, scientific_tick, split_caption,
+    FONT,
+};
 
 /// One curve of a [`line_plot`]: `y` against `x` (equal lengths), solid or dashed.
 #[derive(Clone, Debug)]
@@ -195,7 +198,7 @@ impl<'s> Prepared<'s> {
         let (y0, y1) = self.y_range;
         if self.log_y {
             let chart = builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-            self.draw_chart(chart, |v| format!("{v:.0e}"))
+            self.draw_chart(chart, |v| scientific_tick(*v))
         } else {
             let chart = builder.build_cartesian_2d(x0..x1, y0..y1)?;
             self.draw_chart(chart, linear_ticks(self.y_range))
@@ -288,28 +291,6 @@ impl<'s> Prepared<'s> {
     }
 }
 
-/// Tick labels for a linear axis spanning `range`: plain decimals for ordinary
-/// magnitudes, scientific notation when the axis is very small or large; float noise
-/// around zero prints as 0.
-fn linear_ticks(range: (f64, f64)) -> impl Fn(&f64) -> String {
-    let scale = range.0.abs().max(range.1.abs());
-    let scientific = !(1e-3..1e5).contains(&scale);
-    move |v: &f64| {
-        if v.abs() <= 1e-9 * scale {
-            "0".into()
-        } else if scientific {
-            // Trim the mantissa: 2.50e-5 → 2.5e-5.
-            let s = format!("{v:.2e}");
-            let (mantissa, exponent) = s.split_once('e').unwrap_or((&s, "0"));
-            let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
-            format!("{mantissa}e{exponent}")
-        } else {
-            let s = format!("{v:.6}");
-            s.trim_end_matches('0').trim_end_matches('.').to_string()
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::super::test_support::{assert_file, short_run, TempDir};
@@ -395,18 +376,5 @@ mod tests {
         let err =
             line_plot(&dir.path().join("bad"), "t", "c", "x", "y", &series, false).unwrap_err();
         assert!(err.to_string().contains("bad"), "{err}");
-    }
-
-    #[test]
-    fn tick_labels_are_short() {
-        let unit = linear_ticks((-1.0, 1.0));
-        assert_eq!(unit(&0.0), "0");
-        assert_eq!(unit(&1e-17), "0");
-        assert_eq!(unit(&0.25), "0.25");
-        assert_eq!(unit(&(0.1 + 0.2)), "0.3");
-        assert_eq!(unit(&1500.0), "1500");
-        let small = linear_ticks((0.0, 4e-5));
-        assert_eq!(small(&2.5e-5), "2.5e-5");
-        assert_eq!(small(&-1e-5), "-1e-5");
     }
 }

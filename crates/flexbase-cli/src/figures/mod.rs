@@ -129,6 +129,32 @@ fn format_factor(factor: f64) -> String {
     }
 }
 
+/// Tick labels for a linear axis spanning `range`: plain decimals for ordinary
+/// magnitudes, scientific notation when the axis is very small or large; float noise
+/// around zero prints as 0.
+fn linear_ticks(range: (f64, f64)) -> impl Fn(&f64) -> String {
+    let scale = range.0.abs().max(range.1.abs());
+    let scientific = !(1e-3..1e5).contains(&scale);
+    move |v: &f64| {
+        if v.abs() <= 1e-9 * scale {
+            "0".into()
+        } else if scientific {
+            scientific_tick(*v)
+        } else {
+            let s = format!("{v:.6}");
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        }
+    }
+}
+
+/// `v` in scientific notation with a short mantissa: 2.5e-5, 1e-8.
+fn scientific_tick(v: f64) -> String {
+    let s = format!("{v:.2e}");
+    let (mantissa, exponent) = s.split_once('e').unwrap_or((&s, "0"));
+    let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+    format!("{mantissa}e{exponent}")
+}
+
 /// Pads the range `(lo, hi)` by 5 % on each side; a range of (nearly) one value becomes
 /// ±10 % of it (±1 around zero), so a flat line sits mid-plot.
 fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
@@ -251,6 +277,21 @@ mod tests {
         assert!((lo - 1.8).abs() < 1e-12 && (hi - 2.2).abs() < 1e-12);
         let (lo, hi) = pad_range(0.0, 10.0);
         assert!((lo + 0.5).abs() < 1e-12 && (hi - 10.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tick_labels_are_short() {
+        let unit = linear_ticks((-1.0, 1.0));
+        assert_eq!(unit(&0.0), "0");
+        assert_eq!(unit(&1e-17), "0");
+        assert_eq!(unit(&0.25), "0.25");
+        assert_eq!(unit(&(0.1 + 0.2)), "0.3");
+        assert_eq!(unit(&1500.0), "1500");
+        let small = linear_ticks((0.0, 4e-5));
+        assert_eq!(small(&2.5e-5), "2.5e-5");
+        assert_eq!(small(&-1e-5), "-1e-5");
+        assert_eq!(scientific_tick(1.5e-5), "1.5e-5");
+        assert_eq!(scientific_tick(10f64.powi(-8) * (1.0 + f64::EPSILON)), "1e-8");
     }
 
     #[test]

@@ -80,7 +80,7 @@ impl LocalReport {
     /// A-priori iterations from 0 for `‖x⁽ᴺ⁾ − x̄‖_K ≤ accuracy` with factor `rho`
     /// (`ρᴺ‖x̄‖_K ≤ accuracy`); `None` when ρ ≥ 1.
     pub fn iterations_for(&self, accuracy: f64, rho: f64) -> Option<usize> {
-        if !(rho < 1.0 && rho >= 0.0) || accuracy <= 0.0 {
+        if !(0.0..1.0).contains(&rho) || accuracy <= 0.0 {
             return None;
         }
         if self.estimate_norm <= accuracy || rho == 0.0 {

@@ -564,3 +564,91 @@ fn disconnected_link_is_rejected() {
         |e| matches!(e, ModelError::NotATree { roots } if roots.iter().any(|r| r == "island")),
     );
 }
+
+/// Regression: a detached loop (every link has a parent, but two are only each other's)
+/// used to be reported as `NotATree` naming only the root, not the culprits.
+#[test]
+fn detached_loop_names_its_links() {
+    let mut spec = valid_spec();
+    for (name, parent, child) in [("ring_a", "ring1", "ring2"), ("ring_b", "ring2", "ring1")] {
+        spec.links
+            .push(flexbase::LinkSpec { name: child.into(), inertia: flexbase::Inertia::zero() });
+        let mut joint = spec.joints[0].clone();
+        (joint.name, joint.parent, joint.child) = (name.into(), parent.into(), child.into());
+        spec.joints.push(joint);
+    }
+    expect_error(
+        &spec,
+        "ring1",
+        |e| matches!(e, ModelError::Unreachable { root, links } if root == "world" && links.len() == 2),
+    );
+    assert!(spec.build().unwrap_err().to_string().contains("ring2"));
+}
+
+// ---------------------------------------------------------------------------------------
+// Derived models equal the models built from the equivalent description.
+
+/// M, g and the tool Jacobian of two models at seeded states agree to round-off.
+fn assert_same_dynamics(a: &Model, b: &Model) {
+    let (mut da, mut db) = (Data::new(a), Data::new(b));
+    let (ta, tb) = (a.tool_frame().unwrap(), b.tool_frame().unwrap());
+    for (q, _, _) in states(a, 7) {
+        let ma = mass_matrix(a, &mut da, &q).clone();
+        let mb = mass_matrix(b, &mut db, &q).clone();
+        let ga = gravity_torques(a, &mut da).clone();
+        let gb = gravity_torques(b, &mut db).clone();
+        let scale = inf_norm(&ma).max(ga.amax()).max(1.0);
+        assert!(inf_norm(&(&ma - &mb)) < ALG_TOL * scale, "{}: M differs\n{ma}{mb}", a.name());
+        assert!((&ga - &gb).amax() < ALG_TOL * scale, "{}: g differs", a.name());
+        let ja = frame_jacobian(a, &mut da, ta).clone();
+        assert!((ja - frame_jacobian(b, &mut db, tb)).amax() < ALG_TOL, "{}: J differs", a.name());
+    }
+}
+
+/// `with_payload` equals a point-mass link fixed at the tool; also guards the kernels'
+/// cached per-body shortcuts (the paper's point-mass link stops being one).
+#[test]
+fn payload_equals_a_fixed_point_mass_link() {
+    let paper = flexbase::builtin::paper_model();
+    let at = Vector3::new(0.05, 0.1, 0.0);
+    let derived = paper.with_payload(paper.tool_frame().unwrap(), 2.0, at).unwrap();
+    let mut spec = flexbase::builtin::paper_spec();
+    let tool = spec.frames.iter().find(|f| f.name == "tool").unwrap().clone();
+    spec.links.push(flexbase::LinkSpec {
+        name: "payload".into(),
+        inertia: flexbase::Inertia::point_mass(2.0, at),
+    });
+    spec.joints.push(flexbase::JointSpec {
+        name: "payload_mount".into(),
+        joint_type: JointType::Fixed,
+        parent: tool.link.clone(),
+        child: "payload".into(),
+        placement: tool.placement,
+        axis: Vector3::x(),
+        limits: Default::default(),
+    });
+    assert_same_dynamics(&derived, &spec.build().unwrap());
+}
+
+/// `with_arm_masses` equals the description with each arm link's mass and rotational
+/// inertia scaled by the same ratio.
+#[test]
+fn new_arm_masses_equal_scaled_links() {
+    let model = bench_models::bench_1p3();
+    let masses = [1.0, 3.5, 0.0];
+    let derived = model.with_arm_masses(&masses).unwrap();
+    let mut spec =
+        flexbase::io::spec_from_urdf_str(include_str!("../../../../models/bench_1p3.urdf"))
+            .unwrap();
+    flexbase::io::apply_overlay(
+        &mut spec,
+        include_str!("../../../../models/bench_1p3.overlay.toml"),
+    )
+    .unwrap();
+    for (name, mass) in ["link1", "link2", "link3"].iter().zip(masses) {
+        let link = spec.links.iter_mut().find(|l| l.name == *name).unwrap();
+        link.inertia.rotational *= mass / link.inertia.mass;
+        link.inertia.mass = mass;
+    }
+    assert_same_dynamics(&derived, &spec.build().unwrap());
+}
