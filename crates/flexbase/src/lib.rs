@@ -45,7 +45,7 @@ pub mod spatial;
 pub use data::{Data, Jacobian};
 pub use dynamics::crba::mass_matrix;
 pub use dynamics::energy::kinetic_energy;
-pub use dynamics::forward::{forward_dynamics, DynamicsError};
+pub use dynamics::forward::{forward_dynamics, forward_dynamics_after_kinematics, DynamicsError};
 pub use dynamics::rnea::{nonlinear_effects, rnea};
 pub use error::{LoadError, ModelError};
 pub use gravity::{gravity_torques, potential_energy};

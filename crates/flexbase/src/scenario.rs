@@ -237,6 +237,8 @@ pub struct RawSimulation {
     pub control_rate: Option<f64>,
     /// Record every k-th step, default 1.
     pub record_every: Option<usize>,
+    /// Integrate the energy audit, default true.
+    pub energy_audit: Option<bool>,
 }
 
 /// A signal table (`[target]`, `[wrench]`).
@@ -456,7 +458,14 @@ impl ScenarioSpec {
         if record_every == 0 {
             return Err(invalid("simulation.record_every", "must be at least 1"));
         }
-        let settings = SimulationSettings { duration, step, integrator, control, record_every };
+        let settings = SimulationSettings {
+            duration,
+            step,
+            integrator,
+            control,
+            record_every,
+            energy_audit: s.energy_audit.unwrap_or(true),
+        };
 
         // Target: default offset is the tool pose at the initial posture, zero base.
         let mut c = controller.clone();

@@ -174,6 +174,7 @@ impl Scene {
     where
         DB::ErrorType: 'static,
     {
+        ensure_font()?;
         root.fill(&WHITE)?;
         let areas = root.split_evenly((1, self.panels.len()));
         for (panel, area) in self.panels.iter().zip(&areas) {

@@ -182,6 +182,42 @@ impl<'s> Prepared<'s> {
         Prepared { title, caption, x_label, y_label, curves, x_range, y_range, log_y, empty }
     }
 
+    /// The corner of the plot whose legend-sized box covers the fewest data points
+    /// (upper right when tied).
+    fn legend_corner(&self) -> SeriesLabelPosition {
+        let scale = |v: f64, (lo, hi): (f64, f64), log: bool| {
+            if log {
+                (v.log10() - lo.log10()) / (hi.log10() - lo.log10())
+            } else {
+                (v - lo) / (hi - lo)
+            }
+        };
+        // The legend's share of the plot: about 30 % of the width, 5 % of the height a row.
+        let (w, h) = (0.3, 0.05 + 0.05 * self.curves.len() as f64);
+        let corners = [
+            (SeriesLabelPosition::UpperRight, true, true),
+            (SeriesLabelPosition::UpperLeft, false, true),
+            (SeriesLabelPosition::LowerRight, true, false),
+            (SeriesLabelPosition::LowerLeft, false, false),
+        ];
+        let covered = |right: bool, upper: bool| {
+            let points = self.curves.iter().flat_map(|c| c.stretches.iter().flatten());
+            points
+                .filter(|&&(x, y)| {
+                    let (u, v) =
+                        (scale(x, self.x_range, false), scale(y, self.y_range, self.log_y));
+                    let in_x = if right { u >= 1.0 - w } else { u <= w };
+                    let in_y = if upper { v >= 1.0 - h } else { v <= h };
+                    in_x && in_y
+                })
+                .count()
+        };
+        corners
+            .into_iter()
+            .min_by_key(|&(_, right, upper)| covered(right, upper))
+            .map_or(SeriesLabelPosition::UpperRight, |c| c.0)
+    }
+
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
     where
         DB::ErrorType: 'static,
@@ -279,7 +315,7 @@ impl<'s> Prepared<'s> {
         if !self.curves.is_empty() {
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
+                .position(self.legend_corner())
                 .label_font((FONT, 16))
                 .legend_area_size(42)
                 .background_style(WHITE.mix(0.85))

@@ -53,6 +53,17 @@ pub fn storage_function(
     output: &ControlOutput,
 ) -> f64 {
     forward_kinematics(plant, data, q);
+    storage_function_after_kinematics(plant, data, q, q_dot, output)
+}
+
+/// [`storage_function`] reusing the plant's last [`forward_kinematics`] at the same `q`.
+pub fn storage_function_after_kinematics(
+    plant: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    q_dot: &DVector<f64>,
+    output: &ControlOutput,
+) -> f64 {
     let kinetic = kinetic_energy(plant, data, q_dot);
     let gravity = potential_energy(plant, data);
     let k = plant.base_stiffness();

@@ -44,6 +44,28 @@ pub fn forward_dynamics<'d>(
         model.dof()
     );
     forward_kinematics(model, data, q);
+    forward_dynamics_after_kinematics(model, data, v, tau)
+}
+
+/// [`forward_dynamics`] reusing the placements of the last [`forward_kinematics`] at the
+/// same `q` (for callers that already ran it, such as the simulator).
+///
+/// # Errors
+/// [`DynamicsError::SingularMassMatrix`] if M is not numerically positive definite.
+#[track_caller]
+pub fn forward_dynamics_after_kinematics<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
+    assert_eq!(
+        tau.len(),
+        model.dof(),
+        "tau has {} entries, the model has {} DoF",
+        tau.len(),
+        model.dof()
+    );
     let zero = std::mem::take(&mut data.zero_dof);
     rnea_after_kinematics(model, data, v, &zero);
     data.zero_dof = zero;

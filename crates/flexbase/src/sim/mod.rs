@@ -15,10 +15,10 @@ pub mod trace;
 
 use nalgebra::DVector;
 
-use crate::controller::energy::{storage_function, PowerTerms};
+use crate::controller::energy::{storage_function_after_kinematics, PowerTerms};
 use crate::controller::{ControlError, Controller, TaskPotential};
 use crate::data::Data;
-use crate::dynamics::forward::{forward_dynamics, DynamicsError};
+use crate::dynamics::forward::{forward_dynamics_after_kinematics, DynamicsError};
 use crate::jacobian::frame_jacobian;
 use crate::kinematics::forward_kinematics;
 use crate::model::Model;
@@ -68,6 +68,9 @@ pub struct SimulationSettings {
     pub control: ControlMode,
     /// Record every k-th step in the trace (1 = every step).
     pub record_every: usize,
+    /// Integrate the energy audit (storage function and power terms) with the state. Off,
+    /// a step costs about half as much and the energy columns are zero.
+    pub energy_audit: bool,
 }
 
 impl Default for SimulationSettings {
@@ -78,6 +81,7 @@ impl Default for SimulationSettings {
             integrator: Integrator::Rk4,
             control: ControlMode::default(),
             record_every: 1,
+            energy_audit: true,
         }
     }
 }
@@ -360,15 +364,20 @@ impl Simulation {
                 .map_err(|source| SimulationError::Control { time: t, source })?;
             self.held_tau.copy_from(&out.tau);
         }
-        // External joint torques τ_ext = Jᵀ F.
+        // One forward-kinematics pass serves the wrench Jacobian, the storage function and
+        // the dynamics. External joint torques τ_ext = Jᵀ F.
         forward_kinematics(&self.plant, &mut self.plant_data, q);
-        let jac = frame_jacobian(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
-        for c in 0..m + n {
-            let mut s = 0.0;
-            for r in 0..6 {
-                s += jac[(r, c)] * self.wrench[r];
+        if self.wrench[..6].iter().any(|w| *w != 0.0) {
+            let jac = frame_jacobian(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
+            for c in 0..m + n {
+                let mut s = 0.0;
+                for r in 0..6 {
+                    s += jac[(r, c)] * self.wrench[r];
+                }
+                self.tau_ext[c] = s;
             }
-            self.tau_ext[c] = s;
+        } else {
+            self.tau_ext.fill(0.0);
         }
         let kb = self.plant.base_stiffness();
         let db = self.plant.base_damping();
@@ -384,8 +393,13 @@ impl Simulation {
         }
         let mut sample = FieldSample::default();
         if audit {
-            sample.storage =
-                storage_function(&self.plant, &mut self.plant_data, q, v, self.controller.output());
+            sample.storage = storage_function_after_kinematics(
+                &self.plant,
+                &mut self.plant_data,
+                q,
+                v,
+                self.controller.output(),
+            );
             sample.powers = self.controller.power_terms(
                 &self.plant,
                 q,
@@ -396,14 +410,14 @@ impl Simulation {
                 &mut self.rate_scratch,
             );
         }
-        forward_dynamics(&self.plant, &mut self.plant_data, q, v, &self.tau_full)
+        forward_dynamics_after_kinematics(&self.plant, &mut self.plant_data, v, &self.tau_full)
             .map_err(|source| SimulationError::Dynamics { time: t, source })?;
         Ok(sample)
     }
 
     fn evaluate_field_at_state(&mut self) -> Result<(), SimulationError> {
         let control = self.control_due();
-        let s = self.field(self.time, Which::State, control, true)?;
+        let s = self.field(self.time, Which::State, control, self.settings.energy_audit)?;
         self.last_storage = s.storage;
         self.last_powers = s.powers;
         self.k_q[0].copy_from(&self.q_dot);
@@ -450,7 +464,8 @@ impl Simulation {
                         self.stage_q[i] = self.q[i] + c * h * self.k_q[stage - 1][i];
                         self.stage_v[i] = self.q_dot[i] + c * h * self.k_v[stage - 1][i];
                     }
-                    let s = self.field(t + c * h, Which::Stage, continuous, true)?;
+                    let audit = self.settings.energy_audit;
+                    let s = self.field(t + c * h, Which::Stage, continuous, audit)?;
                     self.k_q[stage].copy_from(&self.stage_v);
                     self.k_v[stage].copy_from(&self.plant_data.ddq);
                     self.k_e[stage] = powers_array(&s.powers);

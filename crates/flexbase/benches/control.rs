@@ -1,0 +1,84 @@
+//! Benchmarks of the controller and the closed loop.
+//!
+//! ```sh
+//! cargo bench -p flexbase --bench control
+//! ```
+//!
+//! - `control_step`: one full control cycle (N estimate iterations plus the final
+//!   evaluation, the law and the diagnostics) on `bench_1p3` (planar task, N = 3),
+//!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3).
+//! - `plant_rk4_step`: one RK4 step (4 forward-dynamics evaluations with base springs) of
+//!   the plant alone, comparable with MuJoCo's `mj_step` (RK4, contacts off).
+//! - `paper_closed_loop_1s`: 1 s of the paper's simulation 1 (RK4 at 1 ms, N = 3 controller
+//!   sampled at 1 kHz), with and without the energy audit; real-time factor = 1 s / time.
+//!
+//! RESULTS: see the table in the closing note and `examples/control_calls.rs` for the
+//! instruction counts (callgrind), recorded below.
+
+#[path = "support/bench_models.rs"]
+mod bench_models;
+#[path = "support/control_setups.rs"]
+mod control_setups;
+
+use std::hint::black_box;
+
+use control_setups::{control_setup, PlantRk4};
+use criterion::{criterion_group, criterion_main, Criterion};
+use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
+use flexbase::sim::Simulation;
+
+fn control_steps(c: &mut Criterion) {
+    let mut group = c.benchmark_group("control_step");
+    for (name, model, n) in [
+        ("bench_1p3", bench_models::bench_1p3(), 3),
+        ("bench_6p7", bench_models::bench_6p7(), 5),
+        ("paper", flexbase::builtin::paper_model(), 3),
+    ] {
+        let mut s = control_setup(name, model, n);
+        group.bench_function(format!("{name} N={n}"), |b| {
+            b.iter(|| {
+                black_box(
+                    s.controller.step(black_box(&s.theta), &s.theta_dot, &s.target, None).unwrap(),
+                );
+            })
+        });
+    }
+    group.finish();
+}
+
+fn plant_steps(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plant_rk4_step");
+    for (name, model) in
+        [("bench_1p3", bench_models::bench_1p3()), ("bench_6p7", bench_models::bench_6p7())]
+    {
+        let mut plant = PlantRk4::new(&model);
+        group.bench_function(name, |b| b.iter(|| plant.step(&model, 1e-3)));
+    }
+    group.finish();
+}
+
+fn closed_loop(c: &mut Criterion) {
+    let mut group = c.benchmark_group("paper_closed_loop_1s");
+    group.sample_size(20);
+    for audit in [false, true] {
+        let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+        spec.simulation.duration = Some(1.0);
+        spec.simulation.control = Some("sampled".into());
+        spec.simulation.energy_audit = Some(audit);
+        let scenario = spec.build(flexbase::builtin::paper_model()).unwrap();
+        group.bench_function(if audit { "sampled 1 kHz, audit" } else { "sampled 1 kHz" }, |b| {
+            b.iter(|| {
+                let s = scenario.clone();
+                let mut sim =
+                    Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0)
+                        .unwrap();
+                sim.run(|_, _| {}).unwrap();
+                black_box(sim.q()[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(control, control_steps, plant_steps, closed_loop);
+criterion_main!(control);

@@ -1,0 +1,129 @@
+//! Controller and plant set-ups shared by `benches/control.rs` and
+//! `examples/control_calls.rs`: the paper's planar model, `bench_1p3` with its planar task
+//! (x, z and the rotation about y) and N = 3, and `bench_6p7` with the full pose task and
+//! N = 5, with the gains of `models/README`.
+
+#![allow(dead_code)]
+
+use flexbase::controller::{
+    Controller, ControllerSettings, Iterations, PlanarPoseTask, SpatialPoseTask, Task,
+};
+use flexbase::{forward_dynamics, Data, Model};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+/// A controller and one state to step it at.
+pub struct ControlSetup {
+    pub controller: Controller,
+    pub theta: DVector<f64>,
+    pub theta_dot: DVector<f64>,
+    pub target: Vec<f64>,
+}
+
+fn diag(v: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&DVector::from_row_slice(v))
+}
+
+fn wave(n: usize, phase: f64, amp: f64) -> DVector<f64> {
+    DVector::from_fn(n, |i, _| amp * (1.3 * i as f64 + phase).sin())
+}
+
+/// The controller for `model` (`paper`, `bench_1p3` or `bench_6p7`) with N iterations.
+pub fn control_setup(name: &str, model: Model, iterations: usize) -> ControlSetup {
+    let frame = model.tool_frame().expect("tool frame");
+    let task = match name {
+        "paper" => Task::Planar(flexbase::builtin::paper_task(&model)),
+        "bench_1p3" => Task::Planar(PlanarPoseTask {
+            frame,
+            // f = (z, x, angle about z × x = y)
+            axis_u: Vector3::z(),
+            axis_w: Vector3::x(),
+            tool_axis: Vector3::x(),
+            stiffness: diag(&[100.0, 100.0, 50.0]),
+            damping: diag(&[20.0, 20.0, 10.0]),
+        }),
+        _ => Task::Pose(SpatialPoseTask {
+            frame,
+            translational_stiffness: Matrix3::from_diagonal_element(1000.0),
+            rotational_stiffness: Matrix3::from_diagonal_element(100.0),
+            damping: diag(&[60.0, 60.0, 60.0, 6.0, 6.0, 6.0]),
+        }),
+    };
+    let n = model.arm_dof();
+    let settings =
+        ControllerSettings { iterations: Iterations::Fixed(iterations), ..Default::default() };
+    let mut controller = Controller::new(model, task, settings).expect("valid controller");
+    let theta = if name == "paper" {
+        DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE)
+    } else {
+        wave(n, 0.4, 0.8)
+    };
+    let mut target = controller.target_at(&theta);
+    target[0] += 0.05;
+    target[1] -= 0.03;
+    ControlSetup { controller, theta_dot: wave(n, 1.1, 0.3), theta, target }
+}
+
+/// The plant alone (base springs and dampers, zero arm torque): one classic RK4 step of
+/// `dt` from `(q, v)`, in place. `k*` and `tau` are scratch.
+pub struct PlantRk4 {
+    pub data: Data,
+    pub q: DVector<f64>,
+    pub v: DVector<f64>,
+    stage_q: DVector<f64>,
+    stage_v: DVector<f64>,
+    kq: [DVector<f64>; 4],
+    kv: [DVector<f64>; 4],
+    tau: DVector<f64>,
+}
+
+impl PlantRk4 {
+    pub fn new(model: &Model) -> Self {
+        let n = model.dof();
+        let z = || DVector::zeros(n);
+        Self {
+            data: Data::new(model),
+            q: wave(n, 0.4, 0.3),
+            v: wave(n, 1.1, 0.2),
+            stage_q: z(),
+            stage_v: z(),
+            kq: [z(), z(), z(), z()],
+            kv: [z(), z(), z(), z()],
+            tau: z(),
+        }
+    }
+
+    fn accel(&mut self, model: &Model, k: usize) {
+        let m = model.base_dof();
+        let (kb, db) = (model.base_stiffness(), model.base_damping());
+        self.tau.fill(0.0);
+        for i in 0..m {
+            for j in 0..m {
+                self.tau[i] -= kb[(i, j)] * self.stage_q[j] + db[(i, j)] * self.stage_v[j];
+            }
+        }
+        let a = forward_dynamics(model, &mut self.data, &self.stage_q, &self.stage_v, &self.tau)
+            .expect("positive-definite mass matrix");
+        self.kv[k].copy_from(a);
+        self.kq[k].copy_from(&self.stage_v);
+    }
+
+    pub fn step(&mut self, model: &Model, dt: f64) {
+        let n = model.dof();
+        self.stage_q.copy_from(&self.q);
+        self.stage_v.copy_from(&self.v);
+        self.accel(model, 0);
+        for (k, c) in [(1, 0.5), (2, 0.5), (3, 1.0)] {
+            for i in 0..n {
+                self.stage_q[i] = self.q[i] + c * dt * self.kq[k - 1][i];
+                self.stage_v[i] = self.v[i] + c * dt * self.kv[k - 1][i];
+            }
+            self.accel(model, k);
+        }
+        for i in 0..n {
+            self.q[i] += dt / 6.0
+                * (self.kq[0][i] + 2.0 * self.kq[1][i] + 2.0 * self.kq[2][i] + self.kq[3][i]);
+            self.v[i] += dt / 6.0
+                * (self.kv[0][i] + 2.0 * self.kv[1][i] + 2.0 * self.kv[2][i] + self.kv[3][i]);
+        }
+    }
+}

@@ -1,0 +1,75 @@
+//! Calls a control step or a plant RK4 step in a loop, for instruction counting.
+//!
+//! ```sh
+//! cargo build --release -p flexbase --example control_calls
+//! valgrind --tool=callgrind --callgrind-out-file=/tmp/cg.out \
+//!     --toggle-collect='control_calls::call_*' \
+//!     target/release/examples/control_calls bench_6p7 control 1000
+//! callgrind_annotate /tmp/cg.out | head   # total Ir / 1000 = instructions per call
+//! ```
+//!
+//! Usage: `control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>`; the
+//! control step uses N = 3 (N = 5 on bench_6p7, with the pose task).
+
+#[path = "../benches/support/bench_models.rs"]
+mod bench_models;
+#[path = "../benches/support/control_setups.rs"]
+mod control_setups;
+
+use std::hint::black_box;
+use std::process::ExitCode;
+
+use control_setups::{control_setup, ControlSetup, PlantRk4};
+use flexbase::Model;
+
+#[inline(never)]
+fn call_control(s: &mut ControlSetup) {
+    black_box(s.controller.step(&s.theta, &s.theta_dot, &s.target, None).unwrap());
+}
+
+#[inline(never)]
+fn call_plant(p: &mut PlantRk4, model: &Model) {
+    p.step(model, 1e-3);
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() != 4 {
+        eprintln!("usage: control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>");
+        return ExitCode::from(2);
+    }
+    let model = match args[1].as_str() {
+        "paper" => flexbase::builtin::paper_model(),
+        other => match bench_models::bench_model(other) {
+            Some(m) => m,
+            None => {
+                eprintln!("unknown model `{other}`");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    let Ok(iterations) = args[3].parse::<usize>() else {
+        eprintln!("iterations must be a number");
+        return ExitCode::from(2);
+    };
+    match args[2].as_str() {
+        "control" => {
+            let n = if args[1].contains("6p7") { 5 } else { 3 };
+            let mut s = control_setup(&args[1], model, n);
+            for _ in 0..iterations {
+                call_control(&mut s);
+            }
+        }
+        "plant" => {
+            let mut p = PlantRk4::new(&model);
+            for _ in 0..iterations {
+                call_plant(&mut p, &model);
+            }
+        }
+        other => {
+            eprintln!("unknown call `{other}`");
+            return ExitCode::from(2);
+        }
+    }
+    ExitCode::SUCCESS
+}
