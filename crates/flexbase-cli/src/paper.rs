@@ -391,7 +391,7 @@ fn paper_figures(
             tool,
             &[("proposed, N = 3".to_string(), &p3.trace), ("reference".to_string(), &rf.trace)],
             50.0,
-            10.0,
+            4.0,
         )
         .map_err(fig)?;
     }

@@ -15,6 +15,9 @@
 //! RESULTS: see the table in the closing note and `examples/control_calls.rs` for the
 //! instruction counts (callgrind), recorded below.
 
+// `criterion_group!` generates undocumented public functions.
+#![allow(missing_docs)]
+
 #[path = "support/bench_models.rs"]
 mod bench_models;
 #[path = "support/control_setups.rs"]

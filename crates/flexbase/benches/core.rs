@@ -2,10 +2,14 @@
 //!
 //! RESULTS — filled in below by hand; see the table after the commands.
 
+// `criterion_group!` generates an undocumented `pub fn`.
+#![allow(missing_docs)]
+
 #[path = "support/bench_models.rs"]
 mod bench_models;
 
 use std::hint::black_box;
+use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexbase::{
@@ -72,5 +76,12 @@ fn benches(c: &mut Criterion) {
     bench_model(c, &bench_models::bench_6p7());
 }
 
-criterion_group!(core, benches);
+criterion_group! {
+    name = core;
+    // Short runs: each kernel is sub-microsecond, so 3 s gives millions of samples.
+    config = Criterion::default()
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    targets = benches
+}
 criterion_main!(core);

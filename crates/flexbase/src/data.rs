@@ -58,6 +58,8 @@ pub struct Data {
     /// Kinetic energy (J), after [`crate::kinetic_energy`].
     pub kinetic_energy: f64,
     pub(crate) zero_dof: DVector<f64>,
+    /// Per joint `[q, sin q, cos q]` of the last forward kinematics (NaN: none yet).
+    pub(crate) joint_sin_cos: Vec<[f64; 3]>,
 }
 
 impl Data {
@@ -89,6 +91,7 @@ impl Data {
             potential_energy: 0.0,
             kinetic_energy: 0.0,
             zero_dof: DVector::zeros(nv),
+            joint_sin_cos: vec![[f64::NAN; 3]; nv],
         }
     }
 

@@ -13,16 +13,28 @@ use crate::model::{JointKind, Model};
 /// If `frame` is not a frame index of `model` (a caller bug).
 #[track_caller]
 pub fn frame_jacobian<'d>(model: &Model, data: &'d mut Data, frame: usize) -> &'d Jacobian {
+    frame_jacobian_columns(model, data, frame, model.dof());
+    &data.jacobian
+}
+
+/// [`frame_jacobian`] restricted to the first `columns` DoF (the others are left as they
+/// were): the controller's estimate passes need only the base columns.
+#[track_caller]
+pub(crate) fn frame_jacobian_columns(model: &Model, data: &mut Data, frame: usize, columns: usize) {
     assert!(frame < model.frames().len(), "frame index {frame} out of range");
     let origin = data.frame_positions[frame];
     let body = model.frames()[frame].parent;
     // On the raw slice: a memset, where nalgebra's element iterator is ~10× slower.
-    data.jacobian.as_mut_slice().fill(0.0);
-    let Some(body) = body else { return &data.jacobian };
+    data.jacobian.as_mut_slice()[..6 * columns].fill(0.0);
+    let Some(body) = body else { return };
     // Walk from the frame's body to the root: exactly the supporting joints.
     let mut j = Some(body);
     let joints = model.joints();
     while let Some(i) = j {
+        if i >= columns {
+            j = joints[i].parent;
+            continue;
+        }
         let a = data.joint_axes[i];
         let joint = &joints[i];
         let (lin, ang) = match joint.kind {
@@ -34,5 +46,4 @@ pub fn frame_jacobian<'d>(model: &Model, data: &'d mut Data, frame: usize) -> &'
         col.fixed_rows_mut::<3>(3).copy_from(&ang);
         j = joint.parent;
     }
-    &data.jacobian
 }

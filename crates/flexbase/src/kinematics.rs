@@ -3,7 +3,7 @@
 use nalgebra::{DVector, Matrix3, Vector3};
 
 use crate::data::Data;
-use crate::model::{axis_rotation, BodyHint, FrameHint, Inertia, JointKind, Model};
+use crate::model::{BodyHint, FrameHint, Inertia, JointKind, Model};
 use crate::spatial::{Motion, SpatialInertia};
 
 /// Computes, for configuration `q` (rad, m; DoF order), the world rotation and position of
@@ -15,6 +15,23 @@ use crate::spatial::{Motion, SpatialInertia};
 /// If `q.len() != model.dof()` (a caller bug).
 #[track_caller]
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
+    joint_kinematics(model, data, q, true);
+    for f in 0..model.frames().len() {
+        update_frame_placement(model, data, f);
+    }
+}
+
+/// The joint part of [`forward_kinematics`]: joint placements, axes, motion subspaces and
+/// body inertias, but no named frames. With `rotational_inertias` false only the bodies'
+/// masses and first moments are updated (enough for gravity, not for dynamics): the
+/// controller's estimate passes use this; motion subspaces are then not updated either.
+#[track_caller]
+pub(crate) fn joint_kinematics(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    rotational_inertias: bool,
+) {
     let nv = model.dof();
     assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
     let hints = model.hints();
@@ -30,6 +47,7 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
     let axes = &mut data.joint_axes[..nv];
     let subspaces = &mut data.motion_subspaces[..nv];
     let inertias = &mut data.body_inertias[..nv];
+    let sincos = &mut data.joint_sin_cos[..nv];
     for i in 0..nv {
         let joint = &joints[i];
         let (parent_r, parent_p) = match joint.parent {
@@ -52,14 +70,18 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
                 let r = match aligned_axis[i] {
                     // About a joint-frame axis: only the other two columns of r0 turn.
                     Some((k, sign)) => {
-                        let (s, c) = (sign * q[i]).sin_cos();
+                        let (s, c) = cached_sin_cos(&mut sincos[i], q[i]);
+                        let s = sign * s;
                         match k {
                             0 => turn::<1, 2>(&r0, s, c),
                             1 => turn::<2, 0>(&r0, s, c),
                             _ => turn::<0, 1>(&r0, s, c),
                         }
                     }
-                    None => r0 * axis_rotation(&joint.axis, q[i]).matrix(),
+                    None => {
+                        let (s, c) = cached_sin_cos(&mut sincos[i], q[i]);
+                        r0 * rodrigues(&joint.axis, s, c)
+                    }
                 };
                 (r, p0, Motion { angular: axis_world, linear: p0.cross(&axis_world) })
             }
@@ -71,21 +93,32 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
         rotations[i] = r;
         positions[i] = p;
         axes[i] = axis_world;
-        subspaces[i] = subspace;
-        inertias[i] = world_inertia(&bodies[i], body_hints[i], &r, &p);
+        if rotational_inertias {
+            subspaces[i] = subspace;
+        }
+        if rotational_inertias {
+            inertias[i] = world_inertia(&bodies[i], body_hints[i], &r, &p);
+        } else {
+            let b = &bodies[i];
+            inertias[i].mass = b.mass;
+            inertias[i].first_moment = (p + r * b.center_of_mass) * b.mass;
+        }
     }
-    let frames = model.frames();
-    let nf = frames.len();
-    let frame_hints = &hints.frames[..nf];
-    let frame_rotations = &mut data.frame_rotations[..nf];
-    let frame_positions = &mut data.frame_positions[..nf];
-    for (f, frame) in frames.iter().enumerate() {
+}
+
+/// Updates the world placement of frame `f` from the joint placements of the last
+/// [`joint_kinematics`].
+#[inline]
+pub(crate) fn update_frame_placement(model: &Model, data: &mut Data, f: usize) {
+    let frame = &model.frames()[f];
+    let hint = model.hints().frames[f];
+    {
         let (r, p) = match frame.parent {
-            Some(b) => (rotations[b], positions[b]),
+            Some(b) => (data.joint_rotations[b], data.joint_positions[b]),
             None => (Matrix3::identity(), Vector3::zeros()),
         };
         let placement = &frame.placement;
-        let (fr, fp) = match frame_hints[f] {
+        let (fr, fp) = match hint {
             // Link frames are their joint frame: a copy, no products.
             FrameHint::Coincident => (r, p),
             FrameHint::Translated => (r, p + r * placement.translation.vector),
@@ -93,9 +126,29 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
                 (r * placement.rotation.matrix(), p + r * placement.translation.vector)
             }
         };
-        frame_rotations[f] = fr;
-        frame_positions[f] = fp;
+        data.frame_rotations[f] = fr;
+        data.frame_positions[f] = fp;
     }
+}
+
+/// `(sin q, cos q)`, reused from `cache` when `q` is the angle it was computed for: the
+/// controller's estimate passes change only the base joints, so the arm's are reused.
+#[inline]
+fn cached_sin_cos(cache: &mut [f64; 3], q: f64) -> (f64, f64) {
+    if cache[0].to_bits() != q.to_bits() {
+        let (s, c) = q.sin_cos();
+        *cache = [q, s, c];
+    }
+    (cache[1], cache[2])
+}
+
+/// The rotation by the angle with sine `s` and cosine `c` about the unit `axis`:
+/// `1 + s[a]× + (1 − c)[a]×²` (Rodrigues).
+#[inline]
+fn rodrigues(axis: &nalgebra::Unit<Vector3<f64>>, s: f64, c: f64) -> Matrix3<f64> {
+    let a = axis.as_ref();
+    let k = Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0);
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
 }
 
 /// `r0 · R_k(θ)` for a rotation by θ (sin `s`, cos `c`) about frame axis k, where

@@ -775,9 +775,3 @@ impl Walk<'_> {
         }
     }
 }
-
-/// Rotation of a revolute joint by `angle` (rad) about the unit `axis`.
-#[inline]
-pub(crate) fn axis_rotation(axis: &Unit<Vector3<f64>>, angle: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(axis, angle)
-}

@@ -49,12 +49,36 @@ pub fn animation(
     let scene = Scene::new(model, tool_frame, runs, magnify, fps)?;
     let size = (PANEL.0 * runs.len() as u32, PANEL.1);
     let delay_ms = (scene.frame_step * 1000.0).round().max(20.0) as u32;
-    let root = BitMapBackend::gif(path, size, delay_ms)
-        .with_context(|| format!("creating {}", path.display()))?
-        .into_drawing_area();
+    // Frames are drawn into an RGB buffer and mapped onto a fixed 6×6×6 colour cube, then
+    // LZW-encoded by the `gif` crate: plotters' own GIF backend re-quantises every frame
+    // (NeuQuant), which costs ~100 ms a frame; the fixed palette costs ~1 ms.
+    let (w, h) = (size.0 as usize, size.1 as usize);
+    let mut rgb = vec![0u8; w * h * 3];
+    let mut indices = vec![0u8; w * h];
+    let palette: Vec<u8> = (0..216u32)
+        .flat_map(|i| [(i / 36) as u8 * 51, ((i / 6) % 6) as u8 * 51, (i % 6) as u8 * 51])
+        .collect();
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut encoder =
+        gif::Encoder::new(std::io::BufWriter::new(file), size.0 as u16, size.1 as u16, &palette)
+            .with_context(|| format!("writing {}", path.display()))?;
+    encoder
+        .set_repeat(gif::Repeat::Infinite)
+        .with_context(|| format!("writing {}", path.display()))?;
     for frame in 0..scene.times.len() {
-        scene.draw_frame(&root, frame).with_context(|| format!("drawing frame {frame}"))?;
-        root.present().with_context(|| format!("writing {}", path.display()))?;
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+            scene.draw_frame(&root, frame).with_context(|| format!("drawing frame {frame}"))?;
+            root.present().with_context(|| format!("drawing frame {frame}"))?;
+        }
+        let level = |c: u8| ((c as u16 * 5 + 127) / 255) as u8;
+        for (k, px) in rgb.chunks_exact(3).enumerate() {
+            indices[k] = level(px[0]) * 36 + level(px[1]) * 6 + level(px[2]);
+        }
+        let mut f = gif::Frame::from_indexed_pixels(size.0 as u16, size.1 as u16, &indices, None);
+        f.delay = (delay_ms / 10).max(2) as u16;
+        encoder.write_frame(&f).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

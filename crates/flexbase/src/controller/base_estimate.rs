@@ -141,7 +141,7 @@ impl Controller {
         assert!(x.len() == m && theta.len() == n && out.len() == m, "wrong lengths");
         self.q.rows_mut(m, n).copy_from(theta);
         self.x.copy_from(x);
-        self.evaluate_at_x(target);
+        self.evaluate_at_x(target, false);
         out.copy_from(&self.x_new);
     }
 
@@ -187,7 +187,9 @@ impl Controller {
                 d.iterations = k;
                 return d;
             }
-            self.evaluate_at_x(target);
+            // In fixed-N mode the last pass is known in advance and is the law's full
+            // evaluation; other passes compute only what T needs.
+            self.evaluate_at_x(target, final_pass && fixed && k == cap);
             let step = self.k_distance(&self.x_new, &self.x);
             if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
                 self.x.fill(0.0);

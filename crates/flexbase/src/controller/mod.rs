@@ -45,8 +45,8 @@ pub use task::{
 use crate::data::Data;
 use crate::dynamics::forward::cholesky_in_place;
 use crate::gravity::{gravity_torques, potential_energy};
-use crate::jacobian::frame_jacobian;
-use crate::kinematics::forward_kinematics;
+use crate::jacobian::frame_jacobian_columns;
+use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
 use crate::model::Model;
 
 /// Which base deflection the control law is evaluated at.
@@ -228,6 +228,8 @@ pub struct Controller {
     eval: TaskEvaluation,
     jjt: DMatrix<f64>,
     task_velocity: DVector<f64>,
+    /// Whether the last evaluation was a full one (all columns).
+    full_evaluation: bool,
     output: ControlOutput,
 }
 
@@ -320,6 +322,7 @@ impl Controller {
             eval: TaskEvaluation::new(r, nv),
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),
+            full_evaluation: false,
             output: ControlOutput {
                 tau: DVector::zeros(n),
                 tau_gravity: DVector::zeros(n),
@@ -382,14 +385,20 @@ impl Controller {
     }
 
     /// One evaluation at base deflection `self.x`: kinematics, Jacobian, gravity, task.
-    /// Leaves `T(x)` in `self.x_new`.
-    fn evaluate_at_x(&mut self, target: &[f64]) {
+    /// Leaves `T(x)` in `self.x_new`. With `full` false only what `T` needs is computed
+    /// (the base columns of the Jacobian and gradient, no rotational inertias): an
+    /// intermediate estimate pass. The law needs a full pass.
+    fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
         let m = self.model.base_dof();
+        let columns = if full { self.model.dof() } else { m };
         self.q.rows_mut(0, m).copy_from(&self.x);
-        forward_kinematics(&self.model, &mut self.data, &self.q);
-        frame_jacobian(&self.model, &mut self.data, self.task.frame());
+        joint_kinematics(&self.model, &mut self.data, &self.q, false);
+        let frame = self.task.frame();
+        update_frame_placement(&self.model, &mut self.data, frame);
+        frame_jacobian_columns(&self.model, &mut self.data, frame, columns);
         gravity_torques(&self.model, &mut self.data);
-        self.task.evaluate(&self.data, target, &mut self.eval);
+        self.task.evaluate_columns(&self.data, target, &mut self.eval, columns);
+        self.full_evaluation = full;
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
@@ -443,8 +452,11 @@ impl Controller {
         }
         // The final evaluation at x̄ (for the proposed variant it was already done by the
         // last estimate pass unless we fell back).
-        if self.settings.variant != Variant::Proposed || diag.status != EstimateStatus::Evaluated {
-            self.evaluate_at_x(target);
+        let estimated =
+            self.settings.variant == Variant::Proposed && diag.status == EstimateStatus::Evaluated;
+        if !estimated || !self.full_evaluation {
+            // Keep T(x̄) from the estimate: a re-evaluation at the same x gives the same.
+            self.evaluate_at_x(target, true);
             if self.settings.variant != Variant::Proposed {
                 let step = self.k_distance(&self.x_new, &self.x);
                 diag.residual = step;
@@ -527,8 +539,9 @@ impl Controller {
             }
         }
         o.potential_v0 = vk + potential_energy(&self.model, &mut self.data) - self.eval.potential;
-        // Task velocity J_m θ̇, then D_d times it.
+        // Task velocity J_m θ̇, then the task force D_d J_m θ̇, then −J_mᵀ times it.
         let jac = &self.eval.jacobian;
+        let mut force = [0.0; 6];
         for i in 0..r {
             let mut s = 0.0;
             for c in 0..n {
@@ -537,14 +550,16 @@ impl Controller {
             self.task_velocity[i] = s;
         }
         let dd = self.task.damping();
+        for i in 0..r {
+            for j in 0..r {
+                force[i] += dd[(i, j)] * self.task_velocity[j];
+            }
+        }
         for c in 0..n {
+            let col = jac.column(m + c);
             let mut s = 0.0;
             for i in 0..r {
-                let mut di = 0.0;
-                for j in 0..r {
-                    di += dd[(i, j)] * self.task_velocity[j];
-                }
-                s += jac[(i, m + c)] * di;
+                s += col[i] * force[i];
             }
             o.tau_damping[c] = -s;
             o.tau_gravity[c] = self.data.gravity_torques[m + c];

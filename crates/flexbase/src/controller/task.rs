@@ -51,7 +51,20 @@ pub trait TaskPotential {
     fn target_at(&self, data: &Data, out: &mut [f64]);
     /// Evaluates error, Jacobian, potential and gradient at the placement and frame
     /// Jacobian in `data`, for target `target` (task coordinates).
-    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation);
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        self.evaluate_columns(data, target, eval, eval.gradient.len());
+    }
+    /// [`TaskPotential::evaluate`] with the Jacobian and gradient only for the first
+    /// `columns` DoF (the others are left as they were; `data.jacobian` needs only those
+    /// columns). The base estimate needs only the base columns. The potential may be left
+    /// stale unless `columns` is the number of DoF.
+    fn evaluate_columns(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &mut TaskEvaluation,
+        columns: usize,
+    );
     /// The rate of change of `V_c` due to the target moving alone,
     /// `∂V_c/∂f₀ · ḟ₀` (W), with `target_rate` the time derivative of the target
     /// coordinates. Uses the error stored in `eval` by [`TaskPotential::evaluate`].
@@ -99,18 +112,22 @@ fn quadratic(k: &DMatrix<f64>, e: &DVector<f64>) -> f64 {
     0.5 * s
 }
 
-/// `gradient = Jᵀ K e` without allocation.
-fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation) {
+/// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation.
+fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
     let r = eval.error.len();
-    eval.gradient.fill(0.0);
+    let mut ke = [0.0; 6];
     for i in 0..r {
-        let mut ke = 0.0;
         for j in 0..r {
-            ke += k[(i, j)] * eval.error[j];
+            ke[i] += k[(i, j)] * eval.error[j];
         }
-        for c in 0..eval.gradient.len() {
-            eval.gradient[c] += eval.jacobian[(i, c)] * ke;
+    }
+    for c in 0..columns {
+        let col = eval.jacobian.column(c);
+        let mut s = 0.0;
+        for i in 0..r {
+            s += col[i] * ke[i];
         }
+        eval.gradient[c] = s;
     }
 }
 
@@ -131,28 +148,42 @@ impl TaskPotential for PlanarPoseTask {
         out[1] = self.axis_w.dot(&p);
         out[2] = self.axis_w.dot(&r).atan2(self.axis_u.dot(&r));
     }
-    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+    fn evaluate_columns(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &mut TaskEvaluation,
+        columns: usize,
+    ) {
         let p = data.frame_positions[self.frame];
         let r = data.frame_rotations[self.frame] * self.tool_axis;
         let (a, b) = (self.axis_u.dot(&r), self.axis_w.dot(&r));
-        let (s0, c0) = target[2].sin_cos();
-        // Relative rotation angle from target direction (c0, s0) to (a, b).
-        let angle = (c0 * b - s0 * a).atan2(c0 * a + s0 * b);
+        // The relative rotation angle from the target direction to (a, b), in (−π, π]:
+        // the same as atan2(sin(φ − φ₀), cos(φ − φ₀)) without a sin/cos per pass.
+        let tau = std::f64::consts::TAU;
+        let d = b.atan2(a) - target[2];
+        let mut angle = d - tau * (d / tau).round();
+        if angle <= -std::f64::consts::PI {
+            angle += tau;
+        }
         eval.error[0] = self.axis_u.dot(&p) - target[0];
         eval.error[1] = self.axis_w.dot(&p) - target[1];
         eval.error[2] = angle;
         // dφ/dt = ωᵀ (r × (a w − b u)) / (a² + b²): exact for any motion.
         let d = r.cross(&(self.axis_w * a - self.axis_u * b)) / (a * a + b * b);
         let jac = &data.jacobian;
-        for c in 0..jac.ncols() {
-            let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
-            let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+        for c in 0..columns {
+            let col = jac.fixed_view::<6, 1>(0, c);
+            let lin = col.fixed_rows::<3>(0);
+            let ang = col.fixed_rows::<3>(3);
             eval.jacobian[(0, c)] = self.axis_u.dot(&lin);
             eval.jacobian[(1, c)] = self.axis_w.dot(&lin);
             eval.jacobian[(2, c)] = d.dot(&ang);
         }
-        eval.potential = quadratic(&self.stiffness, &eval.error);
-        gradient_from(&self.stiffness, eval);
+        if columns == eval.gradient.len() {
+            eval.potential = quadratic(&self.stiffness, &eval.error);
+        }
+        gradient_from(&self.stiffness, eval, columns);
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
@@ -195,16 +226,24 @@ impl TaskPotential for PositionTask {
         let p = data.frame_positions[self.frame];
         out[..3].copy_from_slice(p.as_slice());
     }
-    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+    fn evaluate_columns(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &mut TaskEvaluation,
+        columns: usize,
+    ) {
         let p = data.frame_positions[self.frame];
         for i in 0..3 {
             eval.error[i] = p[i] - target[i];
-            for c in 0..data.jacobian.ncols() {
+            for c in 0..columns {
                 eval.jacobian[(i, c)] = data.jacobian[(i, c)];
             }
         }
-        eval.potential = quadratic(&self.stiffness, &eval.error);
-        gradient_from(&self.stiffness, eval);
+        if columns == eval.gradient.len() {
+            eval.potential = quadratic(&self.stiffness, &eval.error);
+        }
+        gradient_from(&self.stiffness, eval, columns);
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         let mut p = 0.0;
@@ -286,12 +325,22 @@ impl TaskPotential for SpatialPoseTask {
             && target.iter().all(|v| v.is_finite())
             && (target[3..].iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs() < 1e-6
     }
-    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+    fn evaluate_columns(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &mut TaskEvaluation,
+        columns: usize,
+    ) {
         let p = data.frame_positions[self.frame];
         let dp = p - Vector3::new(target[0], target[1], target[2]);
         let r0 = Self::target_rotation(target);
         let rel = r0.to_rotation_matrix().matrix().transpose() * data.frame_rotations[self.frame];
-        let mut q = UnitQuaternion::from_matrix(&rel).into_inner();
+        // Closed form (Shepperd): `rel` is a product of rotation matrices, orthonormal to
+        // rounding; nalgebra's `from_matrix` would re-orthonormalise iteratively (~30 % of
+        // a 6+7 control step).
+        let rot = nalgebra::Rotation3::from_matrix_unchecked(rel);
+        let mut q = UnitQuaternion::from_rotation_matrix(&rot).into_inner();
         // Sign-invariant potential: pick η ≥ 0 so that (η, ε) is reproducible.
         if q.w < 0.0 {
             q = -q;
@@ -302,18 +351,17 @@ impl TaskPotential for SpatialPoseTask {
             eval.error[3 + i] = 2.0 * eps[i];
         }
         let jac = &data.jacobian;
-        for i in 0..6 {
-            for c in 0..jac.ncols() {
+        for c in 0..columns {
+            for i in 0..6 {
                 eval.jacobian[(i, c)] = jac[(i, c)];
             }
         }
         let kt_dp = self.translational_stiffness * dp;
         eval.potential = 0.5 * dp.dot(&kt_dp) + 2.0 * eps.dot(&(self.rotational_stiffness * eps));
         let m = self.orientation_moment(eval, &r0);
-        for c in 0..jac.ncols() {
-            let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
-            let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
-            eval.gradient[c] = lin.dot(&kt_dp) + ang.dot(&m);
+        for c in 0..columns {
+            let col = jac.fixed_view::<6, 1>(0, c);
+            eval.gradient[c] = col.fixed_rows::<3>(0).dot(&kt_dp) + col.fixed_rows::<3>(3).dot(&m);
         }
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
@@ -388,8 +436,14 @@ impl TaskPotential for Task {
     fn target_at(&self, data: &Data, out: &mut [f64]) {
         self.inner().target_at(data, out)
     }
-    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
-        self.inner().evaluate(data, target, eval)
+    fn evaluate_columns(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &mut TaskEvaluation,
+        columns: usize,
+    ) {
+        self.inner().evaluate_columns(data, target, eval, columns)
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         self.inner().target_power(eval, target, rate)

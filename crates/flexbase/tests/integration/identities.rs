@@ -211,7 +211,7 @@ fn mass_matrix_matches_rnea_columns_and_kinetic_energy() {
 /// with ċ and ω differenced from the joint frames along v and R I Rᵀ formed here from
 /// `model.bodies()`: checks the world inertias that forward kinematics builds (its
 /// point-mass, diagonal and general shortcuts), which the self-consistent identities above
-/// cannot see. Measured maximum error: 1e-10 relative.
+/// cannot see. Measured maximum error: 7e-11 relative.
 #[test]
 fn kinetic_energy_matches_body_by_body_sum() {
     let mut worst = 0.0_f64;
@@ -478,22 +478,20 @@ fn expect_error(spec: &ModelSpec, culprit: &str, matches: impl Fn(&ModelError) -
 fn negative_mass_is_rejected() {
     let mut spec = valid_spec();
     spec.links[2].inertia.mass = -1.0;
-    expect_error(
-        &spec,
-        "link2",
-        |e| matches!(e, ModelError::InvalidMass { link, value } if link == "link2" && *value == -1.0),
-    );
+    expect_error(&spec, "link2", |e| {
+        matches!(e, ModelError::InvalidMass { link, value }
+            if link == "link2" && *value == -1.0)
+    });
 }
 
 #[test]
 fn inertia_that_is_not_positive_semidefinite_is_rejected() {
     let mut spec = valid_spec();
     spec.links[3].inertia.rotational = Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, -0.01));
-    expect_error(
-        &spec,
-        "link3",
-        |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link3" && reason.contains("positive semi-definite")),
-    );
+    expect_error(&spec, "link3", |e| {
+        matches!(e, ModelError::InvalidInertia { link, reason }
+            if link == "link3" && reason.contains("positive semi-definite"))
+    });
 }
 
 #[test]
@@ -503,11 +501,10 @@ fn inertia_violating_the_triangle_inequality_is_rejected() {
     let r = Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
     spec.links[4].inertia.rotational =
         r * Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, 0.25)) * r.transpose();
-    expect_error(
-        &spec,
-        "link4",
-        |e| matches!(e, ModelError::InvalidInertia { link, reason } if link == "link4" && reason.contains("triangle")),
-    );
+    expect_error(&spec, "link4", |e| {
+        matches!(e, ModelError::InvalidInertia { link, reason }
+            if link == "link4" && reason.contains("triangle"))
+    });
 }
 
 #[test]
@@ -524,11 +521,10 @@ fn unknown_parent_link_is_rejected() {
     let mut spec = valid_spec();
     spec.joints[3].parent = "nowhere".into();
     let name = spec.joints[3].name.clone();
-    expect_error(
-        &spec,
-        "nowhere",
-        |e| matches!(e, ModelError::UnknownLink { joint, link } if *joint == name && link == "nowhere"),
-    );
+    expect_error(&spec, "nowhere", |e| {
+        matches!(e, ModelError::UnknownLink { joint, link }
+            if *joint == name && link == "nowhere")
+    });
     assert!(spec.build().unwrap_err().to_string().contains(&name));
 }
 
@@ -536,11 +532,10 @@ fn unknown_parent_link_is_rejected() {
 fn frame_on_unknown_link_is_rejected() {
     let mut spec = valid_spec();
     spec.frames[1].link = "ghost".into();
-    expect_error(
-        &spec,
-        "ghost",
-        |e| matches!(e, ModelError::UnknownFrameLink { frame, link } if frame == "frame1" && link == "ghost"),
-    );
+    expect_error(&spec, "ghost", |e| {
+        matches!(e, ModelError::UnknownFrameLink { frame, link }
+            if frame == "frame1" && link == "ghost")
+    });
     assert!(spec.build().unwrap_err().to_string().contains("frame1"));
 }
 
@@ -584,11 +579,10 @@ fn base_joints_that_do_not_lead_the_chain_are_rejected() {
     let mut spec = valid_spec();
     let (first, second) = (spec.joints[0].name.clone(), spec.joints[1].name.clone());
     spec.base.as_mut().unwrap().joints = vec![second.clone(), first];
-    expect_error(
-        &spec,
-        &second,
-        |e| matches!(e, ModelError::BaseNotLeading { joint, dof: 1, expected: 0 } if *joint == second),
-    );
+    expect_error(&spec, &second, |e| {
+        matches!(e, ModelError::BaseNotLeading { joint, dof: 1, expected: 0 }
+            if *joint == second)
+    });
 }
 
 #[test]
@@ -615,11 +609,10 @@ fn detached_loop_names_its_links() {
         (joint.name, joint.parent, joint.child) = (name.into(), parent.into(), child.into());
         spec.joints.push(joint);
     }
-    expect_error(
-        &spec,
-        "ring1",
-        |e| matches!(e, ModelError::Unreachable { root, links } if root == "world" && links.len() == 2),
-    );
+    expect_error(&spec, "ring1", |e| {
+        matches!(e, ModelError::Unreachable { root, links }
+            if root == "world" && links.len() == 2)
+    });
     assert!(spec.build().unwrap_err().to_string().contains("ring2"));
 }
 
