@@ -32,10 +32,12 @@ pub struct PaperArgs {
     pub no_animation: bool,
 }
 
-/// One run to make: name, scenario spec (with its variant and iterations set).
+/// One run to make: name, scenario (with its variant and iterations set), and optionally
+/// the job whose final state is its initial state.
 struct Job {
     name: &'static str,
     scenario: Scenario,
+    after: Option<usize>,
 }
 
 fn variant_of(
@@ -55,11 +57,15 @@ fn variant_of(
 }
 
 /// Runs jobs on all cores; results in job order, bit-identical to a serial run.
+/// Runs jobs on all cores, each as soon as the job it starts from has finished; results in
+/// job order. Every run is deterministic, so the results equal a serial run's bit for bit.
+/// A job may only depend on an earlier one (so the one it waits for is running or done).
 fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
     let n = jobs.len();
     let jobs: Vec<Mutex<Option<Job>>> = jobs.into_iter().map(|j| Mutex::new(Some(j))).collect();
     let results: Vec<Mutex<Option<Result<Run, Failure>>>> =
         (0..n).map(|_| Mutex::new(None)).collect();
+    let finished = std::sync::Condvar::new();
     let next = AtomicUsize::new(0);
     let threads = std::thread::available_parallelism().map(|p| p.get()).unwrap_or(1).min(n).max(1);
     std::thread::scope(|scope| {
@@ -69,9 +75,32 @@ fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
                 if i >= n {
                     break;
                 }
-                let job = jobs[i].lock().expect("job lock").take().expect("each job runs once");
-                let result = run_report::simulate(job.name, job.scenario, |_, _| {});
+                let mut job = jobs[i].lock().expect("job lock").take().expect("each job runs once");
+                let mut start_failed = false;
+                if let Some(k) = job.after {
+                    assert!(k < i, "a job depends only on an earlier one");
+                    let mut done = results[k].lock().expect("result lock");
+                    while done.is_none() {
+                        done = finished.wait(done).expect("result lock");
+                    }
+                    match done.as_ref().expect("finished") {
+                        Ok(prior) => {
+                            job.scenario.q0 = prior.q_final.clone();
+                            job.scenario.q_dot0 = prior.q_dot_final.clone();
+                        }
+                        Err(_) => start_failed = true,
+                    }
+                }
+                let result = if start_failed {
+                    Err(Failure::run(format!(
+                        "`{}` could not start: its initial run failed",
+                        job.name
+                    )))
+                } else {
+                    run_report::simulate(job.name, job.scenario, |_, _| {})
+                };
                 *results[i].lock().expect("result lock") = Some(result);
+                finished.notify_all();
             });
         }
     });
@@ -99,36 +128,47 @@ pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     let build = |spec: ScenarioSpec| scenario_arg::build(&spec, None);
 
     eprintln!(
-        "flexbase paper: simulation 1 (proposed N = 3, reference, ideal, converged), 30 s each ..."
+        "flexbase paper: simulation 1 (proposed N = 3, reference, ideal, converged) and \
+         simulation 2 (N = 3, 5) from the final state of sim1_proposed_n3, 30 s each ..."
     );
-    let jobs1 = vec![
-        Job {
-            name: "sim1_proposed_n3",
-            scenario: build(variant_of(&sim1.spec, "proposed", Some(3), None))?,
-        },
-        Job {
-            name: "sim1_reference",
-            scenario: build(variant_of(&sim1.spec, "reference", None, None))?,
-        },
-        Job { name: "sim1_ideal", scenario: build(variant_of(&sim1.spec, "ideal", None, None))? },
+    let sim2_job = |name: &'static str, n: usize| -> Result<Job, Failure> {
+        let mut spec = variant_of(&sim2.spec, "proposed", Some(n), None);
+        spec.initial.from_scenario = None;
+        Ok(Job { name, scenario: build(spec)?, after: Some(1) })
+    };
+    // The longest run first; simulation 2 starts as soon as its initial state is ready.
+    let jobs = vec![
         Job {
             name: "sim1_proposed_converged",
             scenario: build(variant_of(&sim1.spec, "proposed", None, Some(1e-12)))?,
+            after: None,
+        },
+        Job {
+            name: "sim1_proposed_n3",
+            scenario: build(variant_of(&sim1.spec, "proposed", Some(3), None))?,
+            after: None,
+        },
+        sim2_job("sim2_proposed_n3", 3)?,
+        sim2_job("sim2_proposed_n5", 5)?,
+        Job {
+            name: "sim1_reference",
+            scenario: build(variant_of(&sim1.spec, "reference", None, None))?,
+            after: None,
+        },
+        Job {
+            name: "sim1_ideal",
+            scenario: build(variant_of(&sim1.spec, "ideal", None, None))?,
+            after: None,
         },
     ];
-    let runs1 = run_parallel(jobs1)?;
-    let from = &runs1[0];
-    eprintln!("flexbase paper: simulation 2 (N = 3 and N = 5) from the final state of sim1_proposed_n3 ...");
-    let mut jobs2 = Vec::new();
-    for (name, n) in [("sim2_proposed_n3", 3), ("sim2_proposed_n5", 5)] {
-        let mut spec = variant_of(&sim2.spec, "proposed", Some(n), None);
-        spec.initial.from_scenario = None;
-        let mut s = build(spec)?;
-        s.q0 = from.q_final.clone();
-        s.q_dot0 = from.q_dot_final.clone();
-        jobs2.push(Job { name, scenario: s });
+    let mut runs = run_parallel(jobs)?;
+    // Report order: simulation 1 (proposed, reference, ideal, converged), then 2.
+    let mut runs1 = Vec::new();
+    for name in ["sim1_proposed_n3", "sim1_reference", "sim1_ideal", "sim1_proposed_converged"] {
+        let k = runs.iter().position(|r| r.name == name).expect("run exists");
+        runs1.push(runs.remove(k));
     }
-    let runs2 = run_parallel(jobs2)?;
+    let runs2 = runs;
     let sim_time = start.elapsed().as_secs_f64();
 
     let model = sim1.scenario.plant.clone();
@@ -293,6 +333,7 @@ fn max_diff(a: &flexbase::sim::Trace, b: &flexbase::sim::Trace, col: &str) -> f6
     }
 }
 
+/// All figures; the animation (the slowest) is drawn on a second thread meanwhile.
 fn paper_figures(
     out: &Path,
     sim1: &Scenario,
@@ -301,6 +342,38 @@ fn paper_figures(
     model: &flexbase::Model,
     tool: usize,
     animate: bool,
+) -> Result<(), Failure> {
+    let p3 = find(runs1, "sim1_proposed_n3");
+    let rf = find(runs1, "sim1_reference");
+    std::thread::scope(|scope| {
+        let gif = scope.spawn(|| {
+            if !animate {
+                return Ok(());
+            }
+            figures::animation(
+                &out.join("sim1_animation.gif"),
+                model,
+                tool,
+                &[("proposed, N = 3".to_string(), &p3.trace), ("reference".to_string(), &rf.trace)],
+                50.0,
+                4.0,
+            )
+            .map_err(|e| Failure::Run(e.context("writing the animation")))
+        });
+        let plots = line_figures(out, sim1, runs1, runs2, model, tool);
+        let gif = gif.join().unwrap_or_else(|_| Err(Failure::run("the animation thread panicked")));
+        plots.and(gif)
+    })
+}
+
+/// Figs. 3–9 and the energy-balance figure.
+fn line_figures(
+    out: &Path,
+    sim1: &Scenario,
+    runs1: &[Run],
+    runs2: &[Run],
+    model: &flexbase::Model,
+    tool: usize,
 ) -> Result<(), Failure> {
     let fig = |e: anyhow::Error| Failure::Run(e.context("writing figures"));
     let p3 = find(runs1, "sim1_proposed_n3");
@@ -384,17 +457,6 @@ fn paper_figures(
         energy.push(time_series(&r.trace, "energy_residual", &r.name, false));
     }
     plot("energy_balance", "Energy balance of every run", "|V(t) − V(0) − ∫ΣP dt| per run: the storage function against the integrated power terms (arm and base damping, port, moving target, finite N)", "|residual| [J]", energy, true)?;
-    if animate {
-        figures::animation(
-            &out.join("sim1_animation.gif"),
-            model,
-            tool,
-            &[("proposed, N = 3".to_string(), &p3.trace), ("reference".to_string(), &rf.trace)],
-            50.0,
-            4.0,
-        )
-        .map_err(fig)?;
-    }
     Ok(())
 }
 

@@ -1,6 +1,50 @@
-//! Benchmarks of the rigid-body kernels on the two benchmark chains of `models/`.
+//! Benchmarks of the rigid-body kernels on the two benchmark chains, loaded from
+//! `models/bench_*.urdf` with their overlays; seeded inputs, two configurations in turn.
 //!
-//! RESULTS — filled in below by hand; see the table after the commands.
+//! ```sh
+//! cargo bench -p flexbase --bench core            # criterion wall-clock times
+//! cargo build --release --example kernel_calls    # instructions per call, as below:
+//! valgrind --tool=callgrind --callgrind-out-file=/tmp/cg.out \
+//!     --toggle-collect='kernel_calls::call_*' \
+//!     target/release/examples/kernel_calls bench_6p7 rnea 1000
+//! grep -E '^(summary|totals):' /tmp/cg.out        # Ir of 1000 calls; divide by 1000
+//! ```
+//!
+//! Kernels: `forward_kinematics`, `frame_jacobian`, `gravity`, `rnea`, `crba`, `aba`,
+//! `estimate` on `bench_1p3` and `bench_6p7`. Each call is one `#[inline(never)]` function
+//! doing what the Pinocchio function beside it does (its own kinematics pass included).
+//!
+//! ## Instructions per call (valgrind 3.19 callgrind, release profile, x86-64 baseline)
+//!
+//! | kernel (flexbase work per call)              | ours 1+3 | Pin. 1+3 | ours 6+7 | Pin. 6+7 |
+//! |----------------------------------------------|---------:|---------:|---------:|---------:|
+//! | forward kinematics (+ frames, body inertias) |    2,504 |    1,617 |    6,393 |    4,893 |
+//! | FK + frame Jacobian                          |    2,807 |    2,326 |    7,089 |    6,729 |
+//! | FK + gravity torques                         |    2,927 |    2,631 |    7,563 |    7,995 |
+//! | RNEA (incl. FK)                              |    4,239 |    3,927 |   11,863 |   12,290 |
+//! | CRBA (incl. FK)                              |    3,414 |    3,284 |   11,207 |   15,861 |
+//! | forward dynamics (FK+RNEA+CRBA+LLᵀ) vs ABA   |    6,382 |    8,841 |   24,690 |   30,578 |
+//! | estimate iteration (FK + Jacobian + gravity) |    3,222 |    6,725 |    8,251 |   19,768 |
+//!
+//! Pinocchio 4.1.0 figures from `shared/models/README.md` (generic x86-64 wheel, same
+//! machine). Our forward kinematics does more than Pinocchio's `forwardKinematics`: it
+//! also places every named frame and forms each body's world spatial inertia, which the
+//! later kernels reuse; that is why FK alone is 1.3–1.5× and the composite kernels are at
+//! or below Pinocchio. Before the kernel tuning of this file's commit (FK without model
+//! hints, nalgebra element-wise `fill`) the same table read FK 3,717 / 10,138, Jacobian
+//! 4,234 / 11,597, gravity 4,140 / 11,308, RNEA 5,455 / 15,593, CRBA 4,840 / 16,986,
+//! forward dynamics 7,857 / 31,002, estimate 4,649 / 12,759.
+//!
+//! ## Criterion medians (2-core machine shared with parallel builds: ±20 %)
+//!
+//! | kernel                          | bench_1p3 | bench_6p7 |
+//! |---------------------------------|----------:|----------:|
+//! | forward_kinematics              |    309 ns |    799 ns |
+//! | frame_jacobian (after FK)       |     33 ns |     81 ns |
+//! | gravity_torques (FK + gravity)  |    358 ns |  1,292 ns |
+//! | rnea                            |    522 ns |  2,636 ns |
+//! | mass_matrix (CRBA incl. FK)     |    633 ns |  3,706 ns |
+//! | forward_dynamics                |    888 ns |  6,485 ns |
 
 // `criterion_group!` generates an undocumented `pub fn`.
 #![allow(missing_docs)]
@@ -33,14 +77,22 @@ fn seeded(n: usize, seed: u64) -> DVector<f64> {
 
 fn bench_model(c: &mut Criterion, model: &Model) {
     let n = model.dof();
-    let (q, v, a, tau) = (seeded(n, 1), seeded(n, 2), seeded(n, 3), seeded(n, 4) * 10.0);
+    // Two configurations in turn: forward kinematics reuses a joint's sin/cos when its
+    // angle is unchanged, and a real step never sees the same q twice.
+    let qs = [seeded(n, 1), seeded(n, 5)];
+    let (v, a, tau) = (seeded(n, 2), seeded(n, 3), seeded(n, 4) * 10.0);
     let tool = model.tool_frame().expect("the bench models have a tool frame");
     let mut data = Data::new(model);
+    let mut k = 0;
+    let mut next = || {
+        k ^= 1;
+        black_box(&qs[k])
+    };
     let mut group = c.benchmark_group(model.name());
     group.bench_function("forward_kinematics", |b| {
-        b.iter(|| forward_kinematics(model, &mut data, black_box(&q)))
+        b.iter(|| forward_kinematics(model, &mut data, next()))
     });
-    forward_kinematics(model, &mut data, &q);
+    forward_kinematics(model, &mut data, &qs[0]);
     group.bench_function("frame_jacobian (after FK)", |b| {
         b.iter(|| {
             frame_jacobian(model, &mut data, black_box(tool));
@@ -48,24 +100,23 @@ fn bench_model(c: &mut Criterion, model: &Model) {
     });
     group.bench_function("gravity_torques (FK + gravity)", |b| {
         b.iter(|| {
-            forward_kinematics(model, &mut data, black_box(&q));
+            forward_kinematics(model, &mut data, next());
             gravity_torques(model, &mut data);
         })
     });
     group.bench_function("rnea", |b| {
         b.iter(|| {
-            rnea(model, &mut data, black_box(&q), black_box(&v), black_box(&a));
+            rnea(model, &mut data, next(), black_box(&v), black_box(&a));
         })
     });
     group.bench_function("mass_matrix (CRBA incl. FK)", |b| {
         b.iter(|| {
-            mass_matrix(model, &mut data, black_box(&q));
+            mass_matrix(model, &mut data, next());
         })
     });
     group.bench_function("forward_dynamics", |b| {
         b.iter(|| {
-            forward_dynamics(model, &mut data, black_box(&q), black_box(&v), black_box(&tau))
-                .unwrap();
+            forward_dynamics(model, &mut data, next(), black_box(&v), black_box(&tau)).unwrap();
         })
     });
     group.finish();

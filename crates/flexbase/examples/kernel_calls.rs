@@ -30,7 +30,7 @@ use nalgebra::DVector;
 const KERNELS: &[&str] =
     &["forward_kinematics", "frame_jacobian", "gravity", "rnea", "crba", "aba", "estimate"];
 
-/// A fixed, seeded-looking state (deterministic, no zeros, no special angles).
+/// A fixed state (deterministic, no zeros, no special angles); `phase` tells two apart.
 struct State {
     q: DVector<f64>,
     v: DVector<f64>,
@@ -40,12 +40,12 @@ struct State {
 }
 
 impl State {
-    fn new(model: &Model) -> Self {
+    fn new(model: &Model, phase: f64) -> Self {
         let n = model.dof();
         let wave =
             |phase: f64, amp: f64| DVector::from_fn(n, |i, _| amp * (1.3 * i as f64 + phase).sin());
         State {
-            q: wave(0.4, 0.8),
+            q: wave(0.4 + phase, 0.8),
             v: wave(1.1, 0.5),
             a: wave(2.3, 0.7),
             tau: wave(0.7, 5.0),
@@ -128,10 +128,12 @@ fn main() -> ExitCode {
         "estimate" => call_estimate,
         _ => return usage(),
     };
-    let state = State::new(&model);
+    // Two states in turn: forward kinematics caches each joint's sin/cos for an unchanged
+    // angle, and a real step never sees the same q twice.
+    let states = [State::new(&model, 0.0), State::new(&model, 0.5)];
     let mut data = Data::new(&model);
-    for _ in 0..iterations {
-        call(black_box(&model), black_box(&mut data), black_box(&state));
+    for k in 0..iterations {
+        call(black_box(&model), black_box(&mut data), black_box(&states[(k % 2) as usize]));
     }
     // Keep the results observable so nothing is optimised away.
     black_box(&data);

@@ -121,6 +121,46 @@ struct Curve<'s> {
     stretches: Vec<Vec<(f64, f64)>>,
 }
 
+/// At most this many points per stretch are drawn; longer ones keep, per bucket of
+/// consecutive samples, the first, the smallest and the largest value, so spikes and
+/// envelopes survive on a 1000 px wide plot while PNG and SVG stay small and fast.
+const MAX_POINTS: usize = 4000;
+
+fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if points.len() <= MAX_POINTS {
+        return points;
+    }
+    let buckets = MAX_POINTS / 3;
+    let size = points.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(3 * buckets + 1);
+    for chunk in points.chunks(size) {
+        let (mut lo, mut hi) = (0, 0);
+        for (k, p) in chunk.iter().enumerate() {
+            if p.1 < chunk[lo].1 {
+                lo = k;
+            }
+            if p.1 > chunk[hi].1 {
+                hi = k;
+            }
+        }
+        let mut keep = [0, lo.min(hi), lo.max(hi)];
+        keep.sort_unstable();
+        let mut last = usize::MAX;
+        for k in keep {
+            if k != last {
+                out.push(chunk[k]);
+                last = k;
+            }
+        }
+    }
+    if let Some(&end) = points.last() {
+        if out.last() != Some(&end) {
+            out.push(end);
+        }
+    }
+    out
+}
+
 impl<'s> Prepared<'s> {
     fn new(
         title: &'s str,
@@ -137,7 +177,7 @@ impl<'s> Prepared<'s> {
                 let mut stretches = vec![Vec::new()];
                 for (&x, &y) in s.x.iter().zip(s.y) {
                     let y = if log_y && y.is_finite() {
-                        clamped |= y < LOG_FLOOR;
+                        clamped |= y.abs() < LOG_FLOOR;
                         y.abs().max(LOG_FLOOR)
                     } else {
                         y
@@ -149,6 +189,7 @@ impl<'s> Prepared<'s> {
                     }
                 }
                 stretches.retain(|s| !s.is_empty());
+                let stretches = stretches.into_iter().map(decimate).collect();
                 Curve { label: s.label.as_str(), dashed: s.dashed, stretches }
             })
             .collect();
