@@ -16,8 +16,37 @@ use crate::spatial::{Motion, SpatialInertia};
 #[track_caller]
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
     joint_kinematics(model, data, q, true);
-    for f in 0..model.frames().len() {
-        update_frame_placement(model, data, f);
+    let frames = model.frames();
+    let nf = frames.len();
+    let hints = &model.hints().frames[..nf];
+    let (rotations, positions) = (&data.joint_rotations, &data.joint_positions);
+    let frame_rotations = &mut data.frame_rotations[..nf];
+    let frame_positions = &mut data.frame_positions[..nf];
+    for f in 0..nf {
+        let (r, p) = match frames[f].parent {
+            Some(b) => (&rotations[b], &positions[b]),
+            None => {
+                frame_rotations[f] = frames[f].placement.rotation.into_inner();
+                frame_positions[f] = frames[f].placement.translation.vector;
+                continue;
+            }
+        };
+        let placement = &frames[f].placement;
+        match hints[f] {
+            // Link frames are their joint frame: a copy, no products.
+            FrameHint::Coincident => {
+                frame_rotations[f] = *r;
+                frame_positions[f] = *p;
+            }
+            FrameHint::Translated => {
+                frame_rotations[f] = *r;
+                frame_positions[f] = p + r * placement.translation.vector;
+            }
+            FrameHint::General => {
+                frame_rotations[f] = r * placement.rotation.matrix();
+                frame_positions[f] = p + r * placement.translation.vector;
+            }
+        }
     }
 }
 
