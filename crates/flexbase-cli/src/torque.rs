@@ -100,6 +100,9 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "status": d.status.name(),
             "error_bound": d.error_bound,
             "singular_jacobian": d.singular_jacobian,
+            "saturated": out.saturated,
+            "torque_limited": out.torque_limited,
+            "rate_limited": out.rate_limited,
         });
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
@@ -112,6 +115,14 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         println!("  damping             {}", fmt(&out.tau_damping));
         println!("base estimate [rad,m] {}", fmt(&out.base_estimate));
         println!("task error            {}", fmt(&out.task_error));
+        if out.saturated {
+            println!(
+                "saturated joints      {:?}",
+                (0..out.tau.len())
+                    .filter(|&i| out.torque_limited[i] || out.rate_limited[i])
+                    .collect::<Vec<_>>()
+            );
+        }
         println!("iterations            {iterations}");
         println!("status                {} (converged: {})", d.status.name(), d.converged);
         println!("residual [√J]         {:.3e}", d.residual);

@@ -189,6 +189,13 @@ pub struct RawController {
     pub warm_start: bool,
     /// Planar task: the in-plane axes u, w (world) and the tool's in-plane axis.
     pub plane: Option<RawPlane>,
+    /// Per-arm-joint torque magnitude limits (N·m, N), applied last to τ.
+    pub torque_limits: Option<Vec<f64>>,
+    /// Per-arm-joint torque rate limits (N·m/s, N/s), applied over `control_period`.
+    pub torque_rate_limits: Option<Vec<f64>>,
+    /// The period (s) the rate limit assumes; default `1/simulation.control_rate` for
+    /// sampled control, else 10⁻³ s.
+    pub control_period: Option<f64>,
     /// Overrides of the controller's own model (mismatch).
     pub model: Option<RawOverrides>,
 }
@@ -375,7 +382,15 @@ impl ScenarioSpec {
             None => model.clone(),
         };
         let (m, n) = (model.base_dof(), model.arm_dof());
-        let controller = build_controller(&self.controller, controller_model)?;
+        // The rate limit's period defaults to the sampled control period (validated below).
+        let default_period = match self.simulation.control.as_deref() {
+            None | Some("sampled") => match self.simulation.control_rate {
+                Some(rate) if rate.is_finite() && rate > 0.0 => 1.0 / rate,
+                _ => 1e-3,
+            },
+            _ => 1e-3,
+        };
+        let controller = build_controller(&self.controller, controller_model, default_period)?;
 
         let vec_or =
             |path: &str, v: &Option<Vec<f64>>, len: usize| -> Result<DVector<f64>, ScenarioError> {
@@ -633,7 +648,11 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
     Ok(out)
 }
 
-fn build_controller(raw: &RawController, model: Model) -> Result<Controller, ScenarioError> {
+fn build_controller(
+    raw: &RawController,
+    model: Model,
+    default_period: f64,
+) -> Result<Controller, ScenarioError> {
     let variant = match raw.variant.as_deref() {
         None => Variant::Proposed,
         Some(v) => Variant::from_name(v).ok_or_else(|| {
@@ -722,6 +741,9 @@ fn build_controller(raw: &RawController, model: Model) -> Result<Controller, Sce
         variant,
         iterations,
         warm_start: raw.warm_start,
+        torque_limits: raw.torque_limits.clone(),
+        torque_rate_limits: raw.torque_rate_limits.clone(),
+        control_period: raw.control_period.unwrap_or(default_period),
         ..Default::default()
     };
     Ok(Controller::new(model, task, settings)?)

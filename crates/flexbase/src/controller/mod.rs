@@ -101,6 +101,23 @@ pub struct ControllerSettings {
     /// A task Jacobian whose smallest Cholesky pivot of `J_m J_mᵀ`, relative to its
     /// largest diagonal entry, is below this is reported singular.
     pub singularity_threshold: f64,
+    /// Optional per-joint torque magnitude limits `|τ_i| ≤ limit_i` (N·m for revolute, N
+    /// for prismatic arm joints; one entry per arm joint, finite and positive). Applied
+    /// last, to [`ControlOutput::tau`] only: the parts `tau_gravity`, `tau_stiffness` and
+    /// `tau_damping` stay unsaturated, so their sum is the unsaturated command.
+    pub torque_limits: Option<Vec<f64>>,
+    /// Optional per-joint torque rate limits (N·m/s, N/s; one entry per arm joint, finite
+    /// and positive): a step changes `τ_i` by at most `rate_i · control_period` from the
+    /// previous output. Applied before the magnitude limit. The first step after
+    /// [`Controller::new`] or [`Controller::reset`] has no previous output and is not
+    /// rate-limited; after a failed step the previous output is the zero torque it
+    /// returned, so the command ramps back up.
+    pub torque_rate_limits: Option<Vec<f64>>,
+    /// The control period (s) the rate limit assumes between two calls of
+    /// [`Controller::step`]; finite and positive, default 10⁻³ s (1 kHz). Rate limits are a
+    /// sampled-control notion: with continuous control in a simulation (a step per
+    /// integrator stage) use them only if the stage spacing is what you mean.
+    pub control_period: f64,
 }
 
 impl Default for ControllerSettings {
@@ -112,11 +129,16 @@ impl Default for ControllerSettings {
             convergence_tolerance: 1e-6,
             divergence_ratio: 0.95,
             singularity_threshold: 1e-10,
+            torque_limits: None,
+            torque_rate_limits: None,
+            control_period: 1e-3,
         }
     }
 }
 
-/// A control step that could not produce a torque. The output torques are set to zero.
+/// A control step that could not produce a torque. The safe output: every torque of the
+/// [`ControlOutput`] (`tau` and its three parts) is set to zero, never NaN, and the
+/// saturation flags are cleared.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ControlError {
@@ -172,6 +194,26 @@ pub enum ControllerConfigError {
     /// The frame index does not exist.
     #[error("task frame index {0} does not exist")]
     UnknownFrame(usize),
+    /// A per-joint limit list has the wrong length.
+    #[error("setting `{setting}` has {got} entries, expected {expected} (one per arm joint)")]
+    WrongLimitLength {
+        /// `torque_limits` or `torque_rate_limits`.
+        setting: &'static str,
+        /// The number of arm joints.
+        expected: usize,
+        /// Entries given.
+        got: usize,
+    },
+    /// A per-joint limit is not finite and positive.
+    #[error("setting `{setting}[{joint}]` = {value} must be finite and positive")]
+    InvalidLimit {
+        /// `torque_limits` or `torque_rate_limits`.
+        setting: &'static str,
+        /// Arm joint index (0-based).
+        joint: usize,
+        /// Its value.
+        value: f64,
+    },
     /// A setting is out of range.
     #[error("setting `{setting}` = {value} is out of range: {reason}")]
     InvalidSetting {
@@ -187,8 +229,16 @@ pub enum ControllerConfigError {
 /// The output of one control step; all vectors preallocated.
 #[derive(Clone, Debug)]
 pub struct ControlOutput {
-    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n; N·m, N).
+    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n; N·m, N), then rate- and
+    /// magnitude-limited when [`ControllerSettings`] has limits. Entries within the limits
+    /// are bit-identical to the unsaturated sum.
     pub tau: DVector<f64>,
+    /// Whether any joint's torque was limited in this step.
+    pub saturated: bool,
+    /// Per arm joint: the magnitude limit `torque_limits` was active.
+    pub torque_limited: Vec<bool>,
+    /// Per arm joint: the rate limit `torque_rate_limits` was active.
+    pub rate_limited: Vec<bool>,
     /// Gravity compensation g_m(x̄, θ) (11).
     pub tau_gravity: DVector<f64>,
     /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12).
@@ -230,6 +280,9 @@ pub struct Controller {
     task_velocity: DVector<f64>,
     /// Whether the last evaluation was a full one (all columns).
     full_evaluation: bool,
+    /// The previous output torque, for the rate limit (valid when `has_last_tau`).
+    last_tau: DVector<f64>,
+    has_last_tau: bool,
     output: ControlOutput,
 }
 
@@ -307,6 +360,31 @@ impl Controller {
                 });
             }
         }
+        if !(settings.control_period.is_finite() && settings.control_period > 0.0) {
+            return Err(ControllerConfigError::InvalidSetting {
+                setting: "control_period",
+                value: settings.control_period,
+                reason: "must be finite and positive",
+            });
+        }
+        for (setting, limits) in [
+            ("torque_limits", &settings.torque_limits),
+            ("torque_rate_limits", &settings.torque_rate_limits),
+        ] {
+            let Some(limits) = limits else { continue };
+            if limits.len() != model.arm_dof() {
+                return Err(ControllerConfigError::WrongLimitLength {
+                    setting,
+                    expected: model.arm_dof(),
+                    got: limits.len(),
+                });
+            }
+            if let Some((joint, &value)) =
+                limits.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0))
+            {
+                return Err(ControllerConfigError::InvalidLimit { setting, joint, value });
+            }
+        }
         let mut stiffness_factor = model.base_stiffness().clone();
         cholesky_in_place(&mut stiffness_factor)
             .map_err(|_| ControllerConfigError::NotPositiveDefinite { what: "base stiffness" })?;
@@ -323,8 +401,13 @@ impl Controller {
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),
             full_evaluation: false,
+            last_tau: DVector::zeros(n),
+            has_last_tau: false,
             output: ControlOutput {
                 tau: DVector::zeros(n),
+                saturated: false,
+                torque_limited: vec![false; n],
+                rate_limited: vec![false; n],
                 tau_gravity: DVector::zeros(n),
                 tau_stiffness: DVector::zeros(n),
                 tau_damping: DVector::zeros(n),
@@ -379,9 +462,11 @@ impl Controller {
         out
     }
 
-    /// Forgets the warm-start state (the next cycle starts from 0).
+    /// Forgets the warm-start state (the next cycle starts from 0) and the previous torque
+    /// of the rate limit (the next cycle is not rate-limited).
     pub fn reset(&mut self) {
         self.warm.fill(0.0);
+        self.has_last_tau = false;
     }
 
     /// One evaluation at base deflection `self.x`: kinematics, Jacobian, gravity, task.
@@ -425,10 +510,16 @@ impl Controller {
     ///
     /// A non-contracting estimate (Assumption 2 violated) is reported in the diagnostics
     /// and the law falls back to x̄ = 0 (the passive reference controller), so torques stay
-    /// finite and bounded.
+    /// finite and bounded. Torque rate and magnitude limits (see [`ControllerSettings`])
+    /// are applied last, to `tau` only, with flags in [`ControlOutput`].
     ///
     /// # Errors
-    /// Wrong lengths or non-finite inputs ([`ControlError`]); the torques are then zero.
+    /// Wrong lengths or non-finite inputs (NaN, ±∞, a non-unit target quaternion), a
+    /// missing base deflection for the ideal variant, or a non-finite result
+    /// ([`ControlError`]). **Safe output:** on every error the stored output's torques
+    /// (`tau`, `tau_gravity`, `tau_stiffness`, `tau_damping`) are exactly zero — never NaN —
+    /// and the saturation flags are cleared; read them with [`Controller::output`]. With a
+    /// rate limit the next good step ramps up from that zero torque.
     pub fn step(
         &mut self,
         theta: &DVector<f64>,
@@ -478,6 +569,7 @@ impl Controller {
             self.output.diagnostics.status = EstimateStatus::NonFinite;
             return Err(ControlError::NonFiniteOutput);
         }
+        self.apply_limits();
         if self.settings.warm_start && self.settings.variant == Variant::Proposed {
             self.warm.copy_from(&self.output.base_estimate);
         }
@@ -520,6 +612,50 @@ impl Controller {
         o.tau_gravity.fill(0.0);
         o.tau_stiffness.fill(0.0);
         o.tau_damping.fill(0.0);
+        o.saturated = false;
+        o.torque_limited.fill(false);
+        o.rate_limited.fill(false);
+        // The zero torque is what was output: a rate limit ramps up from it.
+        self.last_tau.fill(0.0);
+        self.has_last_tau = true;
+    }
+
+    /// The rate limit (relative to the previous output), then the magnitude limit, on
+    /// `tau`; entries within both limits are left untouched (bit-identical).
+    fn apply_limits(&mut self) {
+        let o = &mut self.output;
+        let period = self.settings.control_period;
+        let rate = self.settings.torque_rate_limits.as_deref().filter(|_| self.has_last_tau);
+        let magnitude = self.settings.torque_limits.as_deref();
+        o.saturated = false;
+        for i in 0..o.tau.len() {
+            let mut t = o.tau[i];
+            o.rate_limited[i] = false;
+            o.torque_limited[i] = false;
+            if let Some(rate) = rate {
+                let (previous, max_change) = (self.last_tau[i], rate[i] * period);
+                if t > previous + max_change {
+                    t = previous + max_change;
+                    o.rate_limited[i] = true;
+                } else if t < previous - max_change {
+                    t = previous - max_change;
+                    o.rate_limited[i] = true;
+                }
+            }
+            if let Some(limit) = magnitude {
+                if t > limit[i] {
+                    t = limit[i];
+                    o.torque_limited[i] = true;
+                } else if t < -limit[i] {
+                    t = -limit[i];
+                    o.torque_limited[i] = true;
+                }
+            }
+            o.tau[i] = t;
+            o.saturated |= o.rate_limited[i] || o.torque_limited[i];
+        }
+        self.last_tau.copy_from(&o.tau);
+        self.has_last_tau = true;
     }
 
     /// Torques from the last evaluation (at `self.x`, with `T(x)` in `x_new`).

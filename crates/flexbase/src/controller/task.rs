@@ -112,6 +112,17 @@ fn quadratic(k: &DMatrix<f64>, e: &DVector<f64>) -> f64 {
     0.5 * s
 }
 
+/// `∂V_c/∂f₀ · ḟ₀ = −ḟ₀ᵀ K e` for `V_c = ½ eᵀKe`, `e = f − f₀`.
+fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f64 {
+    let mut p = 0.0;
+    for i in 0..e.len() {
+        for j in 0..e.len() {
+            p -= rate[i] * k[(i, j)] * e[j];
+        }
+    }
+    p
+}
+
 /// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation.
 fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
     let r = eval.error.len();
@@ -187,13 +198,7 @@ impl TaskPotential for PlanarPoseTask {
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
-        let mut p = 0.0;
-        for i in 0..3 {
-            for j in 0..3 {
-                p -= rate[i] * self.stiffness[(i, j)] * eval.error[j];
-            }
-        }
-        p
+        quadratic_target_power(&self.stiffness, &eval.error, rate)
     }
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
@@ -246,13 +251,7 @@ impl TaskPotential for PositionTask {
         gradient_from(&self.stiffness, eval, columns);
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
-        let mut p = 0.0;
-        for i in 0..3 {
-            for j in 0..3 {
-                p -= rate[i] * self.stiffness[(i, j)] * eval.error[j];
-            }
-        }
-        p
+        quadratic_target_power(&self.stiffness, &eval.error, rate)
     }
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
