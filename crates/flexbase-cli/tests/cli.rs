@@ -427,3 +427,233 @@ fn paper_reproduces_every_claim() {
     }
     assert!(dir.join("summary.md").exists());
 }
+
+/// One row of `docs/errors.md`: a file (a shipped one with one edit) or arguments, and
+/// the message fragment the run must print.
+enum BadInput {
+    /// `inspect` (or `check` for a scenario) on `contents` saved as `name`.
+    File { name: &'static str, contents: Vec<u8> },
+    /// `torque paper ARGS`.
+    Args(&'static [&'static str]),
+}
+
+fn edited(relative: &str, from: &str, to: &str) -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(relative);
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains(from), "{relative} has no `{from}`");
+    text.replacen(from, to, 1).into_bytes()
+}
+
+#[test]
+fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
+    use BadInput::{Args, File};
+    let model = |from, to| edited("models/paper_planar.toml", from, to);
+    let scenario = |from, to| edited("scenarios/paper_sim1.toml", from, to);
+    let cycle = br#"<robot name="loop"><link name="a"/><link name="b"/>
+<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>
+<joint name="j2" type="revolute"><parent link="b"/><child link="a"/><axis xyz="0 0 1"/></joint>
+</robot>"#;
+    let islands = br#"<robot name="islands"><link name="world"/><link name="arm"/><link name="stray"/>
+<joint name="j1" type="revolute"><parent link="world"/><child link="arm"/><axis xyz="0 0 1"/></joint>
+</robot>"#;
+    let paper = edited("models/paper_planar.toml", "", "");
+    let rows: Vec<(BadInput, &str)> = vec![
+        (
+            File { name: "m.toml", contents: model("mass = 100.0", "mass = nan") },
+            "`links[1].mass`: must be a finite number, got NaN",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("com = [1.0, 0.0, 0.0]", "com = [inf, 0.0, 0.0]"),
+            },
+            "`links[1].com[0]`: must be a finite number, got inf",
+        ),
+        (
+            File { name: "m.toml", contents: model("mass = 100.0", "mass = -1.0") },
+            "link `column`: mass must be finite and non-negative, got -1",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model(
+                    "com = [1.0, 0.0, 0.0]",
+                    "com = [1.0, 0.0, 0.0]\ninertia = { ixx = 1.0, iyy = 1.0, izz = 5.0 }",
+                ),
+            },
+            "link `column`: rotational inertia is not physical",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("stiffness = [10000.0]", "stiffness = [-10000.0]"),
+            },
+            "base stiffness is not positive definite",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("gravity = [0.0, -9.81, 0.0]", "gravity = [0.0, -9.81]"),
+            },
+            "`gravity`: must have 3 entries, got 2",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("tool_frame = \"tool\"", "tool_frame = \"tool\"\ncolour = \"red\""),
+            },
+            "unknown field `colour`",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("tool_frame = \"tool\"", "tool_frame = \"gripper\""),
+            },
+            "unknown frame `gripper`",
+        ),
+        (
+            File {
+                name: "m.toml",
+                contents: model("joints = [\"base_tilt\"]", "joints = [\"base_spring\"]"),
+            },
+            "unknown joint `base_spring`",
+        ),
+        (
+            File { name: "m.toml", contents: model("child = \"link1\"", "child = \"ghost\"") },
+            "refers to unknown link `ghost`",
+        ),
+        (File { name: "m.toml", contents: Vec::new() }, "missing field `name`"),
+        (File { name: "m.toml", contents: paper[..900].to_vec() }, "TOML parse error"),
+        (
+            File { name: "m.toml", contents: vec![0xff, 0xfe, 0x00, 0x9f, 0x80, 0x12] },
+            "stream did not contain valid UTF-8",
+        ),
+        (
+            File { name: "m.urdf", contents: cycle.to_vec() },
+            "the links do not form a single tree: root candidates []",
+        ),
+        (
+            File { name: "m.urdf", contents: islands.to_vec() },
+            "root candidates [\"world\", \"stray\"]",
+        ),
+        (
+            File {
+                name: "m.urdf",
+                contents: edited(
+                    "models/bench_1p3.urdf",
+                    "<mass value=\"5.0\"/>",
+                    "<mass value=\"nan\"/>",
+                ),
+            },
+            "must be a finite number, got NaN",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "stiffness = [100.0, 100.0, 50.0]",
+                    "stiffness = [100.0, -100.0, 50.0]",
+                ),
+            },
+            "task stiffness must be symmetric positive definite",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "stiffness = [100.0, 100.0, 50.0]",
+                    "stiffness = [100.0, 100.0]",
+                ),
+            },
+            "`controller.stiffness`: expected 3 diagonal entries, got 2",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "stiffness = [100.0, 100.0, 50.0]",
+                    "stiffness = [100.0, inf, 50.0]",
+                ),
+            },
+            "`controller.stiffness`: non-finite entry inf",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario("iterations = 3", "iterations = 3\ngain = 2"),
+            },
+            "unknown field `gain`",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "variant = \"proposed\"",
+                    "variant = \"proposed\"\nframe = \"gripper\"",
+                ),
+            },
+            "`controller.frame`: unknown frame `gripper`",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "iterations = 3",
+                    "iterations = 3\ntorque_limits = [10.0, 0.0, 5.0]",
+                ),
+            },
+            "setting `torque_limits[1]` = 0 must be finite and positive",
+        ),
+        (
+            File { name: "s.toml", contents: scenario("duration = 30.0", "duration = -1.0") },
+            "`simulation.duration`: must be finite and positive, got -1",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario("[initial]", "[plant]\nbase_stiffness = [-5.0]\n\n[initial]"),
+            },
+            "`plant.base_stiffness`: base stiffness is not positive definite",
+        ),
+        (Args(&["--theta", "nan,1,2"]), "--theta: entry 0 must be finite, got NaN"),
+        (
+            Args(&["--theta", "1,2,3", "--theta-dot", "inf,0,0"]),
+            "--theta-dot: entry 0 must be finite, got inf",
+        ),
+        (
+            Args(&["--theta", "1,2"]),
+            "--theta: expected 3 comma-separated values (one per DoF), got 2",
+        ),
+        (Args(&["--theta", "1,,2"]), "--theta: entry 1 `` is not a number"),
+        (Args(&["--theta", "1,2,x"]), "--theta: entry 2 `x` is not a number"),
+        (
+            Args(&["--theta", "1,2,3", "--target", "1,2"]),
+            "--target: expected 3 comma-separated finite values for the planar task",
+        ),
+    ];
+    let docs = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/errors.md"),
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("flexbase-errors-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (i, (input, fragment)) in rows.into_iter().enumerate() {
+        assert!(docs.contains(fragment), "docs/errors.md lacks row {i}: `{fragment}`");
+        match input {
+            File { name, contents } => {
+                let path = dir.join(format!("{i}-{name}"));
+                std::fs::write(&path, contents).unwrap();
+                let path = path.to_str().unwrap();
+                let command = if name.starts_with("s.") { "check" } else { "inspect" };
+                let err = fails_with_input_error(&[command, path], &[fragment]);
+                assert!(err.contains(&format!("{i}-{name}")), "row {i}: the file is named: {err}");
+            }
+            Args(args) => {
+                let mut all = vec!["torque", "paper"];
+                all.extend_from_slice(args);
+                fails_with_input_error(&all, &[fragment]);
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

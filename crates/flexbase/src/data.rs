@@ -23,9 +23,12 @@ pub struct Data {
     pub frame_rotations: Vec<Matrix3<f64>>,
     /// World position of each frame origin (m), after forward kinematics.
     pub frame_positions: Vec<Vector3<f64>>,
-    /// Motion subspace (joint column) of each joint, world origin, after forward kinematics.
+    /// Motion subspace (joint column) of each joint, world origin, after an algorithm that
+    /// needs it (RNEA, CRBA, kinetic energy, forward dynamics).
     pub motion_subspaces: Vec<Motion>,
-    /// Spatial inertia of each body about the world origin, after forward kinematics.
+    /// Spatial inertia of each body about the world origin: mass and first moment after
+    /// gravity or potential energy, everything after RNEA, CRBA, kinetic energy or
+    /// forward dynamics (derived from the last forward kinematics on demand).
     pub body_inertias: Vec<SpatialInertia>,
     /// Spatial velocity of each body, after [`crate::rnea`] or [`crate::kinetic_energy`].
     pub velocities: Vec<Motion>,
@@ -60,6 +63,19 @@ pub struct Data {
     pub(crate) zero_dof: DVector<f64>,
     /// Per joint `[q, sin q, cos q]` of the last forward kinematics (NaN: none yet).
     pub(crate) joint_sin_cos: Vec<[f64; 3]>,
+    /// How much of `body_inertias` and `motion_subspaces` matches the joint placements.
+    pub(crate) body_state: BodyState,
+}
+
+/// Which derived body quantities are current for the last joint placements.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum BodyState {
+    /// Neither: only placements and axes.
+    Stale,
+    /// Masses and first moments (gravity).
+    FirstMoments,
+    /// Full spatial inertias and motion subspaces (dynamics).
+    Full,
 }
 
 impl Data {
@@ -92,6 +108,7 @@ impl Data {
             kinetic_energy: 0.0,
             zero_dof: DVector::zeros(nv),
             joint_sin_cos: vec![[f64::NAN; 3]; nv],
+            body_state: BodyState::Stale,
         }
     }
 

@@ -2,7 +2,7 @@
 
 use nalgebra::{DVector, Matrix3, Vector3};
 
-use crate::data::Data;
+use crate::data::{BodyState, Data};
 use crate::model::{BodyHint, FrameHint, Inertia, JointKind, Model};
 use crate::spatial::{Motion, SpatialInertia};
 
@@ -15,7 +15,7 @@ use crate::spatial::{Motion, SpatialInertia};
 /// If `q.len() != model.dof()` (a caller bug).
 #[track_caller]
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
-    joint_kinematics(model, data, q, true);
+    joint_kinematics(model, data, q);
     let frames = model.frames();
     let nf = frames.len();
     let hints = &model.hints().frames[..nf];
@@ -50,32 +50,23 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
     }
 }
 
-/// The joint part of [`forward_kinematics`]: joint placements, axes, motion subspaces and
-/// body inertias, but no named frames. With `rotational_inertias` false only the bodies'
-/// masses and first moments are updated (enough for gravity, not for dynamics): the
-/// controller's estimate passes use this; motion subspaces are then not updated either.
+/// The joint part of [`forward_kinematics`]: joint placements and world axes, no named
+/// frames. The bodies' world inertias and the motion subspaces are derived from these on
+/// demand ([`ensure_first_moments`], [`ensure_dynamics_quantities`]) by the algorithms
+/// that need them, so a kinematics-only caller does not pay for them.
 #[track_caller]
-pub(crate) fn joint_kinematics(
-    model: &Model,
-    data: &mut Data,
-    q: &DVector<f64>,
-    rotational_inertias: bool,
-) {
+pub(crate) fn joint_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
     let nv = model.dof();
     assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
     let hints = model.hints();
     // Slices of one known length let the compiler drop most bounds checks in the loop.
     let q = &q.as_slice()[..nv];
     let joints = &model.joints()[..nv];
-    let bodies = &model.bodies()[..nv];
     let pure_translation = &hints.joint_pure_translation[..nv];
     let aligned_axis = &hints.joint_aligned_axis[..nv];
-    let body_hints = &hints.bodies[..nv];
     let rotations = &mut data.joint_rotations[..nv];
     let positions = &mut data.joint_positions[..nv];
     let axes = &mut data.joint_axes[..nv];
-    let subspaces = &mut data.motion_subspaces[..nv];
-    let inertias = &mut data.body_inertias[..nv];
     let sincos = &mut data.joint_sin_cos[..nv];
     for i in 0..nv {
         let joint = &joints[i];
@@ -94,7 +85,7 @@ pub(crate) fn joint_kinematics(
             Some((k, sign)) => r0.column(k) * sign,
             None => r0 * joint.axis.into_inner(),
         };
-        let (r, p, subspace) = match joint.kind {
+        let (r, p) = match joint.kind {
             JointKind::Revolute => {
                 let r = match aligned_axis[i] {
                     // About a joint-frame axis: only the other two columns of r0 turn.
@@ -112,27 +103,54 @@ pub(crate) fn joint_kinematics(
                         r0 * rodrigues(&joint.axis, s, c)
                     }
                 };
-                (r, p0, Motion { angular: axis_world, linear: p0.cross(&axis_world) })
+                (r, p0)
             }
-            JointKind::Prismatic => {
-                let p = p0 + axis_world * q[i];
-                (r0, p, Motion { angular: Vector3::zeros(), linear: axis_world })
-            }
+            JointKind::Prismatic => (r0, p0 + axis_world * q[i]),
         };
         rotations[i] = r;
         positions[i] = p;
         axes[i] = axis_world;
-        if rotational_inertias {
-            subspaces[i] = subspace;
-        }
-        if rotational_inertias {
-            inertias[i] = world_inertia(&bodies[i], body_hints[i], &r, &p);
-        } else {
-            let b = &bodies[i];
-            inertias[i].mass = b.mass;
-            inertias[i].first_moment = (p + r * b.center_of_mass) * b.mass;
-        }
     }
+    data.body_state = BodyState::Stale;
+}
+
+/// Makes the bodies' masses and world first moments `m·c` current (enough for gravity).
+#[inline]
+pub(crate) fn ensure_first_moments(model: &Model, data: &mut Data) {
+    if data.body_state != BodyState::Stale {
+        return;
+    }
+    let nv = model.dof();
+    let bodies = &model.bodies()[..nv];
+    let inertias = &mut data.body_inertias[..nv];
+    for i in 0..nv {
+        let (r, p, b) = (&data.joint_rotations[i], &data.joint_positions[i], &bodies[i]);
+        inertias[i].mass = b.mass;
+        inertias[i].first_moment = (p + r * b.center_of_mass) * b.mass;
+    }
+    data.body_state = BodyState::FirstMoments;
+}
+
+/// Makes the bodies' full world spatial inertias and the joints' motion subspaces current
+/// (what RNEA, CRBA and the kinetic energy need).
+#[inline]
+pub(crate) fn ensure_dynamics_quantities(model: &Model, data: &mut Data) {
+    if data.body_state == BodyState::Full {
+        return;
+    }
+    let nv = model.dof();
+    let hints = &model.hints().bodies[..nv];
+    let bodies = &model.bodies()[..nv];
+    let joints = &model.joints()[..nv];
+    for i in 0..nv {
+        let (r, p, a) = (&data.joint_rotations[i], &data.joint_positions[i], &data.joint_axes[i]);
+        data.motion_subspaces[i] = match joints[i].kind {
+            JointKind::Revolute => Motion { angular: *a, linear: p.cross(a) },
+            JointKind::Prismatic => Motion { angular: Vector3::zeros(), linear: *a },
+        };
+        data.body_inertias[i] = world_inertia(&bodies[i], hints[i], r, p);
+    }
+    data.body_state = BodyState::Full;
 }
 
 /// Updates the world placement of frame `f` from the joint placements of the last

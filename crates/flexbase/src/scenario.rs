@@ -55,16 +55,24 @@ pub enum ScenarioError {
         message: String,
     },
     /// A model override is invalid.
-    #[error("`{path}`: {source}")]
+    #[error("`{path}`: {cause}")]
     Model {
         /// Key path of the override.
         path: String,
         /// Cause.
-        source: ModelError,
+        cause: ModelError,
     },
     /// The controller cannot be built.
     #[error("`controller`: {0}")]
-    Controller(#[from] ControllerConfigError),
+    Controller(ControllerConfigError),
+}
+
+// By hand, not `#[from]`: the message already contains the cause, and a `source` would
+// make error-chain printers (anyhow's `{:#}`) repeat it.
+impl From<ControllerConfigError> for ScenarioError {
+    fn from(e: ControllerConfigError) -> Self {
+        ScenarioError::Controller(e)
+    }
 }
 
 fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
@@ -614,7 +622,7 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
     }
     let mut out = model.with_base(k, d).map_err(|source| ScenarioError::Model {
         path: format!("{path}.base_stiffness"),
-        source,
+        cause: source,
     })?;
     if let Some(masses) = &o.arm_masses {
         let p = format!("{path}.arm_masses");
@@ -626,7 +634,7 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
         }
         out = out
             .with_arm_masses(masses)
-            .map_err(|source| ScenarioError::Model { path: p, source })?;
+            .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
     }
     if let Some(pl) = &o.payload {
         let p = format!("{path}.payload");
@@ -643,7 +651,7 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
         }
         out = out
             .with_payload(frame, pl.mass, Vector3::from(pl.position))
-            .map_err(|source| ScenarioError::Model { path: p, source })?;
+            .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
     }
     Ok(out)
 }

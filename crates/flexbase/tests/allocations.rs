@@ -177,6 +177,34 @@ fn warmed_up_control_steps_do_not_allocate() {
 }
 
 #[test]
+fn warmed_up_control_steps_with_torque_limits_do_not_allocate() {
+    use flexbase::controller::{Controller, ControllerSettings, Task};
+    let model = flexbase::builtin::paper_model();
+    let theta = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    let theta_dot = DVector::from_row_slice(&[0.1, -0.2, 0.3]);
+    let task = Task::Planar(flexbase::builtin::paper_task(&model));
+    // Tight limits, so both limits are active in the counted step.
+    let settings = ControllerSettings {
+        torque_limits: Some(vec![1.0, 1.0, 0.5]),
+        torque_rate_limits: Some(vec![10.0; 3]),
+        ..Default::default()
+    };
+    let mut c = Controller::new(model, task, settings).unwrap();
+    let mut target = c.target_at(&theta);
+    target[0] += 0.2;
+    let mut saturated = false;
+    assert_allocation_free("control step with torque limits", || {
+        target[0] = -target[0];
+        saturated = black_box(c.step(&theta, &theta_dot, &target, None).unwrap()).saturated;
+    });
+    assert!(saturated);
+    let bad = DVector::from_element(3, f64::NAN);
+    assert_allocation_free("a rejected control step", || {
+        black_box(c.step(&bad, &theta_dot, &target, None).unwrap_err());
+    });
+}
+
+#[test]
 fn warmed_up_simulation_steps_do_not_allocate() {
     use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
     use flexbase::sim::Simulation;

@@ -477,7 +477,7 @@ impl Controller {
         let m = self.model.base_dof();
         let columns = if full { self.model.dof() } else { m };
         self.q.rows_mut(0, m).copy_from(&self.x);
-        joint_kinematics(&self.model, &mut self.data, &self.q, false);
+        joint_kinematics(&self.model, &mut self.data, &self.q);
         let frame = self.task.frame();
         update_frame_placement(&self.model, &mut self.data, frame);
         frame_jacobian_columns(&self.model, &mut self.data, frame, columns);

@@ -3,21 +3,23 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::data::Data;
-use crate::kinematics::forward_kinematics;
+use crate::kinematics::joint_kinematics;
 use crate::model::Model;
 
 /// The joint-space mass matrix `M(q)` (kg, kg·m, kg·m²), full and symmetric, by the
-/// composite rigid-body algorithm. Runs [`forward_kinematics`]. Result in
+/// composite rigid-body algorithm. Updates the joint placements of
+/// [`crate::forward_kinematics`] itself (not the named frames). Result in
 /// `data.mass_matrix`.
 #[track_caller]
 pub fn mass_matrix<'d>(model: &Model, data: &'d mut Data, q: &DVector<f64>) -> &'d DMatrix<f64> {
-    forward_kinematics(model, data, q);
+    joint_kinematics(model, data, q);
     mass_matrix_after_kinematics(model, data);
     &data.mass_matrix
 }
 
-/// CRBA reusing the last [`forward_kinematics`] at the same `q`.
+/// CRBA reusing the last [`crate::forward_kinematics`] at the same `q`.
 pub(crate) fn mass_matrix_after_kinematics(model: &Model, data: &mut Data) {
+    crate::kinematics::ensure_dynamics_quantities(model, data);
     let nv = model.dof();
     data.composite_inertias.copy_from_slice(&data.body_inertias);
     for i in (0..nv).rev() {

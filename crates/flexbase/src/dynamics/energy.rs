@@ -11,6 +11,7 @@ use crate::spatial::Motion;
 /// `data.kinetic_energy`.
 #[track_caller]
 pub fn kinetic_energy(model: &Model, data: &mut Data, v: &DVector<f64>) -> f64 {
+    crate::kinematics::ensure_dynamics_quantities(model, data);
     assert_eq!(
         v.len(),
         model.dof(),

@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::data::Data;
 use crate::dynamics::crba::mass_matrix_after_kinematics;
 use crate::dynamics::rnea::rnea_after_kinematics;
-use crate::kinematics::forward_kinematics;
+use crate::kinematics::joint_kinematics;
 use crate::model::Model;
 
 /// Why forward dynamics failed.
@@ -43,11 +43,11 @@ pub fn forward_dynamics<'d>(
         tau.len(),
         model.dof()
     );
-    forward_kinematics(model, data, q);
+    joint_kinematics(model, data, q);
     forward_dynamics_after_kinematics(model, data, v, tau)
 }
 
-/// [`forward_dynamics`] reusing the placements of the last [`forward_kinematics`] at the
+/// [`forward_dynamics`] reusing the placements of the last [`crate::forward_kinematics`] at the
 /// same `q` (for callers that already ran it, such as the simulator).
 ///
 /// # Errors

@@ -3,13 +3,14 @@
 use nalgebra::DVector;
 
 use crate::data::Data;
-use crate::kinematics::forward_kinematics;
+use crate::kinematics::joint_kinematics;
 use crate::model::Model;
 use crate::spatial::Motion;
 
 /// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` (N·m, N) by the recursive
 /// Newton–Euler algorithm; gravity enters as an upward acceleration of the world. Runs
-/// [`forward_kinematics`] itself. Result in `data.tau`.
+/// the joint placements of [`crate::forward_kinematics`] itself (not the named frames).
+/// Result in `data.tau`.
 ///
 /// ```
 /// use flexbase::{builtin, Data, rnea};
@@ -37,18 +38,19 @@ pub fn rnea<'d>(
     let nv = model.dof();
     assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
     assert_eq!(a.len(), nv, "a has {} entries, the model has {nv} DoF", a.len());
-    forward_kinematics(model, data, q);
+    joint_kinematics(model, data, q);
     rnea_after_kinematics(model, data, v, a);
     &data.tau
 }
 
-/// RNEA reusing the placements of the last [`forward_kinematics`] at the same `q`.
+/// RNEA reusing the placements of the last [`crate::forward_kinematics`] at the same `q`.
 pub(crate) fn rnea_after_kinematics(
     model: &Model,
     data: &mut Data,
     v: &DVector<f64>,
     a: &DVector<f64>,
 ) {
+    crate::kinematics::ensure_dynamics_quantities(model, data);
     let nv = model.dof();
     let world_acc = Motion { angular: Default::default(), linear: -model.gravity() };
     for i in 0..nv {

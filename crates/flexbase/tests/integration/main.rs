@@ -2,6 +2,9 @@
 
 mod common;
 mod controller;
+mod fuzz_targets;
 mod golden;
+mod hardening;
 mod identities;
+mod properties;
 mod simulation;

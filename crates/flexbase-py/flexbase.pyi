@@ -1,0 +1,362 @@
+"""Cartesian compliance control of a robot arm on an elastic base (Ott, Albu-Schäffer,
+Hirzinger, IROS 2006): models, scenarios, the controller and the closed-loop simulator.
+
+Units are SI throughout (m, kg, s, rad, N, N·m). The first ``base_dof`` DoF of a model are
+the unmeasured elastic base deflection x_b, the rest the arm angles θ. Vectors are 1-D
+``float64`` numpy arrays (any 1-D array-like is accepted as input), matrices 2-D arrays.
+
+Errors: bad input raises ``ValueError`` with the library's message (naming the key path,
+input or file); a file that cannot be read raises ``FileNotFoundError``/``OSError``; a run
+that fails numerically raises :class:`RunError`.
+"""
+
+from os import PathLike
+from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+#: The arm's initial posture θ₀ of the paper's study (rad).
+PAPER_INITIAL_POSTURE: List[float]
+#: Built-in model names (``"paper"``).
+BUILTIN_MODELS: List[str]
+#: Built-in scenario names (``"paper"`` = ``"paper_sim1"``, ``"paper_sim2"``).
+BUILTIN_SCENARIOS: List[str]
+
+Vector = npt.NDArray[np.float64]
+Matrix = npt.NDArray[np.float64]
+ArrayLike = Union[npt.ArrayLike, Sequence[float]]
+StrPath = Union[str, "PathLike[str]"]
+Variant = Literal["proposed", "reference", "ideal"]
+
+class RunError(RuntimeError):
+    """A simulation or control step failed numerically (non-finite state or torque,
+    singular mass matrix); the message is the library's and names the time."""
+
+class Model:
+    """An immutable model: joints (the first ``base_dof`` are the elastic base x_b, the
+    rest the arm θ), masses and inertias, gravity, base stiffness K_b and damping D_b,
+    named frames."""
+
+    @staticmethod
+    def builtin(name: str) -> Model:
+        """A built-in model (``"paper"``: the paper's reconstructed planar system)."""
+    @staticmethod
+    def from_toml(text: str, overlay: Optional[str] = None) -> Model:
+        """A model from the text of a flexbase TOML model file, with an optional overlay
+        text. Raises ValueError naming the key path."""
+    @staticmethod
+    def from_urdf(text: str, overlay: Optional[str] = None) -> Model:
+        """A model from URDF text, completed by an optional TOML overlay text (gravity,
+        the elastic base joints with K_b and D_b, the tool frame, extra frames)."""
+    @staticmethod
+    def load(model: StrPath, overlay: Optional[StrPath] = None) -> Model:
+        """A built-in name, a ``.toml`` model file or a ``.urdf`` file, with an optional
+        overlay file (the CLI's MODEL and ``--overlay``)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def dof(self) -> int:
+        """Number of DoF (base + arm)."""
+    @property
+    def base_dof(self) -> int:
+        """Number of elastic base DoF m."""
+    @property
+    def arm_dof(self) -> int:
+        """Number of actuated arm DoF n."""
+    @property
+    def joint_names(self) -> List[str]:
+        """Joint names in DoF order (base first)."""
+    @property
+    def frame_names(self) -> List[str]: ...
+    @property
+    def tool_frame(self) -> Optional[str]: ...
+    @property
+    def gravity(self) -> Vector:
+        """Gravity (m/s², world frame), shape (3,)."""
+    @property
+    def base_stiffness(self) -> Matrix:
+        """K_b (N/m, N·m/rad), shape (m, m)."""
+    @property
+    def base_damping(self) -> Matrix:
+        """D_b (N·s/m, N·m·s/rad), shape (m, m)."""
+    @property
+    def total_mass(self) -> float:
+        """Total mass (kg)."""
+    def frame_pose(self, q: ArrayLike, frame: Optional[str] = None) -> Tuple[Vector, Matrix]:
+        """Position (3,) (m) and rotation (3, 3) of ``frame`` (default: the tool frame) in
+        world axes at configuration ``q`` (all DoF, base first; rad, m)."""
+    def gravity_torques(self, q: ArrayLike) -> Vector:
+        """g(q) = (∂V_g/∂q)ᵀ (N·m, N), shape (dof,)."""
+    def mass_matrix(self, q: ArrayLike) -> Matrix:
+        """M(q), shape (dof, dof)."""
+
+class Scenario:
+    """A validated scenario: plant, controller, initial state, simulation settings and the
+    target and wrench signals. A value: methods return new scenarios."""
+
+    @staticmethod
+    def builtin(name: str) -> Scenario:
+        """``"paper"`` (= ``"paper_sim1"``), ``"paper_sim1"`` or ``"paper_sim2"``."""
+    @staticmethod
+    def from_toml(text: str, base_dir: Optional[StrPath] = None) -> Scenario:
+        """A scenario from TOML text; model files and ``from_scenario`` paths in it are
+        relative to ``base_dir``. Raises ValueError naming the key path."""
+    @staticmethod
+    def load(scenario: StrPath) -> Scenario:
+        """A built-in name or a ``.toml`` scenario file (the CLI's SCENARIO)."""
+    def replace(
+        self,
+        *,
+        variant: Optional[Variant] = None,
+        iterations: Optional[int] = None,
+        tolerance: Optional[float] = None,
+        max_iterations: Optional[int] = None,
+        warm_start: Optional[bool] = None,
+        duration: Optional[float] = None,
+        step: Optional[float] = None,
+        control: Optional[Literal["continuous", "sampled"]] = None,
+        control_rate: Optional[float] = None,
+        integrator: Optional[Literal["rk4", "semi_implicit_euler"]] = None,
+        record_every: Optional[int] = None,
+        energy_audit: Optional[bool] = None,
+        q0: Optional[ArrayLike] = None,
+        q_dot0: Optional[ArrayLike] = None,
+    ) -> Scenario:
+        """A copy with a changed controller (variant, N or tolerance (√J) with a cap,
+        warm start), simulation (duration s, step s, control mode, control rate Hz,
+        integrator, record_every, energy audit) or initial state (all DoF, base first;
+        giving ``q0`` or ``q_dot0`` drops ``from_scenario``)."""
+    def resolved(self) -> Scenario:
+        """A copy whose initial state is the final state of ``from_scenario`` (simulated
+        now)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def plant(self) -> Model:
+        """The plant's model (with ``[plant]`` overrides)."""
+    @property
+    def controller_model(self) -> Model:
+        """The controller's nominal model (with ``[controller.model]`` overrides)."""
+    @property
+    def q0(self) -> Vector:
+        """Initial configuration (all DoF, base first; rad, m)."""
+    @property
+    def q_dot0(self) -> Vector:
+        """Initial velocity (rad/s, m/s)."""
+    @property
+    def from_scenario(self) -> Optional[str]: ...
+    @property
+    def variant(self) -> Variant: ...
+    @property
+    def iterations(self) -> int:
+        """N (the cap in tolerance mode)."""
+    @property
+    def tolerance(self) -> Optional[float]:
+        """The estimate tolerance (√J) in tolerance mode."""
+    @property
+    def task(self) -> Literal["planar", "pose", "position"]: ...
+    @property
+    def duration(self) -> float:
+        """Simulated duration (s)."""
+    @property
+    def step(self) -> float:
+        """Integrator step (s)."""
+    @property
+    def control(self) -> Literal["continuous", "sampled"]: ...
+    @property
+    def control_rate(self) -> Optional[float]:
+        """Control rate (Hz) when sampled."""
+    @property
+    def integrator(self) -> Literal["rk4", "semi_implicit_euler"]: ...
+    @property
+    def wrench_frame(self) -> str: ...
+    def target(self, t: float) -> Tuple[Vector, Vector]:
+        """Target f₀(t) in task coordinates (planar: x m, y m, angle rad) and its rate, at
+        time ``t`` (s)."""
+    def wrench(self, t: float) -> Tuple[Vector, Vector]:
+        """External wrench at ``wrench_frame`` in world axes, force (N) then moment (N·m),
+        shape (6,), and its rate, at time ``t`` (s)."""
+
+class Diagnostics:
+    """The base estimate's diagnostics of one control step."""
+
+    @property
+    def iterations(self) -> int:
+        """Iterations used N (0 for reference and ideal)."""
+    @property
+    def converged(self) -> bool:
+        """The a-posteriori error bound is within the tolerance."""
+    @property
+    def residual(self) -> float:
+        """Fixed-point residual ‖T(x̄) − x̄‖_K (√J)."""
+    @property
+    def last_step(self) -> float:
+        """‖x⁽ᴺ⁾ − x⁽ᴺ⁻¹⁾‖_K (√J)."""
+    @property
+    def contraction_estimate(self) -> Optional[float]:
+        """Ratio of the last two steps ≈ the contraction factor ρ (None for N < 1)."""
+    @property
+    def error_bound(self) -> Optional[float]:
+        """A-posteriori bound on ‖x̄ − x_exact‖_K (√J)."""
+    @property
+    def status(
+        self,
+    ) -> Literal["converged", "iteration_limit", "not_contracting", "non_finite", "not_estimated"]: ...
+    @property
+    def singular_jacobian(self) -> bool: ...
+    @property
+    def jacobian_margin(self) -> float:
+        """Smallest Cholesky pivot of J_m J_mᵀ over its largest diagonal entry."""
+
+class StepResult:
+    """The output of one control step (arrays are fresh copies on each access)."""
+
+    @property
+    def tau(self) -> Vector:
+        """Commanded torques τ = τ_g + τ_c + τ_d (n,) (N·m, N)."""
+    @property
+    def tau_gravity(self) -> Vector:
+        """Gravity compensation g_m(x̄, θ) (n,) (N·m, N)."""
+    @property
+    def tau_stiffness(self) -> Vector:
+        """−(∂V_c/∂θ)ᵀ(x̄, θ) (n,) (N·m, N)."""
+    @property
+    def tau_damping(self) -> Vector:
+        """−J_mᵀ D_d J_m θ̇ (n,) (N·m, N)."""
+    @property
+    def base_estimate(self) -> Vector:
+        """The base deflection the law used (m,) (rad, m): x̄_b, zeros (reference) or the
+        given true x_b (ideal)."""
+    @property
+    def base_next(self) -> Vector:
+        """One more iterate T(x̄) (m,) (rad, m)."""
+    @property
+    def task_error(self) -> Vector:
+        """e(x̄, θ) at the estimate (planar: e_x m, e_y m, e_angle rad)."""
+    @property
+    def potential_v0(self) -> float:
+        """V_0(x̄, θ) (J)."""
+    @property
+    def task_potential(self) -> float:
+        """V_c(x̄, θ) (J)."""
+    @property
+    def saturated(self) -> bool:
+        """A torque or torque-rate limit of the scenario's controller changed τ (then
+        ``tau`` is saturated and the three parts sum to the unsaturated command)."""
+    @property
+    def torque_limited(self) -> npt.NDArray[np.bool_]:
+        """Per arm joint: the magnitude limit was active."""
+    @property
+    def rate_limited(self) -> npt.NDArray[np.bool_]:
+        """Per arm joint: the rate limit was active."""
+    @property
+    def diagnostics(self) -> Diagnostics: ...
+    @property
+    def variant(self) -> Variant: ...
+    def to_dict(self) -> Dict[str, Any]:
+        """The keys of ``flexbase torque ... --json``."""
+
+class Controller:
+    """The compliance controller of Ott et al. (2006): estimates x̄_b(θ) with N
+    iterations of the contraction (8) from 0 and commands
+    τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇ (N·m, N)."""
+
+    def __init__(
+        self,
+        scenario: Union[Scenario, StrPath, None] = None,
+        *,
+        variant: Optional[Variant] = None,
+        iterations: Optional[int] = None,
+        tolerance: Optional[float] = None,
+        max_iterations: Optional[int] = None,
+        warm_start: Optional[bool] = None,
+    ) -> None:
+        """The controller of ``scenario`` (a Scenario, a built-in name or a ``.toml``
+        path; default ``"paper"``) with optional overrides."""
+    def step(
+        self,
+        theta: ArrayLike,
+        theta_dot: Optional[ArrayLike] = None,
+        target: Optional[ArrayLike] = None,
+        base_deflection: Optional[ArrayLike] = None,
+    ) -> StepResult:
+        """One control step: arm angles θ (n,) (rad, m), rates θ̇ (rad/s, m/s; default
+        zeros), target in task coordinates (default ``default_target``), the true base
+        deflection (rad, m; ideal variant only). ValueError for a wrong length or a
+        non-finite input; RunError for a non-finite torque."""
+    def torque(
+        self,
+        theta: ArrayLike,
+        theta_dot: Optional[ArrayLike] = None,
+        target: Optional[ArrayLike] = None,
+        base_deflection: Optional[ArrayLike] = None,
+    ) -> Vector:
+        """``step(...).tau`` without the result object (N·m, N)."""
+    def benchmark_step(
+        self,
+        n: int,
+        theta: ArrayLike,
+        theta_dot: Optional[ArrayLike] = None,
+        target: Optional[ArrayLike] = None,
+        base_deflection: Optional[ArrayLike] = None,
+        *,
+        warmup: Optional[int] = None,
+    ) -> float:
+        """Mean wall time (s) of one Rust control step over ``n`` steps in a Rust loop
+        (after ``warmup`` steps, default n // 10 + 1), GIL released."""
+    def target_at(self, theta: ArrayLike) -> Vector:
+        """The target with zero task error at θ with x_b = 0."""
+    def task_error_at(
+        self, theta: ArrayLike, base_deflection: ArrayLike, target: Optional[ArrayLike] = None
+    ) -> Vector:
+        """e(x_b, θ) at a given base deflection, e.g. the plant's true x_b (the true tool
+        error; ``StepResult.task_error`` is at the estimate)."""
+    def reset(self) -> None:
+        """Forget the warm-start state."""
+    @property
+    def variant(self) -> Variant: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def tolerance(self) -> Optional[float]: ...
+    @property
+    def warm_start(self) -> bool: ...
+    @property
+    def model(self) -> Model: ...
+    @property
+    def task(self) -> Literal["planar", "pose", "position"]: ...
+    @property
+    def frame(self) -> str: ...
+    @property
+    def target_len(self) -> int: ...
+    @property
+    def default_target(self) -> Vector: ...
+    @property
+    def stiffness(self) -> Matrix:
+        """K_d, shape (r, r) (planar: N/m, N/m, N·m/rad)."""
+    @property
+    def damping(self) -> Matrix:
+        """D_d, shape (r, r) (planar: N·s/m, N·s/m, N·m·s/rad)."""
+
+def load_model(model: StrPath, overlay: Optional[StrPath] = None) -> Model:
+    """``Model.load``."""
+
+def load_scenario(scenario: StrPath) -> Scenario:
+    """``Scenario.load``."""
+
+def simulate(scenario: Union[Scenario, StrPath], name: Optional[str] = None) -> Dict[str, Any]:
+    """Simulate (resolving ``from_scenario`` first). Returns ``{"trace": {column: array},
+    "units": {column: unit}, "summary": {...}, "q_final": array, "q_dot_final": array}``;
+    the summary is the CLI's ``summary.json`` ``runs[]`` object (``e_t`` m, ``e_r`` rad,
+    ``x_b``, ``x_b_estimate``, ``energy_residual_max`` J, ...)."""
+
+def check(
+    scenario: Union[Scenario, StrPath], samples: int = 300, base_box: float = 0.05
+) -> Dict[str, Any]:
+    """Assumptions 1 and 2 (α_g, α_c), the local contraction factor and stability
+    condition: the keys of ``flexbase check --json`` plus ``ok``."""

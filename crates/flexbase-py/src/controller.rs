@@ -1,0 +1,554 @@
+//! `Controller`: the paper's compliance controller, one step at a time from Python, with
+//! its output (`StepResult`) and the estimate's diagnostics (`Diagnostics`).
+
+use std::time::Instant;
+
+use flexbase::controller::{
+    ControlError, ControlOutput, Controller, EstimatorDiagnostics, Iterations, TaskPotential,
+    Variant,
+};
+use nalgebra::DVector;
+use numpy::{PyArray1, PyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{self, VectorArg};
+use crate::errors;
+use crate::model::PyModel;
+use crate::scenario::{controller_with, load_arg, settings_with, PyScenario};
+
+/// The compliance controller of Ott et al. (2006): each step it sees the arm angles θ (rad)
+/// and rates θ̇ (rad/s), estimates the base deflection x̄_b(θ) with N iterations of the
+/// contraction (8) from 0, and commands
+/// `τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇` (N·m, N).
+///
+/// `Controller(scenario="paper", *, variant=None, iterations=None, tolerance=None,
+/// max_iterations=None, warm_start=None)` takes the controller of a `Scenario` (or a
+/// scenario name or `.toml` path), with optional overrides. Its default target is the
+/// scenario's initial target (the tool pose at the initial posture with x_b = 0).
+#[pyclass(name = "Controller", module = "flexbase")]
+pub struct PyController {
+    inner: Controller,
+    default_target: Vec<f64>,
+    // Input buffers, sized once: a step from numpy copies into them without allocating.
+    theta: DVector<f64>,
+    theta_dot: DVector<f64>,
+    base: DVector<f64>,
+    target: Vec<f64>,
+}
+
+/// The output of one control step. Arrays are new copies on every attribute access.
+#[pyclass(name = "StepResult", module = "flexbase", frozen)]
+pub struct PyStepResult {
+    output: ControlOutput,
+    variant: Variant,
+}
+
+/// The base estimate's diagnostics of one control step.
+#[pyclass(name = "Diagnostics", module = "flexbase", frozen)]
+#[derive(Clone)]
+pub struct PyDiagnostics {
+    inner: EstimatorDiagnostics,
+    variant: Variant,
+}
+
+fn py_bool(b: bool) -> &'static str {
+    if b {
+        "True"
+    } else {
+        "False"
+    }
+}
+
+fn py_option(x: Option<f64>) -> String {
+    x.map_or_else(|| "None".to_string(), |v| format!("{v}"))
+}
+
+fn control_error(e: ControlError) -> PyErr {
+    match e {
+        ControlError::NonFiniteOutput => errors::run(format!("control step: {e}")),
+        other => errors::input("control step", other),
+    }
+}
+
+impl PyController {
+    /// Wraps a library controller with `default_target`.
+    pub fn wrap(inner: Controller, default_target: Vec<f64>) -> Self {
+        let (m, n) = (inner.model().base_dof(), inner.model().arm_dof());
+        let tl = inner.task().target_len();
+        Self {
+            inner,
+            default_target,
+            theta: DVector::zeros(n),
+            theta_dot: DVector::zeros(n),
+            base: DVector::zeros(m),
+            target: vec![0.0; tl],
+        }
+    }
+
+    /// Copies the inputs into the buffers and steps; a wrong length is passed through as a
+    /// fresh vector so that the library names it.
+    fn step_inner(
+        &mut self,
+        theta: &VectorArg<'_>,
+        theta_dot: Option<&VectorArg<'_>>,
+        target: Option<&VectorArg<'_>>,
+        base_deflection: Option<&VectorArg<'_>>,
+    ) -> PyResult<&ControlOutput> {
+        let theta_other = convert::copy_into(theta, &mut self.theta);
+        let theta_dot_other = match theta_dot {
+            Some(v) => convert::copy_into(v, &mut self.theta_dot),
+            None => {
+                self.theta_dot.fill(0.0);
+                None
+            }
+        };
+        let base_other = match base_deflection {
+            Some(v) => convert::copy_into(v, &mut self.base),
+            None => {
+                self.base.fill(0.0);
+                None
+            }
+        };
+        let target_other = match target {
+            Some(t) => {
+                let a = t.as_array();
+                if a.len() == self.target.len() {
+                    for (o, v) in self.target.iter_mut().zip(a.iter()) {
+                        *o = *v;
+                    }
+                    None
+                } else {
+                    Some(a.iter().copied().collect::<Vec<f64>>())
+                }
+            }
+            None => {
+                self.target.copy_from_slice(&self.default_target);
+                None
+            }
+        };
+        let ideal_without_base =
+            base_deflection.is_none() && self.inner.settings().variant == Variant::Ideal;
+        let base =
+            if ideal_without_base { None } else { Some(base_other.as_ref().unwrap_or(&self.base)) };
+        self.inner
+            .step(
+                theta_other.as_ref().unwrap_or(&self.theta),
+                theta_dot_other.as_ref().unwrap_or(&self.theta_dot),
+                target_other.as_deref().unwrap_or(&self.target),
+                base,
+            )
+            .map_err(control_error)
+    }
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    #[pyo3(signature = (scenario=None, *, variant=None, iterations=None, tolerance=None,
+        max_iterations=None, warm_start=None))]
+    fn new(
+        scenario: Option<&Bound<'_, PyAny>>,
+        variant: Option<&str>,
+        iterations: Option<usize>,
+        tolerance: Option<f64>,
+        max_iterations: Option<usize>,
+        warm_start: Option<bool>,
+    ) -> PyResult<Self> {
+        let s: PyScenario = match scenario {
+            None => load_arg("paper")?,
+            Some(obj) => {
+                if let Ok(s) = obj.cast::<PyScenario>() {
+                    s.get().clone()
+                } else {
+                    let path: std::path::PathBuf = obj.extract().map_err(|_| {
+                        pyo3::exceptions::PyTypeError::new_err(
+                            "scenario must be a Scenario, a built-in scenario name or a path",
+                        )
+                    })?;
+                    load_arg(&path.to_string_lossy())?
+                }
+            }
+        };
+        let c = &s.inner.controller;
+        let settings = settings_with(
+            c.settings(),
+            variant,
+            iterations,
+            tolerance,
+            max_iterations,
+            warm_start,
+        )?;
+        let inner = controller_with(c, settings)?;
+        Ok(Self::wrap(inner, s.inner.inputs.target.offset.clone()))
+    }
+
+    /// One control step. `theta` (n,) arm angles (rad, m); `theta_dot` (n,) rates (rad/s,
+    /// m/s; default zeros); `target` in task coordinates (planar: x m, y m, angle rad;
+    /// pose: x, y, z m, qw, qx, qy, qz; position: x, y, z m; default `default_target`);
+    /// `base_deflection` (m,) the true x_b (rad, m), used only by the ideal variant.
+    ///
+    /// Raises `ValueError` for a wrong length or a non-finite input (with the library's
+    /// message), `RunError` if the law produced a non-finite torque.
+    #[pyo3(signature = (theta, theta_dot=None, target=None, base_deflection=None))]
+    fn step(
+        &mut self,
+        theta: VectorArg<'_>,
+        theta_dot: Option<VectorArg<'_>>,
+        target: Option<VectorArg<'_>>,
+        base_deflection: Option<VectorArg<'_>>,
+    ) -> PyResult<PyStepResult> {
+        let variant = self.inner.settings().variant;
+        let out =
+            self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
+        Ok(PyStepResult { output: out.clone(), variant })
+    }
+
+    /// The commanded torques τ (n,) alone (N·m, N): `step(...).tau` without building the
+    /// result object, for tight loops.
+    #[pyo3(signature = (theta, theta_dot=None, target=None, base_deflection=None))]
+    fn torque<'py>(
+        &mut self,
+        py: Python<'py>,
+        theta: VectorArg<'py>,
+        theta_dot: Option<VectorArg<'py>>,
+        target: Option<VectorArg<'py>>,
+        base_deflection: Option<VectorArg<'py>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let out =
+            self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
+        Ok(convert::vector(py, &out.tau))
+    }
+
+    /// Mean wall time (s) of one control step measured in Rust: `n` calls of the library's
+    /// step with fixed inputs (as for `step`), after `warmup` calls (default `n // 10 + 1`),
+    /// with the GIL released; no Python object is touched inside the loop. The reference
+    /// for the Python overhead of `step` (time it from Python with `time.thread_time()` on
+    /// a loaded machine).
+    #[pyo3(signature = (n, theta, theta_dot=None, target=None, base_deflection=None, *,
+        warmup=None))]
+    fn benchmark_step(
+        &mut self,
+        py: Python<'_>,
+        n: usize,
+        theta: VectorArg<'_>,
+        theta_dot: Option<VectorArg<'_>>,
+        target: Option<VectorArg<'_>>,
+        base_deflection: Option<VectorArg<'_>>,
+        warmup: Option<usize>,
+    ) -> PyResult<f64> {
+        if n == 0 {
+            return Err(errors::value("n must be at least 1"));
+        }
+        // Validate once (and fill the buffers).
+        self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
+        let ideal = self.inner.settings().variant == Variant::Ideal;
+        let Self { inner, theta, theta_dot, base, target, .. } = self;
+        py.detach(|| {
+            let base = if ideal { Some(&*base) } else { None };
+            let mut run = |k: usize| -> Result<(), ControlError> {
+                for _ in 0..k {
+                    let out = inner.step(theta, theta_dot, target, base)?;
+                    std::hint::black_box(out.tau[0]);
+                }
+                Ok(())
+            };
+            run(warmup.unwrap_or(n / 10 + 1)).map_err(control_error)?;
+            let start = Instant::now();
+            run(n).map_err(control_error)?;
+            Ok(start.elapsed().as_secs_f64() / n as f64)
+        })
+    }
+
+    /// The target that has zero task error at arm angles `theta` (rad) with x_b = 0, in
+    /// task coordinates.
+    fn target_at<'py>(
+        &mut self,
+        py: Python<'py>,
+        theta: VectorArg<'py>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let theta = convert::to_vector(&theta);
+        if theta.len() != self.inner.model().arm_dof() {
+            return Err(errors::value(format!(
+                "theta has {} entries, expected {}",
+                theta.len(),
+                self.inner.model().arm_dof()
+            )));
+        }
+        Ok(convert::array1(py, &self.inner.target_at(&theta)))
+    }
+
+    /// The task error e(x_b, θ) = f(x_b, θ) − f₀ at a given base deflection `base_deflection`
+    /// (e.g. the plant's true x_b: the true tool error, where `StepResult.task_error` is
+    /// the controller's error at its estimate x̄_b). Planar: (e_x m, e_y m, e_angle rad).
+    #[pyo3(signature = (theta, base_deflection, target=None))]
+    fn task_error_at<'py>(
+        &self,
+        py: Python<'py>,
+        theta: VectorArg<'py>,
+        base_deflection: VectorArg<'py>,
+        target: Option<VectorArg<'py>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let mut settings = self.inner.settings().clone();
+        settings.variant = Variant::Ideal;
+        let c = controller_with(&self.inner, settings)?;
+        let mut probe = Self::wrap(c, self.default_target.clone());
+        let out = probe.step_inner(&theta, None, target.as_ref(), Some(&base_deflection))?;
+        Ok(convert::vector(py, &out.task_error))
+    }
+
+    /// Forgets the warm-start state (the next step starts the estimate from 0).
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// "proposed", "reference" or "ideal".
+    #[getter]
+    fn variant(&self) -> &'static str {
+        self.inner.settings().variant.name()
+    }
+    /// Estimate iterations N (the cap in tolerance mode).
+    #[getter]
+    fn iterations(&self) -> usize {
+        self.inner.settings().iterations.cap()
+    }
+    /// The estimate tolerance (√J) in tolerance mode, else None.
+    #[getter]
+    fn tolerance(&self) -> Option<f64> {
+        match self.inner.settings().iterations {
+            Iterations::Tolerance { tolerance, .. } => Some(tolerance),
+            Iterations::Fixed(_) => None,
+        }
+    }
+    /// Whether each estimate starts from the previous one (makes the controller dynamic).
+    #[getter]
+    fn warm_start(&self) -> bool {
+        self.inner.settings().warm_start
+    }
+    /// The controller's own (nominal) model.
+    #[getter]
+    fn model(&self) -> PyModel {
+        PyModel { inner: self.inner.model().clone() }
+    }
+    /// The task kind: "planar", "pose" or "position".
+    #[getter]
+    fn task(&self) -> &'static str {
+        self.inner.task().kind_name()
+    }
+    /// The task frame's name.
+    #[getter]
+    fn frame(&self) -> String {
+        self.inner.model().frames()[self.inner.task_frame()].name.clone()
+    }
+    /// Length of a target vector (planar 3, pose 7, position 3).
+    #[getter]
+    fn target_len(&self) -> usize {
+        self.inner.task().target_len()
+    }
+    /// The default target (task coordinates), used when `step` gets none.
+    #[getter]
+    fn default_target<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::array1(py, &self.default_target)
+    }
+    /// Task stiffness K_d (planar: N/m, N/m, N·m/rad on the diagonal), shape (r, r).
+    #[getter]
+    fn stiffness<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        convert::matrix(py, &self.inner.task().stiffness_matrix())
+    }
+    /// Task damping D_d (planar: N·s/m, N·s/m, N·m·s/rad on the diagonal), shape (r, r).
+    #[getter]
+    fn damping<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        convert::matrix(py, self.inner.task().damping())
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.inner.settings();
+        format!(
+            "Controller(variant={:?}, iterations={}, tolerance={}, task={:?}, frame={:?})",
+            s.variant.name(),
+            s.iterations.cap(),
+            py_option(self.tolerance()),
+            self.inner.task().kind_name(),
+            self.frame()
+        )
+    }
+}
+
+#[pymethods]
+impl PyStepResult {
+    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n,) (N·m, N).
+    #[getter]
+    fn tau<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.tau)
+    }
+    /// Gravity compensation g_m(x̄, θ) (11) (n,) (N·m, N).
+    #[getter]
+    fn tau_gravity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.tau_gravity)
+    }
+    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12) (n,) (N·m, N).
+    #[getter]
+    fn tau_stiffness<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.tau_stiffness)
+    }
+    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14) (n,) (N·m, N).
+    #[getter]
+    fn tau_damping<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.tau_damping)
+    }
+    /// The base deflection the law was evaluated at (m,) (rad, m): x̄_b for proposed,
+    /// zeros for reference, the given true x_b for ideal.
+    #[getter]
+    fn base_estimate<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.base_estimate)
+    }
+    /// One more iterate T(x̄) (m,) (rad, m).
+    #[getter]
+    fn base_next<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.base_next)
+    }
+    /// Task error e(x̄, θ) (r,) at the estimate (planar: e_x m, e_y m, e_angle rad).
+    #[getter]
+    fn task_error<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        convert::vector(py, &self.output.task_error)
+    }
+    /// The controller's potential V_0(x̄, θ) (J), (15).
+    #[getter]
+    fn potential_v0(&self) -> f64 {
+        self.output.potential_v0
+    }
+    /// Task potential V_c(x̄, θ) (J).
+    #[getter]
+    fn task_potential(&self) -> f64 {
+        self.output.task_potential
+    }
+    /// Whether a torque limit or torque-rate limit of the scenario's controller changed τ
+    /// (then `tau` is the saturated command and the three parts sum to the unsaturated one).
+    #[getter]
+    fn saturated(&self) -> bool {
+        self.output.saturated
+    }
+    /// Per arm joint (n,): the magnitude limit was active.
+    #[getter]
+    fn torque_limited<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.output.torque_limited)
+    }
+    /// Per arm joint (n,): the rate limit was active.
+    #[getter]
+    fn rate_limited<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.output.rate_limited)
+    }
+    /// The estimate's diagnostics.
+    #[getter]
+    fn diagnostics(&self) -> PyDiagnostics {
+        PyDiagnostics { inner: self.output.diagnostics, variant: self.variant }
+    }
+    /// "proposed", "reference" or "ideal".
+    #[getter]
+    fn variant(&self) -> &'static str {
+        self.variant.name()
+    }
+
+    /// The keys and values of `flexbase torque ... --json`: variant, tau, tau_gravity,
+    /// tau_stiffness, tau_damping, base_estimate, iterations, converged, residual,
+    /// contraction_estimate, task_error, status, error_bound, singular_jacobian, saturated,
+    /// torque_limited, rate_limited.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let o = &self.output;
+        let diag = self.diagnostics();
+        d.set_item("variant", self.variant.name())?;
+        d.set_item("tau", convert::vector(py, &o.tau))?;
+        d.set_item("tau_gravity", convert::vector(py, &o.tau_gravity))?;
+        d.set_item("tau_stiffness", convert::vector(py, &o.tau_stiffness))?;
+        d.set_item("tau_damping", convert::vector(py, &o.tau_damping))?;
+        d.set_item("base_estimate", convert::vector(py, &o.base_estimate))?;
+        d.set_item("iterations", diag.iterations())?;
+        d.set_item("converged", diag.inner.converged)?;
+        d.set_item("residual", diag.inner.residual)?;
+        d.set_item("contraction_estimate", diag.inner.contraction_estimate)?;
+        d.set_item("task_error", convert::vector(py, &o.task_error))?;
+        d.set_item("status", diag.inner.status.name())?;
+        d.set_item("error_bound", diag.inner.error_bound)?;
+        d.set_item("singular_jacobian", diag.inner.singular_jacobian)?;
+        d.set_item("saturated", o.saturated)?;
+        d.set_item("torque_limited", self.torque_limited(py))?;
+        d.set_item("rate_limited", self.rate_limited(py))?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "StepResult(variant={:?}, tau=[{}], status={:?})",
+            self.variant.name(),
+            self.output.tau.iter().map(|t| format!("{t:e}")).collect::<Vec<_>>().join(", "),
+            self.output.diagnostics.status.name()
+        )
+    }
+}
+
+#[pymethods]
+impl PyDiagnostics {
+    /// Estimate iterations used N (0 for the reference and ideal variants).
+    #[getter]
+    fn iterations(&self) -> usize {
+        if self.variant == Variant::Proposed {
+            self.inner.iterations
+        } else {
+            0
+        }
+    }
+    /// Whether the a-posteriori error bound is within the tolerance.
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.converged
+    }
+    /// Fixed-point residual ‖T(x̄) − x̄‖_K (√J, the K_b metric).
+    #[getter]
+    fn residual(&self) -> f64 {
+        self.inner.residual
+    }
+    /// The last step ‖x⁽ᴺ⁾ − x⁽ᴺ⁻¹⁾‖_K (√J); 0 for N = 0.
+    #[getter]
+    fn last_step(&self) -> f64 {
+        self.inner.last_step
+    }
+    /// Ratio of the last two steps, an estimate of the contraction factor ρ (None for
+    /// N < 1 or at rounding level).
+    #[getter]
+    fn contraction_estimate(&self) -> Option<f64> {
+        self.inner.contraction_estimate
+    }
+    /// A-posteriori bound on ‖x̄ − x_exact‖_K (√J), when ρ is known and below 1.
+    #[getter]
+    fn error_bound(&self) -> Option<f64> {
+        self.inner.error_bound
+    }
+    /// "converged", "iteration_limit", "not_contracting", "non_finite" or "not_estimated".
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.inner.status.name()
+    }
+    /// Whether the task Jacobian is (numerically) singular.
+    #[getter]
+    fn singular_jacobian(&self) -> bool {
+        self.inner.singular_jacobian
+    }
+    /// Smallest Cholesky pivot of J_m J_mᵀ over its largest diagonal entry (0: singular).
+    #[getter]
+    fn jacobian_margin(&self) -> f64 {
+        self.inner.jacobian_margin
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Diagnostics(iterations={}, converged={}, residual={:e}, contraction_estimate={}, \
+             status={:?})",
+            self.iterations(),
+            py_bool(self.inner.converged),
+            self.inner.residual,
+            py_option(self.inner.contraction_estimate),
+            self.inner.status.name()
+        )
+    }
+}
