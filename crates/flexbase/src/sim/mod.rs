@@ -165,6 +165,8 @@ pub struct Simulation {
     /// The last stage-1 evaluation (at the current state): storage and powers.
     last_storage: f64,
     last_powers: PowerTerms,
+    /// The task error at the plant's true state, e(x_b, θ), for the trace.
+    true_error: crate::controller::TaskEvaluation,
     trace: Trace,
 }
 
@@ -278,6 +280,7 @@ impl Simulation {
             steps_done: 0,
             last_storage: 0.0,
             last_powers: PowerTerms::default(),
+            true_error: crate::controller::TaskEvaluation::new(controller.task().dim(), nv),
             trace,
             q: q0,
             q_dot: q_dot0,
@@ -529,14 +532,23 @@ impl Simulation {
     }
 
     fn record(&mut self) {
-        let out = self.controller.output();
         let tl = self.inputs.target.len();
+        // The plant's placements are those of the current state (the last field
+        // evaluation was at it); the task error there is what a tool tracker would measure.
+        self.controller.task().evaluate_columns(
+            &self.plant_data,
+            &self.target[..tl],
+            &mut self.true_error,
+            0,
+        );
+        let out = self.controller.output();
         self.trace.push(&trace::Row {
             time: self.time,
             q: &self.q,
             q_dot: &self.q_dot,
             output: out,
             target: &self.target[..tl],
+            true_error: &self.true_error.error,
             storage: self.last_storage,
             energy: &self.energy,
             residual: self.energy_residual(),

@@ -37,6 +37,7 @@ pub(crate) struct Row<'a> {
     pub q_dot: &'a DVector<f64>,
     pub output: &'a ControlOutput,
     pub target: &'a [f64],
+    pub true_error: &'a DVector<f64>,
     pub storage: f64,
     pub energy: &'a [f64; 5],
     pub residual: f64,
@@ -46,7 +47,9 @@ pub(crate) struct Row<'a> {
 impl Trace {
     /// An empty trace for `plant` and `task` with room for `rows` rows. Columns: `time`,
     /// `q_*`, `qd_*` (per joint), `tau_*` (arm), `base_estimate_*`, `target_*`,
-    /// `error_*`, `e_t`, `e_r`, `iterations`, `estimate_residual`, `contraction`,
+    /// `error_*` (the task error at the plant's true state, e(x_b, θ)), `controller_error_*`
+    /// (the error the controller sees at its estimate, e(x̄_b, θ)), `e_t`, `e_r` (from the
+    /// true error), `iterations`, `estimate_residual`, `contraction`,
     /// `storage`, `energy_<term>` (5 integrals), `energy_residual`.
     pub fn new(plant: &Model, task: &Task, rows: usize) -> Self {
         let (nv, m, n, r) = (plant.dof(), plant.base_dof(), plant.arm_dof(), task.dim());
@@ -88,6 +91,9 @@ impl Trace {
         }
         for s in error_names {
             col(format!("error_{s}"), target_unit(s));
+        }
+        for s in error_names {
+            col(format!("controller_error_{s}"), target_unit(s));
         }
         col("e_t".into(), "m");
         col("e_r".into(), "rad");
@@ -155,8 +161,11 @@ impl Trace {
         for v in &row.target[..self.target_len] {
             put(cols, *v);
         }
-        let e = &row.output.task_error;
+        let e = row.true_error;
         for v in e.iter() {
+            put(cols, *v);
+        }
+        for v in row.output.task_error.iter() {
             put(cols, *v);
         }
         let (e_t, e_r) = if self.planar {

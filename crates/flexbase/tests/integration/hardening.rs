@@ -174,6 +174,9 @@ fn scenario_keys_set_the_limits_and_bad_values_name_them() {
     }
 }
 
+/// Which input is bad, then θ, θ̇ and the target.
+type Case = (&'static str, DVector<f64>, DVector<f64>, Vec<f64>);
+
 /// The documented safe output: every bad θ, θ̇ or target gives a typed error and exactly
 /// zero torques (never NaN), even right after a good step with non-zero torques.
 #[test]
@@ -188,7 +191,7 @@ fn bad_inputs_give_a_typed_error_and_zero_torque() {
     let theta_dot = DVector::from_row_slice(&[0.1, -0.2, 0.3]);
     let target = c.target_at(&theta);
     let bad_values = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
-    let mut cases: Vec<(&str, DVector<f64>, DVector<f64>, Vec<f64>)> = Vec::new();
+    let mut cases: Vec<Case> = Vec::new();
     for &bad in &bad_values {
         for i in 0..3 {
             let mut t = theta.clone();
