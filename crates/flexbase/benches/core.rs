@@ -18,22 +18,23 @@
 //!
 //! | kernel (flexbase work per call)              | ours 1+3 | Pin. 1+3 | ours 6+7 | Pin. 6+7 |
 //! |----------------------------------------------|---------:|---------:|---------:|---------:|
-//! | forward kinematics (+ frames, body inertias) |    2,504 |    1,617 |    6,393 |    4,893 |
-//! | FK + frame Jacobian                          |    2,807 |    2,326 |    7,089 |    6,729 |
-//! | FK + gravity torques                         |    2,927 |    2,631 |    7,563 |    7,995 |
-//! | RNEA (incl. FK)                              |    4,239 |    3,927 |   11,863 |   12,290 |
-//! | CRBA (incl. FK)                              |    3,414 |    3,284 |   11,207 |   15,861 |
-//! | forward dynamics (FK+RNEA+CRBA+LLᵀ) vs ABA   |    6,382 |    8,841 |   24,690 |   30,578 |
-//! | estimate iteration (FK + Jacobian + gravity) |    3,222 |    6,725 |    8,251 |   19,768 |
+//! | forward kinematics (joints + every frame)    |    1,370 |    1,617 |    3,551 |    4,893 |
+//! | FK + frame Jacobian                          |    1,673 |    2,326 |    4,247 |    6,729 |
+//! | FK + gravity torques                         |    2,015 |    2,631 |    5,269 |    7,995 |
+//! | RNEA (incl. joint kinematics)                |    3,666 |    3,927 |   10,364 |   12,290 |
+//! | CRBA (incl. joint kinematics)                |    2,857 |    3,284 |    9,728 |   15,861 |
+//! | forward dynamics (RNEA+CRBA+LLᵀ) vs ABA      |    5,837 |    8,841 |   23,273 |   30,578 |
+//! | estimate iteration (FK + Jacobian + gravity) |    2,310 |    6,725 |    5,957 |   19,768 |
 //!
-//! Pinocchio 4.1.0 figures from `shared/models/README.md` (generic x86-64 wheel, same
-//! machine). Our forward kinematics does more than Pinocchio's `forwardKinematics`: it
-//! also places every named frame and forms each body's world spatial inertia, which the
-//! later kernels reuse; that is why FK alone is 1.3–1.5× and the composite kernels are at
-//! or below Pinocchio. Before the kernel tuning of this file's commit (FK without model
-//! hints, nalgebra element-wise `fill`) the same table read FK 3,717 / 10,138, Jacobian
-//! 4,234 / 11,597, gravity 4,140 / 11,308, RNEA 5,455 / 15,593, CRBA 4,840 / 16,986,
-//! forward dynamics 7,857 / 31,002, estimate 4,649 / 12,759.
+//! Measured 2026-12-13 at commit "Kernels derive body inertias and motion subspaces on
+//! demand" and after; every kernel is at or below Pinocchio 4.1.0's count
+//! (`shared/models/README.md`, generic x86-64 wheel, same machine). Forward kinematics
+//! places joints and frames only; the bodies' world inertias and motion subspaces are
+//! derived on demand by the kernels that need them (gravity: first moments; RNEA, CRBA,
+//! kinetic energy: everything), and RNEA/CRBA skip the named frames, as Pinocchio's do.
+//! History: before any tuning FK 3,717 / 10,138, RNEA 5,455 / 15,593, CRBA 4,840 /
+//! 16,986, forward dynamics 7,857 / 31,002; after the first tuning (model hints, raw-slice
+//! fills) FK 2,504 / 6,393, RNEA 4,239 / 11,863, CRBA 3,414 / 11,207.
 //!
 //! ## Criterion medians (2-core machine shared with parallel builds: ±20 %)
 //!

@@ -123,22 +123,27 @@ fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f
     p
 }
 
-/// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation.
+/// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation. On raw
+/// column-major slices: nalgebra's checked `(i, j)` indexing doubles the cost here.
 fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
     let r = eval.error.len();
+    let (k, e) = (&k.as_slice()[..r * r], &eval.error.as_slice()[..r]);
     let mut ke = [0.0; 6];
-    for i in 0..r {
-        for j in 0..r {
-            ke[i] += k[(i, j)] * eval.error[j];
+    for j in 0..r {
+        let (col, ej) = (&k[j * r..j * r + r], e[j]);
+        for i in 0..r {
+            ke[i] += col[i] * ej;
         }
     }
+    let jac = &eval.jacobian.as_slice()[..r * columns];
+    let gradient = &mut eval.gradient.as_mut_slice()[..columns];
     for c in 0..columns {
-        let col = eval.jacobian.column(c);
+        let col = &jac[c * r..c * r + r];
         let mut s = 0.0;
         for i in 0..r {
             s += col[i] * ke[i];
         }
-        eval.gradient[c] = s;
+        gradient[c] = s;
     }
 }
 
