@@ -16,13 +16,13 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,553 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 52,636 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,353 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 50,548 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
 //! | control step, paper model, N = 3 | 13,599 | | |
 //! | plant RK4 step, bench_1p3 | 25,179 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 101,325 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //!
-//! The control step is 0.4 % above its 1+3 target and well inside the 6+7 one; the plant
+//! The control step meets both targets; the plant
 //! step is below MuJoCo's count but not at a third of it (4 evaluations of
 //! RNEA + CRBA + Cholesky per step; an ABA would not beat that here, see `core.rs`).
 //! Before the light estimate passes, cached joint sin/cos and the closed-form quaternion

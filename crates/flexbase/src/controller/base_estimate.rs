@@ -199,7 +199,8 @@ impl Controller {
             }
             // Steps near the rounding level of x (1e-12 relative) carry no information about ρ: the iteration
             // has converged to machine precision and further steps change nothing.
-            let floor = 1e-12 * self.k_norm_of_x_new().max(f64::MIN_POSITIVE);
+            let x_new_norm = self.k_norm_of_x_new();
+            let floor = 1e-12 * x_new_norm.max(f64::MIN_POSITIVE);
             let at_rounding = step <= floor;
             let ratio = if k >= 1 && prev_step > floor && !at_rounding {
                 Some(step / prev_step)
@@ -208,7 +209,7 @@ impl Controller {
             };
             // Only steps well above rounding can show divergence; a diverging iteration
             // has growing steps, so it is caught there.
-            let informative = step > 1e-8 * self.k_norm_of_x_new();
+            let informative = step > 1e-8 * x_new_norm;
             if let Some(rho) = ratio.filter(|_| informative) {
                 if rho >= self.settings.divergence_ratio {
                     self.x.fill(0.0);
