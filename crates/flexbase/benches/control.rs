@@ -27,6 +27,19 @@
 //! RNEA + CRBA + Cholesky per step; an ABA would not beat that here, see `core.rs`).
 //! Before the light estimate passes, cached joint sin/cos and the closed-form quaternion
 //! the control steps were 21,102 (1+3) and 122,229 (6+7).
+//!
+//! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
+//! measured one optimisation step before the final counts above)
+//!
+//! | bench | median |
+//! |---|---:|
+//! | control_step bench_1p3 N=3 | 3.66 µs |
+//! | control_step bench_6p7 N=5 | 13.6 µs |
+//! | control_step paper N=3 | 4.24 µs |
+//! | plant_rk4_step bench_1p3 | 7.49 µs |
+//! | plant_rk4_step bench_6p7 | 28.4 µs |
+//! | paper_closed_loop_1s, sampled 1 kHz | 13.0 ms (77× real time) |
+//! | paper_closed_loop_1s, sampled 1 kHz, audit | 26.3 ms (38× real time) |
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]
