@@ -7,12 +7,14 @@ import subprocess
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
+# Cargo's output directory: $CARGO_TARGET_DIR when set (relative to the repo), else target/.
+TARGET = REPO / os.environ.get("CARGO_TARGET_DIR", "target")
 
 
 def _newest_cli():
     """The newest of target/release/flexbase and target/debug/flexbase (the latter is
     built by `cargo test --workspace`), or None."""
-    found = [REPO / "target" / p / "flexbase" for p in ("release", "debug")]
+    found = [TARGET / p / "flexbase" for p in ("release", "debug")]
     found = [p for p in found if p.is_file()]
     return max(found, key=lambda p: p.stat().st_mtime) if found else None
 
@@ -34,7 +36,7 @@ def cli():
         subprocess.run(
             ["cargo", "build", "--release", "-p", "flexbase-cli"], cwd=REPO, check=True
         )
-        path = REPO / "target" / "release" / "flexbase"
+        path = TARGET / "release" / "flexbase"
     return path
 
 
