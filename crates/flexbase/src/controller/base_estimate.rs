@@ -163,13 +163,19 @@ impl Controller {
     ///
     /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
     /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate).
+    ///
+    /// With `from_last_estimate` the iteration starts at the last output's x̄ instead (used
+    /// for the rate of a tolerance-mode estimate, whose value does not depend on the start).
     pub(super) fn estimate(
         &mut self,
         target: &[f64],
         final_pass: bool,
+        from_last_estimate: bool,
     ) -> super::EstimatorDiagnostics {
         let mut d = EstimatorDiagnostics::default();
-        if self.settings.warm_start {
+        if from_last_estimate {
+            self.x.copy_from(&self.output.base_estimate);
+        } else if self.settings.warm_start {
             self.x.copy_from(&self.warm);
         } else {
             self.x.fill(0.0);

@@ -13,7 +13,7 @@
 
 use nalgebra::DVector;
 
-use super::{ControlOutput, Controller, EstimateStatus, TaskPotential, Variant};
+use super::{ControlOutput, Controller, EstimateStatus, Iterations, TaskPotential, Variant};
 use crate::data::Data;
 use crate::dynamics::energy::kinetic_energy;
 use crate::gravity::potential_energy;
@@ -112,7 +112,11 @@ impl Controller {
         for i in 0..len {
             shifted[i] = target[i] + h * target_rate[i];
         }
-        let d = self.estimate(&shifted[..len], false);
+        // A fixed-N estimate is the N-step map from 0: differentiate exactly that. A
+        // tolerance-mode estimate is the fixed point to within the tolerance whatever the
+        // start, so the shifted one starts at x̄ and needs only a few iterations.
+        let tolerance_mode = matches!(self.settings.iterations, Iterations::Tolerance { .. });
+        let d = self.estimate(&shifted[..len], false, tolerance_mode);
         let failed = matches!(d.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
         for i in 0..m {
             // A failed estimate falls back to x̄ = 0, which is not the smooth branch.

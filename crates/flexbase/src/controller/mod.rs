@@ -538,7 +538,7 @@ impl Controller {
             Variant::Reference => self.x.fill(0.0),
             Variant::Ideal => self.x.copy_from(base_deflection.expect("checked")),
             Variant::Proposed => {
-                diag = self.estimate(target, true);
+                diag = self.estimate(target, true, false);
             }
         }
         // The final evaluation at x̄ (for the proposed variant it was already done by the
