@@ -16,7 +16,7 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,353 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,368 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
 //! | control step, bench_6p7, pose task, N = 5 | 50,548 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
 //! | control step, paper model, N = 3 | 13,599 | | |
 //! | plant RK4 step, bench_1p3 | 25,179 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |

@@ -112,6 +112,15 @@ fn quadratic(k: &DMatrix<f64>, e: &DVector<f64>) -> f64 {
     0.5 * s
 }
 
+/// For `V_c = ½ eᵀKe`: the potential (only on a full evaluation, `columns` = all DoF) and
+/// the gradient `JᵀKe` over the first `columns` DoF.
+fn quadratic_potential_and_gradient(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
+    if columns == eval.gradient.len() {
+        eval.potential = quadratic(k, &eval.error);
+    }
+    gradient_from(k, eval, columns);
+}
+
 /// `∂V_c/∂f₀ · ḟ₀ = −ḟ₀ᵀ K e` for `V_c = ½ eᵀKe`, `e = f − f₀`.
 fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f64 {
     let mut p = 0.0;
@@ -196,10 +205,7 @@ impl TaskPotential for PlanarPoseTask {
             eval.jacobian[(1, c)] = self.axis_w.dot(&lin);
             eval.jacobian[(2, c)] = d.dot(&ang);
         }
-        if columns == eval.gradient.len() {
-            eval.potential = quadratic(&self.stiffness, &eval.error);
-        }
-        gradient_from(&self.stiffness, eval, columns);
+        quadratic_potential_and_gradient(&self.stiffness, eval, columns);
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
@@ -250,10 +256,7 @@ impl TaskPotential for PositionTask {
                 eval.jacobian[(i, c)] = data.jacobian[(i, c)];
             }
         }
-        if columns == eval.gradient.len() {
-            eval.potential = quadratic(&self.stiffness, &eval.error);
-        }
-        gradient_from(&self.stiffness, eval, columns);
+        quadratic_potential_and_gradient(&self.stiffness, eval, columns);
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         quadratic_target_power(&self.stiffness, &eval.error, rate)

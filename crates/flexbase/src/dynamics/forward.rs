@@ -36,13 +36,7 @@ pub fn forward_dynamics<'d>(
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
-    assert_eq!(
-        tau.len(),
-        model.dof(),
-        "tau has {} entries, the model has {} DoF",
-        tau.len(),
-        model.dof()
-    );
+    // Shapes are checked by `forward_dynamics_after_kinematics` and the kinematics.
     joint_kinematics(model, data, q);
     forward_dynamics_after_kinematics(model, data, v, tau)
 }
