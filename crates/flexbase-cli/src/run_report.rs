@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use flexbase::controller::{Iterations, Variant};
 use flexbase::scenario::Scenario;
-use flexbase::sim::{ControlMode, Integrator, Simulation, Trace};
+use flexbase::sim::{ControlMode, Integrator, Trace};
 use serde_json::{json, Value};
 
 use crate::failure::Failure;
@@ -55,15 +55,8 @@ pub fn simulate(
     });
     let duration = s.duration;
     let start = Instant::now();
-    let mut sim = Simulation::new(
-        scenario.plant,
-        scenario.controller,
-        scenario.inputs,
-        scenario.settings,
-        scenario.q0,
-        scenario.q_dot0,
-    )
-    .map_err(|e| Failure::input(format!("run `{name}`: {e}")))?;
+    let mut sim =
+        scenario.into_simulation().map_err(|e| Failure::input(format!("run `{name}`: {e}")))?;
     sim.run(&mut progress).map_err(|e| Failure::run(format!("run `{name}`: {e}")))?;
     let wall_time = start.elapsed().as_secs_f64();
     let q_final = sim.q().clone();

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use flexbase::scenario::{self, ModelRef, Scenario, ScenarioSpec};
-use flexbase::sim::Simulation;
+use flexbase::sim::SimulationError;
 
 use crate::failure::{Failure, InputContext};
 use crate::model_arg::ModelArgs;
@@ -102,17 +102,8 @@ pub fn final_state(
     scenario: Scenario,
 ) -> Result<(nalgebra::DVector<f64>, nalgebra::DVector<f64>), Failure> {
     let name = scenario.name.clone();
-    let mut settings = scenario.settings.clone();
-    settings.record_every = usize::MAX / 2;
-    let mut sim = Simulation::new(
-        scenario.plant,
-        scenario.controller,
-        scenario.inputs,
-        settings,
-        scenario.q0,
-        scenario.q_dot0,
-    )
-    .map_err(|e| Failure::input(format!("scenario `{name}`: {e}")))?;
-    sim.run(|_, _| {}).map_err(|e| Failure::run(format!("scenario `{name}`: {e}")))?;
-    Ok((sim.q().clone(), sim.q_dot().clone()))
+    scenario.final_state().map_err(|e| match e {
+        SimulationError::Invalid(_) => Failure::input(format!("scenario `{name}`: {e}")),
+        _ => Failure::run(format!("scenario `{name}`: {e}")),
+    })
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use flexbase::controller::{Controller, ControllerSettings, Iterations, Variant};
 use flexbase::scenario::{self, ModelRef, Scenario, ScenarioSpec};
-use flexbase::sim::{ControlMode, Integrator, Simulation};
+use flexbase::sim::{ControlMode, Integrator};
 use nalgebra::DVector;
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -89,19 +89,12 @@ fn prefix(e: PyErr, label: &str) -> PyErr {
 /// Simulates `scenario` to its end and returns the final `(q, q̇)` (no trace kept).
 pub fn final_state(scenario: Scenario) -> PyResult<(DVector<f64>, DVector<f64>)> {
     let name = scenario.name.clone();
-    let mut settings = scenario.settings.clone();
-    settings.record_every = usize::MAX / 2;
-    let mut sim = Simulation::new(
-        scenario.plant,
-        scenario.controller,
-        scenario.inputs,
-        settings,
-        scenario.q0,
-        scenario.q_dot0,
-    )
-    .map_err(|e| errors::value(format!("scenario `{name}`: {e}")))?;
-    sim.run(|_, _| {}).map_err(|e| errors::run(format!("scenario `{name}`: {e}")))?;
-    Ok((sim.q().clone(), sim.q_dot().clone()))
+    scenario.final_state().map_err(|e| match e {
+        flexbase::sim::SimulationError::Invalid(_) => {
+            errors::value(format!("scenario `{name}`: {e}"))
+        }
+        _ => errors::run(format!("scenario `{name}`: {e}")),
+    })
 }
 
 /// Replaces the initial state by the final state of `from_scenario`, recursively (at most

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use flexbase::controller::{Iterations, Variant};
-use flexbase::sim::{ControlMode, Integrator, Simulation, Trace};
+use flexbase::sim::{ControlMode, Integrator, Trace};
 use nalgebra::DVector;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -130,8 +130,7 @@ pub fn simulate<'py>(
         let (duration, step) = (st.duration, st.step);
         let start = Instant::now();
         let mut sim =
-            Simulation::new(sc.plant, sc.controller, sc.inputs, sc.settings, sc.q0, sc.q_dot0)
-                .map_err(|e| errors::value(format!("run `{name}`: {e}")))?;
+            sc.into_simulation().map_err(|e| errors::value(format!("run `{name}`: {e}")))?;
         sim.run(|_, _| {}).map_err(|e| errors::run(format!("run `{name}`: {e}")))?;
         let wall_time = start.elapsed().as_secs_f64();
         let q_final = sim.q().clone();

@@ -22,7 +22,9 @@ use crate::controller::{
 };
 use crate::error::ModelError;
 use crate::model::Model;
-use crate::sim::{ControlMode, Inputs, Integrator, Shape, Signal, SimulationSettings};
+use crate::sim::{
+    ControlMode, Inputs, Integrator, Shape, Signal, Simulation, SimulationError, SimulationSettings,
+};
 
 /// The paper's simulation 1 (NOTES §7): a prefiltered 0.5 m step of the target in x.
 pub const PAPER_SIM1: &str = include_str!("../../../scenarios/paper_sim1.toml");
@@ -346,6 +348,36 @@ pub struct Scenario {
     pub write_trace: bool,
     /// Write figures.
     pub write_figures: bool,
+}
+
+impl Scenario {
+    /// A simulation of this scenario from its initial state (`from_scenario` must have been
+    /// resolved by the caller).
+    ///
+    /// # Errors
+    /// As [`Simulation::new`].
+    pub fn into_simulation(self) -> Result<Simulation, SimulationError> {
+        Simulation::new(
+            self.plant,
+            self.controller,
+            self.inputs,
+            self.settings,
+            self.q0,
+            self.q_dot0,
+        )
+    }
+
+    /// Simulates to the end without keeping a trace and returns the final `(q, q̇)`: the
+    /// initial state of a scenario that names this one in `from_scenario`.
+    ///
+    /// # Errors
+    /// As [`Simulation::new`] and [`Simulation::run`].
+    pub fn final_state(mut self) -> Result<(DVector<f64>, DVector<f64>), SimulationError> {
+        self.settings.record_every = usize::MAX / 2;
+        let mut sim = self.into_simulation()?;
+        sim.run(|_, _| {})?;
+        Ok((sim.q().clone(), sim.q_dot().clone()))
+    }
 }
 
 impl ScenarioSpec {

@@ -95,25 +95,19 @@ fn shipped_scenarios_parse_and_build() {
     }
 }
 
+/// The message of building the paper's simulation 1 with `from` replaced by `to`.
+fn build_error(from: &str, to: &str) -> String {
+    let spec = ScenarioSpec::from_toml_str(&PAPER_SIM1.replace(from, to)).unwrap();
+    spec.build(flexbase::builtin::paper_model()).err().unwrap().to_string()
+}
+
 #[test]
 fn scenario_errors_name_the_key_path() {
     let bad = PAPER_SIM1.replace("iterations = 3", "iterations = 3\nbogus = 1");
     let e = ScenarioSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("bogus"), "{e}");
-    let bad = PAPER_SIM1.replace("stiffness = [100.0, 100.0, 50.0]", "stiffness = [100.0, 100.0]");
-    let e = ScenarioSpec::from_toml_str(&bad)
-        .unwrap()
-        .build(flexbase::builtin::paper_model())
-        .err()
-        .unwrap()
-        .to_string();
+    let e = build_error("stiffness = [100.0, 100.0, 50.0]", "stiffness = [100.0, 100.0]");
     assert!(e.contains("controller.stiffness"), "{e}");
-    let bad = PAPER_SIM1.replace("step = 0.001", "step = nan");
-    let e = ScenarioSpec::from_toml_str(&bad)
-        .unwrap()
-        .build(flexbase::builtin::paper_model())
-        .err()
-        .unwrap()
-        .to_string();
+    let e = build_error("step = 0.001", "step = nan");
     assert!(e.contains("simulation.step"), "{e}");
 }
