@@ -21,14 +21,22 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use flexbase::{
-    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea, Data,
-    Model,
+    aba, forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea,
+    Data, Model,
 };
 use nalgebra::DVector;
 
 /// The kernels this harness can call, by command-line name.
-const KERNELS: &[&str] =
-    &["forward_kinematics", "frame_jacobian", "gravity", "rnea", "crba", "aba", "estimate"];
+const KERNELS: &[&str] = &[
+    "forward_kinematics",
+    "frame_jacobian",
+    "gravity",
+    "rnea",
+    "crba",
+    "aba",
+    "crba_fd",
+    "estimate",
+];
 
 /// A fixed state (deterministic, no zeros, no special angles); `phase` tells two apart.
 struct State {
@@ -86,9 +94,15 @@ fn call_crba(model: &Model, data: &mut Data, s: &State) {
     mass_matrix(model, data, &s.q);
 }
 
-/// Forward dynamics (Pinocchio `aba`).
+/// Forward dynamics by the articulated-body algorithm (Pinocchio `aba`).
 #[inline(never)]
 fn call_aba(model: &Model, data: &mut Data, s: &State) {
+    let _ = aba(model, data, &s.q, &s.v, &s.tau);
+}
+
+/// Forward dynamics by RNEA + CRBA + Cholesky (no Pinocchio counterpart in the table).
+#[inline(never)]
+fn call_crba_fd(model: &Model, data: &mut Data, s: &State) {
     let _ = forward_dynamics(model, data, &s.q, &s.v, &s.tau);
 }
 
@@ -125,6 +139,7 @@ fn main() -> ExitCode {
         "rnea" => call_rnea,
         "crba" => call_crba,
         "aba" => call_aba,
+        "crba_fd" => call_crba_fd,
         "estimate" => call_estimate,
         _ => return usage(),
     };

@@ -60,6 +60,8 @@ pub struct Data {
     pub potential_energy: f64,
     /// Kinetic energy (J), after [`crate::kinetic_energy`].
     pub kinetic_energy: f64,
+    /// Work buffers of the articulated-body algorithm, after [`crate::aba`].
+    pub aba: crate::dynamics::aba::AbaWork,
     pub(crate) zero_dof: DVector<f64>,
     /// Per joint `[q, sin q, cos q]` of the last forward kinematics (NaN: none yet).
     pub(crate) joint_sin_cos: Vec<[f64; 3]>,
@@ -106,6 +108,7 @@ impl Data {
             ddq: DVector::zeros(nv),
             potential_energy: 0.0,
             kinetic_energy: 0.0,
+            aba: crate::dynamics::aba::AbaWork::new(nv),
             zero_dof: DVector::zeros(nv),
             joint_sin_cos: vec![[f64::NAN; 3]; nv],
             body_state: BodyState::Stale,

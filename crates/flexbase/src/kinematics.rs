@@ -183,7 +183,7 @@ pub(crate) fn update_frame_placement(model: &Model, data: &mut Data, f: usize) {
 #[inline]
 fn cached_sin_cos(cache: &mut [f64; 3], q: f64) -> (f64, f64) {
     if cache[0].to_bits() != q.to_bits() {
-        let (s, c) = q.sin_cos();
+        let (s, c) = crate::math::sin_cos(q);
         *cache = [q, s, c];
     }
     (cache[1], cache[2])

@@ -11,7 +11,8 @@
 //! - [`forward_kinematics`], [`frame_jacobian`] (world-aligned at the frame origin),
 //! - [`potential_energy`], [`gravity_torques`],
 //! - [`rnea`], [`nonlinear_effects`], [`mass_matrix`], [`kinetic_energy`],
-//!   [`forward_dynamics`].
+//!   [`forward_dynamics`] (CRBA + Cholesky) and [`aba`] (articulated-body algorithm, O(n);
+//!   the simulator's plant).
 //!
 //! Units are SI throughout (m, kg, s, rad, N, N·m); every spatial quantity is expressed in
 //! world axes unless its doc says otherwise. The first [`Model::base_dof`] DoF are the
@@ -37,12 +38,14 @@ pub mod gravity;
 pub mod io;
 pub mod jacobian;
 pub mod kinematics;
+mod math;
 pub mod model;
 pub mod scenario;
 pub mod sim;
 pub mod spatial;
 
 pub use data::{Data, Jacobian};
+pub use dynamics::aba::{aba, aba_after_kinematics};
 pub use dynamics::crba::mass_matrix;
 pub use dynamics::energy::kinetic_energy;
 pub use dynamics::forward::{forward_dynamics, forward_dynamics_after_kinematics, DynamicsError};

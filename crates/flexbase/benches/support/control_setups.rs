@@ -8,7 +8,7 @@
 use flexbase::controller::{
     Controller, ControllerSettings, Iterations, PlanarPoseTask, SpatialPoseTask, Task,
 };
-use flexbase::{forward_dynamics, Data, Model};
+use flexbase::{aba, Data, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// A controller and one state to step it at.
@@ -93,18 +93,22 @@ impl PlantRk4 {
     }
 
     fn accel(&mut self, model: &Model, k: usize) {
-        let m = model.base_dof();
-        let (kb, db) = (model.base_stiffness(), model.base_damping());
-        self.tau.fill(0.0);
-        for i in 0..m {
-            for j in 0..m {
-                self.tau[i] -= kb[(i, j)] * self.stage_q[j] + db[(i, j)] * self.stage_v[j];
+        let (m, n) = (model.base_dof(), model.dof());
+        let (kb, db) = (model.base_stiffness().as_slice(), model.base_damping().as_slice());
+        let (q, v) = (&self.stage_q.as_slice()[..n], &self.stage_v.as_slice()[..n]);
+        let tau = &mut self.tau.as_mut_slice()[..n];
+        tau.fill(0.0);
+        // K_b and D_b are column-major m×m.
+        for j in 0..m {
+            let (qj, vj) = (q[j], v[j]);
+            for i in 0..m {
+                tau[i] -= kb[j * m + i] * qj + db[j * m + i] * vj;
             }
         }
-        let a = forward_dynamics(model, &mut self.data, &self.stage_q, &self.stage_v, &self.tau)
-            .expect("positive-definite mass matrix");
-        self.kv[k].copy_from(a);
-        self.kq[k].copy_from(&self.stage_v);
+        let a = aba(model, &mut self.data, &self.stage_q, &self.stage_v, &self.tau)
+            .expect("positive articulated inertias");
+        self.kv[k].as_mut_slice()[..n].copy_from_slice(&a.as_slice()[..n]);
+        self.kq[k].as_mut_slice()[..n].copy_from_slice(v);
     }
 
     pub fn step(&mut self, model: &Model, dt: f64) {
@@ -113,17 +117,23 @@ impl PlantRk4 {
         self.stage_v.copy_from(&self.v);
         self.accel(model, 0);
         for (k, c) in [(1, 0.5), (2, 0.5), (3, 1.0)] {
+            let (q, v) = (&self.q.as_slice()[..n], &self.v.as_slice()[..n]);
+            let (kq, kv) = (&self.kq[k - 1].as_slice()[..n], &self.kv[k - 1].as_slice()[..n]);
+            let sq = &mut self.stage_q.as_mut_slice()[..n];
+            let sv = &mut self.stage_v.as_mut_slice()[..n];
             for i in 0..n {
-                self.stage_q[i] = self.q[i] + c * dt * self.kq[k - 1][i];
-                self.stage_v[i] = self.v[i] + c * dt * self.kv[k - 1][i];
+                sq[i] = q[i] + c * dt * kq[i];
+                sv[i] = v[i] + c * dt * kv[i];
             }
             self.accel(model, k);
         }
+        let [kq0, kq1, kq2, kq3] = &self.kq;
+        let [kv0, kv1, kv2, kv3] = &self.kv;
+        let q = &mut self.q.as_mut_slice()[..n];
+        let v = &mut self.v.as_mut_slice()[..n];
         for i in 0..n {
-            self.q[i] += dt / 6.0
-                * (self.kq[0][i] + 2.0 * self.kq[1][i] + 2.0 * self.kq[2][i] + self.kq[3][i]);
-            self.v[i] += dt / 6.0
-                * (self.kv[0][i] + 2.0 * self.kv[1][i] + 2.0 * self.kv[2][i] + self.kv[3][i]);
+            q[i] += dt / 6.0 * (kq0[i] + 2.0 * kq1[i] + 2.0 * kq2[i] + kq3[i]);
+            v[i] += dt / 6.0 * (kv0[i] + 2.0 * kv1[i] + 2.0 * kv2[i] + kv3[i]);
         }
     }
 }

@@ -18,7 +18,8 @@ use nalgebra::DVector;
 use crate::controller::energy::{storage_function_after_kinematics, PowerTerms};
 use crate::controller::{ControlError, Controller, TaskPotential};
 use crate::data::Data;
-use crate::dynamics::forward::{forward_dynamics_after_kinematics, DynamicsError};
+use crate::dynamics::aba::aba_after_kinematics;
+use crate::dynamics::forward::DynamicsError;
 use crate::jacobian::frame_jacobian;
 use crate::kinematics::forward_kinematics;
 use crate::model::Model;
@@ -413,7 +414,7 @@ impl Simulation {
                 &mut self.rate_scratch,
             );
         }
-        forward_dynamics_after_kinematics(&self.plant, &mut self.plant_data, v, &self.tau_full)
+        aba_after_kinematics(&self.plant, &mut self.plant_data, v, &self.tau_full)
             .map_err(|source| SimulationError::Dynamics { time: t, source })?;
         Ok(sample)
     }

@@ -103,7 +103,10 @@ fn check_model(model: &Model, fixture: &str) {
         let gold_t = vec_of(&case["rnea"]);
         let ddq = forward_dynamics(model, &mut data, &q, &v, &tau).unwrap().clone();
         let gold_ddq = vec_of(&case["forward_dynamics"]);
+        // Pinocchio's value is its ABA; ours by both routes.
+        let ddq_aba = flexbase::aba(model, &mut data, &q, &v, &tau).unwrap().clone();
         for i in 0..n {
+            assert_close(&format!("case {c} aba ddq {i}"), ddq_aba[i], gold_ddq[i], TOL);
             assert_close(&format!("case {c} h {i}"), h[i], gold_h[i], TOL);
             assert_close(&format!("case {c} rnea {i}"), t[i], gold_t[i], TOL);
             assert_close(&format!("case {c} ddq {i}"), ddq[i], gold_ddq[i], TOL);
