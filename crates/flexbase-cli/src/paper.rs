@@ -52,6 +52,9 @@ fn variant_of(
     s.controller.tolerance = tolerance;
     if tolerance.is_some() {
         s.controller.max_iterations = Some(60);
+        // Warm-started from the last x̄: within the tolerance of the same fixed point as a
+        // cold start (the bound is a posteriori), in ~2 iterations instead of ~15.
+        s.controller.warm_start = true;
     }
     s
 }
@@ -276,7 +279,7 @@ fn claims(runs1: &[Run], runs2: &[Run]) -> Vec<Claim> {
         claim: "with a converged estimate the residual error is below 10⁻⁹ m".into(),
         paper: "smaller with more iterations".into(),
         measured: format!(
-            "e_t = {:.3e} m (tolerance 1e-12 √J); ideal controller e_t = {:.3e} m",
+            "e_t = {:.3e} m (tolerance 1e-12 √J, warm-started); ideal controller e_t = {:.3e} m",
             cv.e_t(),
             id.e_t()
         ),

@@ -21,7 +21,7 @@ use crate::data::Data;
 use crate::dynamics::aba::aba_after_kinematics;
 use crate::dynamics::forward::DynamicsError;
 use crate::jacobian::frame_jacobian;
-use crate::kinematics::forward_kinematics;
+use crate::kinematics::{forward_kinematics, joint_kinematics};
 use crate::model::Model;
 pub use signal::{Shape, Signal};
 pub use trace::Trace;
@@ -368,10 +368,17 @@ impl Simulation {
                 .map_err(|source| SimulationError::Control { time: t, source })?;
             self.held_tau.copy_from(&out.tau);
         }
-        // One forward-kinematics pass serves the wrench Jacobian, the storage function and
-        // the dynamics. External joint torques τ_ext = Jᵀ F.
-        forward_kinematics(&self.plant, &mut self.plant_data, q);
-        if self.wrench[..6].iter().any(|w| *w != 0.0) {
+        // One forward-kinematics pass serves the wrench Jacobian, the storage function, the
+        // recorded tool error (at the state) and the dynamics; an intermediate stage with
+        // neither a wrench nor the audit needs only the joint placements.
+        // External joint torques τ_ext = Jᵀ F.
+        let wrench_on = self.wrench[..6].iter().any(|w| *w != 0.0);
+        if wrench_on || audit || matches!(which, Which::State) {
+            forward_kinematics(&self.plant, &mut self.plant_data, q);
+        } else {
+            joint_kinematics(&self.plant, &mut self.plant_data, q);
+        }
+        if wrench_on {
             let jac = frame_jacobian(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
             for c in 0..m + n {
                 let mut s = 0.0;
