@@ -103,6 +103,8 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "saturated": out.saturated,
             "torque_limited": out.torque_limited,
             "rate_limited": out.rate_limited,
+            "tau_nullspace": v(&out.tau_nullspace),
+            "nullspace_potential": out.nullspace_potential,
         });
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
@@ -113,6 +115,9 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         println!("  gravity             {}", fmt(&out.tau_gravity));
         println!("  stiffness           {}", fmt(&out.tau_stiffness));
         println!("  damping             {}", fmt(&out.tau_damping));
+        if out.nullspace_potential != 0.0 || out.tau_nullspace.iter().any(|t| *t != 0.0) {
+            println!("  of which null space {}", fmt(&out.tau_nullspace));
+        }
         println!("base estimate [rad,m] {}", fmt(&out.base_estimate));
         println!("task error            {}", fmt(&out.task_error));
         if out.saturated {

@@ -618,6 +618,16 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
             },
             "`plant.base_stiffness`: base stiffness is not positive definite",
         ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario(
+                    "[initial]",
+                    "[controller.nullspace]\nstiffness = [1.0, -1.0, 1.0]\n\n[initial]",
+                ),
+            },
+            "`controller.nullspace.stiffness`: must be symmetric positive definite",
+        ),
         (Args(&["--theta", "nan,1,2"]), "--theta: entry 0 must be finite, got NaN"),
         (
             Args(&["--theta", "1,2,3", "--theta-dot", "inf,0,0"]),

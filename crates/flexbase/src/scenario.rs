@@ -17,8 +17,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use serde::Deserialize;
 
 use crate::controller::{
-    Controller, ControllerConfigError, ControllerSettings, Iterations, PlanarPoseTask,
-    PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
+    Controller, ControllerConfigError, ControllerSettings, Iterations, NullSpacePotential,
+    PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
 };
 use crate::error::ModelError;
 use crate::model::Model;
@@ -208,6 +208,21 @@ pub struct RawController {
     pub control_period: Option<f64>,
     /// Overrides of the controller's own model (mismatch).
     pub model: Option<RawOverrides>,
+    /// `[controller.nullspace]`: a joint-space potential for a redundant arm.
+    pub nullspace: Option<RawNullSpace>,
+}
+
+/// `[controller.nullspace]`: `V_n = ½(θ − θ_n)ᵀK_n(θ − θ_n)` and joint damping `D_n`
+/// ([`crate::controller::nullspace`]).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawNullSpace {
+    /// K_n (N·m/rad; diagonal or rows, n×n, SPD).
+    pub stiffness: RawMatrix,
+    /// D_n (N·m·s/rad; diagonal or rows, n×n, PSD); default zero.
+    pub damping: Option<RawMatrix>,
+    /// θ_n (rad, m; n values); default `initial.theta`.
+    pub posture: Option<Vec<f64>>,
 }
 
 /// Planar task axes.
@@ -430,7 +445,12 @@ impl ScenarioSpec {
             },
             _ => 1e-3,
         };
-        let controller = build_controller(&self.controller, controller_model, default_period)?;
+        let controller = build_controller(
+            &self.controller,
+            controller_model,
+            default_period,
+            self.initial.theta.as_deref(),
+        )?;
 
         let vec_or =
             |path: &str, v: &Option<Vec<f64>>, len: usize| -> Result<DVector<f64>, ScenarioError> {
@@ -692,6 +712,7 @@ fn build_controller(
     raw: &RawController,
     model: Model,
     default_period: f64,
+    initial_theta: Option<&[f64]>,
 ) -> Result<Controller, ScenarioError> {
     let variant = match raw.variant.as_deref() {
         None => Variant::Proposed,
@@ -784,7 +805,46 @@ fn build_controller(
         torque_limits: raw.torque_limits.clone(),
         torque_rate_limits: raw.torque_rate_limits.clone(),
         control_period: raw.control_period.unwrap_or(default_period),
+        nullspace: match &raw.nullspace {
+            None => None,
+            Some(ns) => Some(build_nullspace(ns, model.arm_dof(), initial_theta)?),
+        },
         ..Default::default()
     };
     Ok(Controller::new(model, task, settings)?)
+}
+
+fn build_nullspace(
+    raw: &RawNullSpace,
+    n: usize,
+    initial_theta: Option<&[f64]>,
+) -> Result<NullSpacePotential, ScenarioError> {
+    let path = "controller.nullspace";
+    let stiffness = raw.stiffness.to_matrix(&format!("{path}.stiffness"), n)?;
+    let damping = match &raw.damping {
+        Some(d) => d.to_matrix(&format!("{path}.damping"), n)?,
+        None => DMatrix::zeros(n, n),
+    };
+    let posture: &[f64] = match (raw.posture.as_deref(), initial_theta) {
+        (Some(p), _) | (None, Some(p)) => p,
+        (None, None) => {
+            return Err(invalid(
+                &format!("{path}.posture"),
+                "give a posture (there is no `initial.theta` to default to)",
+            ))
+        }
+    };
+    if posture.len() != n {
+        return Err(invalid(
+            &format!("{path}.posture"),
+            format!("expected {n} values (one per arm joint), got {}", posture.len()),
+        ));
+    }
+    let ns =
+        NullSpacePotential { stiffness, damping, posture: DVector::from_column_slice(posture) };
+    if let Some((setting, reason)) = ns.problem(n) {
+        let key = setting.rsplit(' ').next().unwrap_or(setting);
+        return Err(invalid(&format!("{path}.{key}"), reason));
+    }
+    Ok(ns)
 }

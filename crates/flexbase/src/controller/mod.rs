@@ -33,11 +33,13 @@
 pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
+pub mod nullspace;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
 
 pub use base_estimate::{EstimateStatus, EstimatorDiagnostics, Iterations};
+pub use nullspace::NullSpacePotential;
 pub use task::{
     PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
 };
@@ -118,6 +120,10 @@ pub struct ControllerSettings {
     /// sampled-control notion: with continuous control in a simulation (a step per
     /// integrator stage) use them only if the stage spacing is what you mean.
     pub control_period: f64,
+    /// Optional joint-space potential `½(θ − θ_n)ᵀK_n(θ − θ_n)` with joint damping `D_n`
+    /// for a redundant arm ([`nullspace`]): its torque is part of `tau_stiffness` and
+    /// `tau_damping`, its potential part of `V_0`. Default none (the paper's law).
+    pub nullspace: Option<NullSpacePotential>,
 }
 
 impl Default for ControllerSettings {
@@ -132,6 +138,7 @@ impl Default for ControllerSettings {
             torque_limits: None,
             torque_rate_limits: None,
             control_period: 1e-3,
+            nullspace: None,
         }
     }
 }
@@ -214,6 +221,14 @@ pub enum ControllerConfigError {
         /// Its value.
         value: f64,
     },
+    /// The null-space potential's gains or posture are unusable.
+    #[error("{setting} {reason}")]
+    InvalidNullSpace {
+        /// `nullspace stiffness`, `nullspace damping` or `nullspace posture`.
+        setting: &'static str,
+        /// What is wrong, with the value.
+        reason: String,
+    },
     /// A setting is out of range.
     #[error("setting `{setting}` = {value} is out of range: {reason}")]
     InvalidSetting {
@@ -241,10 +256,16 @@ pub struct ControlOutput {
     pub rate_limited: Vec<bool>,
     /// Gravity compensation g_m(x̄, θ) (11).
     pub tau_gravity: DVector<f64>,
-    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12).
+    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12), plus −K_n(θ − θ_n) with a null-space
+    /// potential.
     pub tau_stiffness: DVector<f64>,
-    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14).
+    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14), plus −D_n θ̇ with a null-space potential.
     pub tau_damping: DVector<f64>,
+    /// The null-space potential's share of `tau_stiffness + tau_damping`,
+    /// −K_n(θ − θ_n) − D_n θ̇ (n; N·m, N); zeros without one.
+    pub tau_nullspace: DVector<f64>,
+    /// The null-space potential V_n(θ) (J), included in `potential_v0`; 0 without one.
+    pub nullspace_potential: f64,
     /// The base deflection the law was evaluated at (m): x̄_b for proposed, zeros for
     /// reference, the given true value for ideal.
     pub base_estimate: DVector<f64>,
@@ -253,7 +274,8 @@ pub struct ControlOutput {
     pub base_next: DVector<f64>,
     /// Task error e(x̄, θ) (r).
     pub task_error: DVector<f64>,
-    /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15).
+    /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15),
+    /// minus `V_n(θ)` with a null-space potential.
     pub potential_v0: f64,
     /// Task potential V_c(x̄, θ) (J).
     pub task_potential: f64,
@@ -278,6 +300,9 @@ pub struct Controller {
     eval: TaskEvaluation,
     jjt: DMatrix<f64>,
     task_velocity: DVector<f64>,
+    /// Scratch of length n (null-space torques).
+    scratch_n: Vec<f64>,
+    scratch_n2: Vec<f64>,
     /// Whether the last evaluation was a full one (all columns).
     full_evaluation: bool,
     /// The previous output torque, for the rate limit (valid when `has_last_tau`).
@@ -385,6 +410,11 @@ impl Controller {
                 return Err(ControllerConfigError::InvalidLimit { setting, joint, value });
             }
         }
+        if let Some((setting, reason)) =
+            settings.nullspace.as_ref().and_then(|ns| ns.problem(model.arm_dof()))
+        {
+            return Err(ControllerConfigError::InvalidNullSpace { setting, reason });
+        }
         let mut stiffness_factor = model.base_stiffness().clone();
         cholesky_in_place(&mut stiffness_factor)
             .map_err(|_| ControllerConfigError::NotPositiveDefinite { what: "base stiffness" })?;
@@ -400,6 +430,8 @@ impl Controller {
             eval: TaskEvaluation::new(r, nv),
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),
+            scratch_n: vec![0.0; n],
+            scratch_n2: vec![0.0; n],
             full_evaluation: false,
             last_tau: DVector::zeros(n),
             has_last_tau: false,
@@ -411,6 +443,8 @@ impl Controller {
                 tau_gravity: DVector::zeros(n),
                 tau_stiffness: DVector::zeros(n),
                 tau_damping: DVector::zeros(n),
+                tau_nullspace: DVector::zeros(n),
+                nullspace_potential: 0.0,
                 base_estimate: DVector::zeros(m),
                 base_next: DVector::zeros(m),
                 task_error: DVector::zeros(r),
@@ -612,6 +646,7 @@ impl Controller {
         o.tau_gravity.fill(0.0);
         o.tau_stiffness.fill(0.0);
         o.tau_damping.fill(0.0);
+        o.tau_nullspace.fill(0.0);
         o.saturated = false;
         o.torque_limited.fill(false);
         o.rate_limited.fill(false);
@@ -700,6 +735,21 @@ impl Controller {
             o.tau_damping[c] = -s;
             o.tau_gravity[c] = self.data.gravity_torques[m + c];
             o.tau_stiffness[c] = -self.eval.gradient[m + c];
+        }
+        if let Some(ns) = &self.settings.nullspace {
+            // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
+            let theta = &self.q.as_slice()[m..m + n];
+            let (ks, ds) = (&mut self.scratch_n[..n], &mut self.scratch_n2[..n]);
+            let vn = ns.evaluate(theta, theta_dot.as_slice(), ks, ds);
+            o.nullspace_potential = vn;
+            o.potential_v0 -= vn;
+            for c in 0..n {
+                o.tau_stiffness[c] += ks[c];
+                o.tau_damping[c] += ds[c];
+                o.tau_nullspace[c] = ks[c] + ds[c];
+            }
+        }
+        for c in 0..n {
             o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
         }
         // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
