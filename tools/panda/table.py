@@ -1,0 +1,60 @@
+#!/usr/bin/env python3
+"""The numbers of the README table "A 7-DoF arm on a compliant mobile base" from
+`flexbase simulate` output directories (standard library only).
+
+    python3 tools/panda/table.py /tmp/panda3_reach_proposed /tmp/panda3_reach_reference ...
+    python3 tools/panda/table.py --wrench 0,20,-20,2,0,2 --stiffness 1500,100 DIR ...
+
+For each DIR (summary.json and trace.csv of one run) it prints, at the end of the run:
+e_t (m) and e_r (rad) of the real tool, the largest energy residual (J), and the arm's
+self-motion: the largest |θ_i(T) − θ_i(0)| (rad) and |θ̇_i(T)| (rad/s). With --wrench
+F (N), M (N·m) (world axes) and --stiffness K_t (N/m), K_o (N·m/rad), isotropic, it also
+prints the deviation from the designed static compliance: |Δp − F/K_t| (m) and
+|e_r − asin(|M|/K_o)| (rad), the angle at which K_o·sin(ϑ) (the moment of the potential
+2εᵀK_oε) balances |M|.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+
+
+def last_row(path):
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    names = [c.split(" [")[0] for c in rows[0]]
+    first = dict(zip(names, map(float, rows[1])))
+    last = dict(zip(names, map(float, rows[-1])))
+    return first, last
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("dirs", nargs="+")
+    p.add_argument("--wrench", help="Fx,Fy,Fz,Mx,My,Mz (N, N·m, world axes)")
+    p.add_argument("--stiffness", help="K_t,K_o (N/m, N·m/rad), isotropic")
+    a = p.parse_args()
+    for d in a.dirs:
+        with open(os.path.join(d, "summary.json")) as f:
+            run = json.load(f)["runs"][0]
+        first, last = last_row(os.path.join(d, "trace.csv"))
+        arm = [k for k in last if k.startswith("q_panda")]
+        drift = max(abs(last[k] - first[k]) for k in arm)
+        rate = max(abs(last["qd_" + k[2:]]) for k in arm)
+        ss = run["steady_state"]
+        line = (f"{run['name']:24s} e_t {ss['e_t']:.2e} m  e_r {ss['e_r']:.2e} rad  "
+                f"energy residual {run['energy_residual_max']:.1e} J  "
+                f"self-motion {drift:.2f} rad, {rate:.1e} rad/s")
+        if a.wrench:
+            fx, fy, fz, mx, my, mz = map(float, a.wrench.split(","))
+            kt, ko = map(float, a.stiffness.split(","))
+            dp = math.dist([last["error_x"], last["error_y"], last["error_z"]],
+                           [fx / kt, fy / kt, fz / kt])
+            dr = abs(ss["e_r"] - math.asin(math.hypot(mx, my, mz) / ko))
+            line += f"  |Δp − F/K_t| {dp:.1e} m  |e_r − asin(|M|/K_o)| {dr:.1e} rad"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
