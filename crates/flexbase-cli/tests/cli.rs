@@ -142,6 +142,46 @@ fn inspect_bench_6p7_urdf_with_overlay() {
 }
 
 #[test]
+fn inspect_panda_mobile_models() {
+    // The Panda on its 3-DoF and 6-DoF platform at the ready posture and x_b = 0: the tool
+    // centre point 0.3069 m ahead of and 0.4869 m above panda_link0 (the DH chain plus the
+    // hand's 0.1034 m, checked against the DH table in the library's tests), which sits on
+    // the 0.5 m platform 0.2 m ahead of its centre; a symmetric mass matrix with positive
+    // 2×2 principal minors whose heave entry is the total mass, 80 kg + the arm's 16.06 kg.
+    let ready =
+        "0,-0.7853981633974483,0,-2.356194490192345,0,1.5707963267948966,0.7853981633974483";
+    for (stem, m) in [("panda_mobile_3dof", 3), ("panda_mobile_6dof", 6)] {
+        let (urdf, overlay) =
+            (model_file(&format!("{stem}.urdf")), model_file(&format!("{stem}.overlay.toml")));
+        let q = format!("{}{ready}", "0,".repeat(m));
+        let doc = json_ok(&["inspect", &urdf, "--overlay", &overlay, "--q", &q, "--json"]);
+        assert_eq!(doc["dof"], m + 7);
+        assert_eq!(doc["base_dof"], m);
+        assert_eq!(doc["joints"][m], "panda_joint1");
+        assert_eq!(doc["frame"]["name"], "tool");
+        let p = numbers(&doc["frame"]["position"]);
+        let want = [0.2 + 0.3069, 0.0, 0.5 + 0.4869];
+        for i in 0..3 {
+            assert!((p[i] - want[i]).abs() < 2e-4, "{stem}: tool at {p:?}, want ≈ {want:?}");
+        }
+        let mm: Vec<Vec<f64>> =
+            doc["mass_matrix"].as_array().unwrap().iter().map(numbers).collect();
+        let z = if m == 3 { 0 } else { 2 };
+        assert!((mm[z][z] - 96.062132).abs() < 1e-9, "{stem}: M_zz = {}", mm[z][z]);
+        for i in 0..m + 7 {
+            assert!(mm[i][i] > 0.0, "{stem}: M[{i}][{i}] = {}", mm[i][i]);
+            for j in 0..m + 7 {
+                assert_eq!(mm[i][j], mm[j][i], "{stem}: M not symmetric at {i},{j}");
+                assert!(
+                    i == j || mm[i][i] * mm[j][j] > mm[i][j] * mm[i][j],
+                    "{stem}: minor {i},{j}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn text_output_is_readable_with_units() {
     let out = flexbase(&["inspect", "paper", "--q", THETA0]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
@@ -352,11 +392,37 @@ fn check_fails_for_a_too_soft_base() {
 
 #[test]
 fn check_accepts_every_shipped_scenario() {
-    for name in
-        ["paper_sim1.toml", "paper_sim2.toml", "paper_mismatch.toml", "paper_heavy_arm.toml"]
-    {
+    // All but `paper_soft_base`, where Assumption 1 fails on purpose.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".toml") && n != "paper_soft_base.toml")
+        .collect();
+    names.sort();
+    assert!(names.len() >= 16, "{names:?}");
+    for name in &names {
         let out = flexbase(&["check", &scenario_file(name), "--samples", "20"]);
         assert_eq!(out.status.code(), Some(0), "{name}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn check_reports_both_assumptions_for_the_panda_on_both_bases() {
+    for name in ["panda3_reach_proposed.toml", "panda6_reach_proposed.toml"] {
+        let doc = json_ok(&["check", &scenario_file(name), "--json", "--samples", "100"]);
+        let (alpha_g, alpha_c) =
+            (doc["alpha_g"].as_f64().unwrap(), doc["alpha_c"].as_f64().unwrap());
+        assert!(
+            alpha_g > 0.0 && alpha_c > 0.0 && alpha_g + alpha_c < 1.0,
+            "{name}: {alpha_g}, {alpha_c}"
+        );
+        assert_eq!(doc["assumption1"], true, "{name}");
+        assert_eq!(doc["assumption2"], true, "{name}");
+        let local = &doc["local_initial"];
+        let rho = local["contraction_factor"].as_f64().unwrap();
+        assert!(rho < alpha_g + alpha_c, "{name}: local factor {rho} above the sampled bound");
+        assert!(local["h0_min_eigenvalue"].as_f64().unwrap() > 0.0, "{name}: x̄_b minimises V_0");
     }
 }
 

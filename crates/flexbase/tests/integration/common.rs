@@ -38,9 +38,28 @@ pub fn assert_close(what: &str, a: f64, b: f64, tol: f64) {
     assert!(close(a, b, tol), "{what}: {a:e} vs {b:e} (diff {:e}, tol {tol:e})", (a - b).abs());
 }
 
-/// The shipped models under test.
+/// The shipped models under test: the built-in paper model and the Panda on its 3-DoF and
+/// 6-DoF compliant platforms.
 pub fn shipped_models() -> Vec<Model> {
-    vec![flexbase::builtin::paper_model()]
+    vec![flexbase::builtin::paper_model(), panda_mobile_3dof(), panda_mobile_6dof()]
+}
+
+/// `models/panda_mobile_3dof.urdf` with its overlay: the Panda on a heave-roll-pitch base.
+pub fn panda_mobile_3dof() -> Model {
+    flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/panda_mobile_3dof.urdf"),
+        Some(include_str!("../../../../models/panda_mobile_3dof.overlay.toml")),
+    )
+    .unwrap()
+}
+
+/// `models/panda_mobile_6dof.urdf` with its overlay: the Panda on a 6-DoF base.
+pub fn panda_mobile_6dof() -> Model {
+    flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/panda_mobile_6dof.urdf"),
+        Some(include_str!("../../../../models/panda_mobile_6dof.overlay.toml")),
+    )
+    .unwrap()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -253,6 +272,10 @@ pub fn identity_models() -> Vec<Model> {
     let paper = flexbase::builtin::paper_model();
     let tool = paper.tool_frame().unwrap();
     models.push(paper.with_payload(tool, 2.0, Vector3::new(0.05, 0.1, 0.0)).unwrap());
+    // The Panda scenarios' 2 kg payload at the tool centre point.
+    let panda = panda_mobile_3dof();
+    let tcp = panda.tool_frame().unwrap();
+    models.push(panda.with_payload(tcp, 2.0, Vector3::zeros()).unwrap());
     let chain = random_chain();
     let masses: Vec<f64> = (0..chain.arm_dof()).map(|k| 0.5 + 0.4 * k as f64).collect();
     models.push(chain.with_arm_masses(&masses).unwrap());

@@ -58,6 +58,21 @@ pub const SEEDS: &[(Kind, &str, &str)] = &[
     (Kind::Urdf, "models/bench_1p3.urdf", include_str!("../../../../models/bench_1p3.urdf")),
     (Kind::Urdf, "models/bench_6p7.urdf", include_str!("../../../../models/bench_6p7.urdf")),
     (
+        Kind::Overlay,
+        "models/panda_mobile_6dof.overlay.toml",
+        include_str!("../../../../models/panda_mobile_6dof.overlay.toml"),
+    ),
+    (
+        Kind::Urdf,
+        "models/panda_mobile_3dof.urdf",
+        include_str!("../../../../models/panda_mobile_3dof.urdf"),
+    ),
+    (
+        Kind::Scenario,
+        "scenarios/panda3_wrench_proposed.toml",
+        include_str!("../../../../scenarios/panda3_wrench_proposed.toml"),
+    ),
+    (
         Kind::Scenario,
         "scenarios/paper_sim1.toml",
         include_str!("../../../../scenarios/paper_sim1.toml"),

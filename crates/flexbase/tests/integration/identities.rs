@@ -300,7 +300,7 @@ fn coriolis_matrix_from_christoffel_symbols_matches_rnea_and_is_passive() {
 
 /// forward_dynamics(q, v, rnea(q, v, a)) = a, with |a| ≤ 1. The error is round-off
 /// amplified by the condition number of M, hence 1e-10 rather than ALG_TOL (measured
-/// maximum: 5e-13).
+/// maximum: 2e-12, on the Panda models).
 #[test]
 fn forward_dynamics_undoes_rnea() {
     let mut worst = 0.0_f64;

@@ -88,10 +88,22 @@ fn shipped_scenarios_parse_and_build() {
         let text = std::fs::read_to_string(&path).unwrap();
         let spec = ScenarioSpec::from_toml_str(&text)
             .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        if let Ok(flexbase::scenario::ModelRef::Builtin(name)) = spec.model_ref() {
-            spec.build(flexbase::builtin::model(&name).unwrap())
-                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        }
+        let model = match spec.model_ref().unwrap() {
+            flexbase::scenario::ModelRef::Builtin(name) => flexbase::builtin::model(&name).unwrap(),
+            // Model files are relative to the scenario file.
+            flexbase::scenario::ModelRef::File { path: file, overlay } => {
+                let read =
+                    |p: &str| std::fs::read_to_string(path.parent().unwrap().join(p)).unwrap();
+                let text = read(&file);
+                if file.ends_with(".urdf") {
+                    flexbase::io::model_from_urdf_str(&text, overlay.map(|o| read(&o)).as_deref())
+                } else {
+                    flexbase::io::model_from_toml_str(&text)
+                }
+                .unwrap_or_else(|e| panic!("{}: {file}: {e}", path.display()))
+            }
+        };
+        spec.build(model).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
 }
 
