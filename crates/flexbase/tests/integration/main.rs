@@ -7,5 +7,6 @@ mod golden;
 mod hardening;
 mod identities;
 mod nullspace;
+mod panda;
 mod properties;
 mod simulation;
