@@ -61,6 +61,7 @@ fn control_steps(c: &mut Criterion) {
     for (name, model, n) in [
         ("bench_1p3", bench_models::bench_1p3(), 3),
         ("bench_6p7", bench_models::bench_6p7(), 5),
+        ("panda_6dof", bench_models::panda_6dof(), 5),
         ("paper", flexbase::builtin::paper_model(), 3),
     ] {
         let mut s = control_setup(name, model, n);

@@ -8,7 +8,7 @@
 //! callgrind_annotate /tmp/cg.out | head   # total Ir / 1000 = instructions per call
 //! ```
 //!
-//! Usage: `control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>`; the
+//! Usage: `control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant> <iterations>`; the
 //! control step uses N = 3 (N = 5 on bench_6p7, with the pose task).
 
 #[path = "../benches/support/bench_models.rs"]
@@ -35,7 +35,7 @@ fn call_plant(p: &mut PlantRk4, model: &Model) {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() != 4 {
-        eprintln!("usage: control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>");
+        eprintln!("usage: control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant> <iterations>");
         return ExitCode::from(2);
     }
     let model = match args[1].as_str() {
@@ -54,7 +54,7 @@ fn main() -> ExitCode {
     };
     match args[2].as_str() {
         "control" => {
-            let n = if args[1].contains("6p7") { 5 } else { 3 };
+            let n = if args[1].contains("6p7") || args[1].contains("panda") { 5 } else { 3 };
             let mut s = control_setup(&args[1], model, n);
             for _ in 0..iterations {
                 call_control(&mut s);

@@ -25,11 +25,22 @@ pub fn bench_6p7() -> Model {
     .expect("models/bench_6p7 loads")
 }
 
-/// A benchmark model by name (`bench_1p3` or `1p3`, `bench_6p7` or `6p7`), or `None`.
+/// `panda_6dof`: the Panda on its 80 kg platform with a 6-DoF tyre base
+/// (`models/panda_mobile_6dof.urdf`), the 7-DoF arm + 6-DoF base system.
+pub fn panda_6dof() -> Model {
+    flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/panda_mobile_6dof.urdf"),
+        Some(include_str!("../../../../models/panda_mobile_6dof.overlay.toml")),
+    )
+    .expect("models/panda_mobile_6dof loads")
+}
+
+/// A benchmark model by name (`bench_1p3` or `1p3`, `bench_6p7` or `6p7`, `panda_6dof` or `panda`), or `None`.
 pub fn bench_model(name: &str) -> Option<Model> {
     match name {
         "bench_1p3" | "1p3" => Some(bench_1p3()),
         "bench_6p7" | "6p7" => Some(bench_6p7()),
+        "panda_6dof" | "panda" => Some(panda_6dof()),
         _ => None,
     }
 }

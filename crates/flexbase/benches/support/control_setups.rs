@@ -54,6 +54,9 @@ pub fn control_setup(name: &str, model: Model, iterations: usize) -> ControlSetu
     let mut controller = Controller::new(model, task, settings).expect("valid controller");
     let theta = if name == "paper" {
         DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE)
+    } else if name.starts_with("panda") {
+        // The Panda's "ready" posture of the shipped scenarios, slightly off its symmetry.
+        DVector::from_row_slice(&[0.1, -0.785, 0.05, -2.356, 0.02, 1.571, 0.785])
     } else {
         wave(n, 0.4, 0.8)
     };
