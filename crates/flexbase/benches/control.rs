@@ -7,7 +7,7 @@
 //! - `control_step`: one full control cycle (N estimate iterations plus the final
 //!   evaluation, the law and the diagnostics) on `bench_1p3` (planar task, N = 3),
 //!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3).
-//! - `plant_rk4_step`: one RK4 step (4 forward-dynamics evaluations with base springs) of
+//! - `plant_rk4_step`: one RK4 step (4 ABA evaluations with base springs) of
 //!   the plant alone, comparable with MuJoCo's `mj_step` (RK4, contacts off).
 //! - `paper_closed_loop_1s`: 1 s of the paper's simulation 1 (RK4 at 1 ms, N = 3 controller
 //!   sampled at 1 kHz), with and without the energy audit; real-time factor = 1 s / time.
@@ -16,17 +16,21 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,368 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 50,548 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, paper model, N = 3 | 13,599 | | |
-//! | plant RK4 step, bench_1p3 | 25,179 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 101,325 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,189 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 49,764 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,722 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 13,459 | | |
+//! | plant RK4 step, bench_1p3 | 16,441 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 46,642 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | plant RK4 step, panda_6dof | 50,138 | | |
 //!
-//! The control step meets both targets; the plant
-//! step is below MuJoCo's count but not at a third of it (4 evaluations of
-//! RNEA + CRBA + Cholesky per step; an ABA would not beat that here, see `core.rs`).
-//! Before the light estimate passes, cached joint sin/cos and the closed-form quaternion
-//! the control steps were 21,102 (1+3) and 122,229 (6+7).
+//! Both control steps and both plant steps meet their targets. The plant's forward dynamics
+//! is the world-frame articulated-body algorithm (`flexbase::aba`), whose three passes run
+//! in an AVX2 build when the CPU has one (runtime detection, bit-identical results; MuJoCo's
+//! wheel is an AVX build too); with the baseline x86-64 build the plant steps count 19,292
+//! and 55,558. History: with RNEA + CRBA + Cholesky they were 25,179 and 101,325; before
+//! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
+//! control steps were 21,102 (1+3) and 122,229 (6+7).
 //!
 //! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
 //! measured one optimisation step before the final counts above)

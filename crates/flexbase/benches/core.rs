@@ -18,23 +18,29 @@
 //!
 //! | kernel (flexbase work per call)              | ours 1+3 | Pin. 1+3 | ours 6+7 | Pin. 6+7 |
 //! |----------------------------------------------|---------:|---------:|---------:|---------:|
-//! | forward kinematics (joints + every frame)    |    1,370 |    1,617 |    3,551 |    4,893 |
-//! | FK + frame Jacobian                          |    1,673 |    2,326 |    4,247 |    6,729 |
-//! | FK + gravity torques                         |    2,015 |    2,631 |    5,269 |    7,995 |
-//! | RNEA (incl. joint kinematics)                |    3,666 |    3,927 |   10,364 |   12,290 |
-//! | CRBA (incl. joint kinematics)                |    2,857 |    3,284 |    9,728 |   15,861 |
-//! | forward dynamics (RNEA+CRBA+LLᵀ) vs ABA      |    5,837 |    8,841 |   23,273 |   30,578 |
-//! | estimate iteration (FK + Jacobian + gravity) |    2,310 |    6,725 |    5,957 |   19,768 |
+//! | forward kinematics (joints + every frame)    |    1,112 |    1,617 |    2,892 |    4,893 |
+//! | FK + frame Jacobian                          |    1,415 |    2,326 |    3,588 |    6,729 |
+//! | FK + gravity torques                         |    1,757 |    2,631 |    4,610 |    7,995 |
+//! | RNEA (incl. joint kinematics)                |    3,392 |    3,927 |    9,668 |   12,290 |
+//! | CRBA (incl. joint kinematics)                |    2,621 |    3,284 |    9,174 |   15,861 |
+//! | forward dynamics by ABA (`aba`) vs ABA       |    3,757 |    8,841 |   10,138 |   30,578 |
+//! | forward dynamics by RNEA+CRBA+LLᵀ            |    5,531 |          |   22,557 |          |
+//! | estimate iteration (FK + Jacobian + gravity) |    2,052 |    6,725 |    5,298 |   19,768 |
 //!
-//! Measured 2026-12-13 at commit "Kernels derive body inertias and motion subspaces on
-//! demand" and after; every kernel is at or below Pinocchio 4.1.0's count
-//! (`shared/models/README.md`, generic x86-64 wheel, same machine). Forward kinematics
+//! Measured 2026-12-13 (second session) on the commit "ABA: runtime-dispatched AVX2 build
+//! of the recursion"; every kernel is at or below Pinocchio 4.1.0's count
+//! (`shared/models/README.md`, generic x86-64 wheel, same machine). `aba` runs its three
+//! passes in an AVX2 build when the CPU has it (bit-identical results, tested); the
+//! baseline x86-64 build counts 4,466 and 12,353. Forward kinematics
 //! places joints and frames only; the bodies' world inertias and motion subspaces are
 //! derived on demand by the kernels that need them (gravity: first moments; RNEA, CRBA,
 //! kinetic energy: everything), and RNEA/CRBA skip the named frames, as Pinocchio's do.
+//! The joint sines and cosines come from a short Cody–Waite + Taylor `sin_cos` (within
+//! 1 ulp of libm's, tested), which took FK from 1,370 / 3,551.
 //! History: before any tuning FK 3,717 / 10,138, RNEA 5,455 / 15,593, CRBA 4,840 /
 //! 16,986, forward dynamics 7,857 / 31,002; after the first tuning (model hints, raw-slice
-//! fills) FK 2,504 / 6,393, RNEA 4,239 / 11,863, CRBA 3,414 / 11,207.
+//! fills) FK 2,504 / 6,393, RNEA 4,239 / 11,863, CRBA 3,414 / 11,207; first session's end
+//! FK 1,370 / 3,551, CRBA + LLᵀ forward dynamics 5,837 / 23,273.
 //!
 //! ## Criterion medians (2-core machine shared with parallel builds: ±20 %)
 //!
@@ -58,8 +64,8 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexbase::{
-    forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea, Data,
-    Model,
+    aba, forward_dynamics, forward_kinematics, frame_jacobian, gravity_torques, mass_matrix, rnea,
+    Data, Model,
 };
 use nalgebra::DVector;
 
@@ -118,6 +124,11 @@ fn bench_model(c: &mut Criterion, model: &Model) {
     group.bench_function("forward_dynamics", |b| {
         b.iter(|| {
             forward_dynamics(model, &mut data, next(), black_box(&v), black_box(&tau)).unwrap();
+        })
+    });
+    group.bench_function("aba", |b| {
+        b.iter(|| {
+            aba(model, &mut data, next(), black_box(&v), black_box(&tau)).unwrap();
         })
     });
     group.finish();
