@@ -46,3 +46,51 @@ pub fn gravity_torques<'d>(model: &Model, data: &'d mut Data) -> &'d DVector<f64
     }
     &data.gravity_torques
 }
+
+/// The leading `dof`×`dof` block of the gravity Hessian `H_g = ∂²V_g/∂q²` (N·m/rad²,
+/// N/m, N/rad), written to `out` (at least `dof`×`dof`; the rest is left as it was).
+/// Reads the last [`gravity_torques`] (its subtree masses and first moments) at the same
+/// configuration. Allocation-free; O(dof² · depth).
+///
+/// For joints a ⪯ b (a is b or an ancestor of it) `H_g[a, b] = ∂g_b/∂q_a`: a prismatic
+/// joint a moves nothing that g_b depends on, so the entry is 0; a revolute a rotates b's
+/// axis and subtree rigidly about its own world axis a_a, so with the notation of
+/// [`gravity_torques`] (d_b = H_b − M_b p_b)
+///
+/// ```text
+/// revolute b:   H_g[a, b] = −gᵀ(a_a × (a_b × d_b))
+/// prismatic b:  H_g[a, b] = −M_b gᵀ(a_a × a_b)
+/// ```
+///
+/// and joints on different branches give 0. The controller's Newton estimate uses the base
+/// block `∂²V_g/∂x_b²`.
+///
+/// # Panics
+/// If `dof` exceeds the model's DoF or `out` is smaller than `dof`×`dof` (a caller bug).
+#[track_caller]
+pub fn gravity_hessian(model: &Model, data: &Data, dof: usize, out: &mut nalgebra::DMatrix<f64>) {
+    assert!(dof <= model.dof(), "dof {dof} exceeds the model's {} DoF", model.dof());
+    assert!(out.nrows() >= dof && out.ncols() >= dof, "out is smaller than {dof}×{dof}");
+    let g = model.gravity();
+    let joints = model.joints();
+    for b in 0..dof {
+        let (ab, m) = (data.joint_axes[b], data.subtree_masses[b]);
+        // The vector a_b × d_b (revolute) or M_b a_b (prismatic) whose rotation by q_a
+        // changes g_b: ∂g_b/∂q_a = −gᵀ(a_a × v).
+        let v = match joints[b].kind {
+            JointKind::Revolute => {
+                ab.cross(&(data.subtree_moments[b] - data.joint_positions[b] * m))
+            }
+            JointKind::Prismatic => ab * m,
+        };
+        for a in 0..=b {
+            let h = if joints[a].kind == JointKind::Revolute && model.supports(a, b) {
+                -g.dot(&data.joint_axes[a].cross(&v))
+            } else {
+                0.0
+            };
+            out[(a, b)] = h;
+            out[(b, a)] = h;
+        }
+    }
+}

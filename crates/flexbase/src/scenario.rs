@@ -17,7 +17,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use serde::Deserialize;
 
 use crate::controller::{
-    Controller, ControllerConfigError, ControllerSettings, Iterations, PlanarPoseTask,
+    Controller, ControllerConfigError, ControllerSettings, Estimator, Iterations, PlanarPoseTask,
     PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
 };
 use crate::error::ModelError;
@@ -197,6 +197,12 @@ pub struct RawController {
     /// Warm start from the previous cycle (makes the controller dynamic).
     #[serde(default)]
     pub warm_start: bool,
+    /// The base estimator: `fixed_point` (default, the paper's iteration; `iterations` or
+    /// `tolerance`) or `newton` (`newton_steps`; the iteration settings then configure
+    /// its fallback).
+    pub estimator: Option<String>,
+    /// Newton steps with `estimator = "newton"` (default 2, at most 100).
+    pub newton_steps: Option<usize>,
     /// Planar task: the in-plane axes u, w (world) and the tool's in-plane axis.
     pub plane: Option<RawPlane>,
     /// Per-arm-joint torque magnitude limits (N·m, N), applied last to τ.
@@ -777,9 +783,23 @@ fn build_controller(
         }
         (n, None) => Iterations::Fixed(n.unwrap_or(3)),
     };
+    let estimator = match (raw.estimator.as_deref(), raw.newton_steps) {
+        (None | Some("fixed_point"), None) => Estimator::FixedPoint,
+        (None | Some("fixed_point"), Some(_)) => {
+            return Err(invalid("controller.newton_steps", "needs `estimator = \"newton\"`"))
+        }
+        (Some("newton"), steps) => Estimator::Newton { steps: steps.unwrap_or(2) },
+        (Some(other), _) => {
+            return Err(invalid(
+                "controller.estimator",
+                format!("`{other}` is not `fixed_point` or `newton`"),
+            ))
+        }
+    };
     let settings = ControllerSettings {
         variant,
         iterations,
+        estimator,
         warm_start: raw.warm_start,
         torque_limits: raw.torque_limits.clone(),
         torque_rate_limits: raw.torque_rate_limits.clone(),

@@ -63,6 +63,73 @@ impl Iterations {
     }
 }
 
+/// Which method computes the base estimate x̄_b.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Estimator {
+    /// The paper's contraction (8), (9), run as [`Iterations`] says.
+    #[default]
+    FixedPoint,
+    /// Newton's method on `∂V_0/∂x_b = 0`: `x ← x − H_0⁻¹ K_b(x − T(x))` with the analytic
+    /// Hessian `H_0 = K_b + H_g − H_c`, `steps` steps from the same start as the fixed
+    /// point (0, or the last estimate with warm start), each with a backtracking line
+    /// search on the residual. Quadratically convergent: two steps reach machine
+    /// precision on the paper's model. On failure (indefinite Hessian, non-finite values,
+    /// no descent) it falls back to the fixed point with [`Iterations`] and reports
+    /// [`EstimatorDiagnostics::newton_fallback`]. See [`crate::controller::newton`].
+    Newton {
+        /// Newton steps (at most [`MAX_NEWTON_STEPS`]); 0 is the reference controller.
+        steps: usize,
+    },
+}
+
+/// The largest Newton step count accepted.
+pub const MAX_NEWTON_STEPS: usize = 100;
+
+impl Estimator {
+    /// `fixed_point` or `newton`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Estimator::FixedPoint => "fixed_point",
+            Estimator::Newton { .. } => "newton",
+        }
+    }
+    pub(crate) fn validate(&self) -> Result<(), ControllerConfigError> {
+        match *self {
+            Estimator::Newton { steps } if steps > MAX_NEWTON_STEPS => {
+                Err(ControllerConfigError::InvalidSetting {
+                    setting: "newton_steps",
+                    value: steps as f64,
+                    reason: "at most 100 Newton steps",
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Why a Newton estimate gave up and fell back to the fixed-point iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NewtonFallback {
+    /// `H_0 = K_b + H_g − H_c` is not positive definite at an iterate: `V_0` has no
+    /// minimum there (Assumption 1 or 2 fails, or the start is far from the estimate).
+    IndefiniteHessian,
+    /// A Hessian, step or residual was not finite.
+    NonFinite,
+    /// The line search did not reduce the residual within its halvings.
+    NoDescent,
+}
+
+impl NewtonFallback {
+    /// A short snake-case name for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            NewtonFallback::IndefiniteHessian => "indefinite_hessian",
+            NewtonFallback::NonFinite => "non_finite",
+            NewtonFallback::NoDescent => "no_descent",
+        }
+    }
+}
+
 /// Outcome of the base estimate in one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum EstimateStatus {
@@ -100,16 +167,21 @@ impl EstimateStatus {
 /// Per-cycle diagnostics of the estimate.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EstimatorDiagnostics {
-    /// Iterations used (N).
+    /// Iterations used (N), or Newton steps taken (each one Hessian; line-search retries
+    /// not counted).
     pub iterations: usize,
-    /// `‖x⁽ᴺ⁾ − x⁽ᴺ⁻¹⁾‖_K` (√J), the last step taken; 0 for N = 0.
+    /// `‖x⁽ᴺ⁾ − x⁽ᴺ⁻¹⁾‖_K` (√J), the last step taken (fixed point: before the last; Newton:
+    /// the last Newton step); 0 for N = 0.
     pub last_step: f64,
     /// `‖T(x̄) − x̄‖_K` (√J): the fixed-point residual at the estimate, equal to
     /// `‖K_b⁻¹ ∂V_0/∂x_b‖_K`.
     pub residual: f64,
-    /// Ratio of the last two steps, an estimate of the contraction factor ρ (needs N ≥ 1).
+    /// Ratio of the last two steps, an estimate of the contraction factor ρ (needs N ≥ 1;
+    /// fixed point only).
     pub contraction_estimate: Option<f64>,
-    /// A-posteriori bound on `‖x̄ − x_exact‖_K` (√J), when ρ is known and below 1.
+    /// A-posteriori bound on `‖x̄ − x_exact‖_K` (√J), when ρ is known and below 1. For
+    /// Newton: the length of the next Newton step with the last Hessian,
+    /// `‖H_0⁻¹K_b(x̄ − T(x̄))‖_K`, the first-order estimate of the error.
     pub error_bound: Option<f64>,
     /// Whether the bound is within the tolerance.
     pub converged: bool,
@@ -120,6 +192,9 @@ pub struct EstimatorDiagnostics {
     pub jacobian_margin: f64,
     /// Whether the task Jacobian is (numerically) singular.
     pub singular_jacobian: bool,
+    /// [`Estimator::Newton`] only: why Newton gave up, when it did; the other fields then
+    /// describe the fixed-point iteration that replaced it.
+    pub newton_fallback: Option<NewtonFallback>,
 }
 
 impl Controller {
@@ -145,7 +220,7 @@ impl Controller {
         out.copy_from(&self.x_new);
     }
 
-    fn k_norm_of_x_new(&self) -> f64 {
+    pub(super) fn k_norm_of_x_new(&self) -> f64 {
         let k = self.model.base_stiffness();
         let m = self.x_new.len();
         let mut s = 0.0;
@@ -157,6 +232,35 @@ impl Controller {
         s.max(0.0).sqrt()
     }
 
+    /// Runs the configured estimator ([`Estimator`]); see [`Controller::fixed_point_estimate`]
+    /// for the protocol.
+    pub(super) fn estimate(
+        &mut self,
+        target: &[f64],
+        final_pass: bool,
+        from_last_estimate: bool,
+    ) -> super::EstimatorDiagnostics {
+        match self.settings.estimator {
+            Estimator::FixedPoint => {
+                self.fixed_point_estimate(target, final_pass, from_last_estimate)
+            }
+            Estimator::Newton { steps } => {
+                self.newton_estimate(target, steps, final_pass, from_last_estimate)
+            }
+        }
+    }
+
+    /// The start of an estimate: the last output's x̄, the warm-start value or 0.
+    pub(super) fn start_estimate(&mut self, from_last_estimate: bool) {
+        if from_last_estimate {
+            self.x.copy_from(&self.output.base_estimate);
+        } else if self.settings.warm_start {
+            self.x.copy_from(&self.warm);
+        } else {
+            self.x.fill(0.0);
+        }
+    }
+
     /// Runs the iteration; on success the last pass evaluated the law at `self.x` = x̄ with
     /// `T(x̄)` in `self.x_new`, and the status is `Evaluated`. On failure `self.x` is 0 and
     /// the status says why.
@@ -166,20 +270,14 @@ impl Controller {
     ///
     /// With `from_last_estimate` the iteration starts at the last output's x̄ instead (used
     /// for the rate of a tolerance-mode estimate, whose value does not depend on the start).
-    pub(super) fn estimate(
+    pub(super) fn fixed_point_estimate(
         &mut self,
         target: &[f64],
         final_pass: bool,
         from_last_estimate: bool,
     ) -> super::EstimatorDiagnostics {
         let mut d = EstimatorDiagnostics::default();
-        if from_last_estimate {
-            self.x.copy_from(&self.output.base_estimate);
-        } else if self.settings.warm_start {
-            self.x.copy_from(&self.warm);
-        } else {
-            self.x.fill(0.0);
-        }
+        self.start_estimate(from_last_estimate);
         let (fixed, cap, tol) = match self.settings.iterations {
             Iterations::Fixed(n) => (true, n, self.settings.convergence_tolerance),
             Iterations::Tolerance { tolerance, max_iterations } => {

@@ -13,7 +13,9 @@
 
 use nalgebra::DVector;
 
-use super::{ControlOutput, Controller, EstimateStatus, Iterations, TaskPotential, Variant};
+use super::{
+    ControlOutput, Controller, EstimateStatus, Estimator, Iterations, TaskPotential, Variant,
+};
 use crate::data::Data;
 use crate::dynamics::energy::kinetic_energy;
 use crate::gravity::potential_energy;
@@ -114,8 +116,11 @@ impl Controller {
         }
         // A fixed-N estimate is the N-step map from 0: differentiate exactly that. A
         // tolerance-mode estimate is the fixed point to within the tolerance whatever the
-        // start, so the shifted one starts at x̄ and needs only a few iterations.
-        let tolerance_mode = matches!(self.settings.iterations, Iterations::Tolerance { .. });
+        // start, so the shifted one starts at x̄ and needs only a few iterations. A Newton
+        // estimate is the `steps`-step Newton map from the step's start: differentiate
+        // that (a fallback then runs the fixed point from the same start too).
+        let tolerance_mode = self.settings.estimator == Estimator::FixedPoint
+            && matches!(self.settings.iterations, Iterations::Tolerance { .. });
         let d = self.estimate(&shifted[..len], false, tolerance_mode);
         let failed = matches!(d.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
         for i in 0..m {

@@ -14,6 +14,9 @@
 //! τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇                                 (10)–(14)
 //! ```
 //!
+//! [`Estimator::Newton`] replaces the contraction by Newton's method on the same fixed
+//! point (module [`newton`]): machine precision in two steps on the paper's model.
+//!
 //! The [`Variant::Reference`] controller ignores the base (`x̄ ≡ 0`, identical to N = 0);
 //! the [`Variant::Ideal`] one is handed the true deflection (for comparison only).
 //!
@@ -33,11 +36,14 @@
 pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
+pub mod newton;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
 
-pub use base_estimate::{EstimateStatus, EstimatorDiagnostics, Iterations};
+pub use base_estimate::{
+    EstimateStatus, Estimator, EstimatorDiagnostics, Iterations, NewtonFallback, MAX_NEWTON_STEPS,
+};
 pub use task::{
     PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
 };
@@ -86,8 +92,12 @@ impl Variant {
 pub struct ControllerSettings {
     /// Which variant.
     pub variant: Variant,
-    /// How many estimate iterations (fixed N, or a tolerance with a cap).
+    /// How many estimate iterations (fixed N, or a tolerance with a cap). With
+    /// [`Estimator::Newton`] this configures the fallback iteration, and a tolerance here
+    /// is the one Newton's `converged` flag uses.
     pub iterations: Iterations,
+    /// Which estimator: the paper's fixed point (default) or Newton's method.
+    pub estimator: Estimator,
     /// Start each cycle from the previous cycle's estimate instead of 0. More accurate, but
     /// makes the controller dynamic (x̄ is no longer a function of θ alone) and voids the
     /// passivity proof's storage function.
@@ -125,6 +135,7 @@ impl Default for ControllerSettings {
         Self {
             variant: Variant::Proposed,
             iterations: Iterations::Fixed(3),
+            estimator: Estimator::FixedPoint,
             warm_start: false,
             convergence_tolerance: 1e-6,
             divergence_ratio: 0.95,
@@ -275,6 +286,16 @@ pub struct Controller {
     x: DVector<f64>,
     x_new: DVector<f64>,
     warm: DVector<f64>,
+    /// Newton: `H_0` (m×m), then its Cholesky factor.
+    hessian: DMatrix<f64>,
+    /// Newton: `H_c` (m×m) during assembly.
+    task_hessian: DMatrix<f64>,
+    /// Newton: the residual `K_b x + g_b − (∂V_c/∂x_b)ᵀ` (m).
+    base_residual: DVector<f64>,
+    /// Newton: the step `−H_0⁻¹ r` (m).
+    newton_step: DVector<f64>,
+    /// Newton: the iterate the line search starts from (m).
+    newton_start: DVector<f64>,
     eval: TaskEvaluation,
     jjt: DMatrix<f64>,
     task_velocity: DVector<f64>,
@@ -347,6 +368,7 @@ impl Controller {
             }
         }
         settings.iterations.validate()?;
+        settings.estimator.validate()?;
         for (setting, value) in [
             ("convergence_tolerance", settings.convergence_tolerance),
             ("divergence_ratio", settings.divergence_ratio),
@@ -397,6 +419,11 @@ impl Controller {
             x: DVector::zeros(m),
             x_new: DVector::zeros(m),
             warm: DVector::zeros(m),
+            hessian: DMatrix::zeros(m, m),
+            task_hessian: DMatrix::zeros(m, m),
+            base_residual: DVector::zeros(m),
+            newton_step: DVector::zeros(m),
+            newton_start: DVector::zeros(m),
             eval: TaskEvaluation::new(r, nv),
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),

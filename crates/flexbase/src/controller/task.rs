@@ -69,6 +69,28 @@ pub trait TaskPotential {
     /// `∂V_c/∂f₀ · ḟ₀` (W), with `target_rate` the time derivative of the target
     /// coordinates. Uses the error stored in `eval` by [`TaskPotential::evaluate`].
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], target_rate: &[f64]) -> f64;
+    /// The leading `dof`×`dof` block of the Hessian `∂²V_c/∂q²` (N·m/rad², N/m, N/rad),
+    /// written to `out` (at least `dof`×`dof`; the rest is left as it was). Reads the
+    /// placement and frame Jacobian in `data` and the error in `eval` after
+    /// [`TaskPotential::evaluate_columns`] with at least `dof` columns at the same
+    /// configuration and `target`. Allocation-free.
+    ///
+    /// Exact second derivatives from the Jacobian columns `(ℓ_c, ω_c)` (tool-point linear
+    /// and angular velocity per unit joint rate): for a ⪯ b (a supports b)
+    /// `∂ℓ_b/∂q_a = ω_a × ℓ_b`, `∂ω_b/∂q_a = ω_a × ω_b`, and two DoF that both move the
+    /// tool are always so ordered (DoF are numbered parents first). With `V_c = ½eᵀK e`
+    /// this is `H = JᵀK J + Σᵢ (K e)ᵢ ∂²eᵢ/∂q²` (NOTES §2, `H_c` for the base block).
+    ///
+    /// # Panics
+    /// If `out` is smaller than `dof`×`dof` (a caller bug).
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    );
     /// Cartesian damping `D_d` (r×r) acting on the task velocity `J q̇`.
     fn damping(&self) -> &DMatrix<f64>;
     /// Whether `target` is a valid target (finite; unit quaternion for poses).
@@ -130,6 +152,28 @@ fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f
         }
     }
     p
+}
+
+/// `K e` for an r×r `K` (r ≤ 6), in the first r entries.
+fn stiffness_times_error(k: &DMatrix<f64>, e: &DVector<f64>) -> [f64; 6] {
+    let mut ke = [0.0; 6];
+    for i in 0..e.len() {
+        for j in 0..e.len() {
+            ke[i] += k[(i, j)] * e[j];
+        }
+    }
+    ke
+}
+
+/// The linear (rows 0–2) and angular (rows 3–5) parts of Jacobian column `c`.
+fn jacobian_column(data: &Data, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let col = data.jacobian.fixed_view::<6, 1>(0, c);
+    (col.fixed_rows::<3>(0).into_owned(), col.fixed_rows::<3>(3).into_owned())
+}
+
+#[track_caller]
+fn check_hessian_size(out: &DMatrix<f64>, dof: usize) {
+    assert!(out.nrows() >= dof && out.ncols() >= dof, "out is smaller than {dof}×{dof}");
 }
 
 /// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation. On raw
@@ -207,6 +251,55 @@ impl TaskPotential for PlanarPoseTask {
         }
         quadratic_potential_and_gradient(&self.stiffness, eval, columns);
     }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        _target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let k = &self.stiffness;
+        let ke = stiffness_times_error(k, &eval.error);
+        // The world force on the tool point of the two position rows.
+        let force = self.axis_u * ke[0] + self.axis_w * ke[1];
+        // φ = atan2(β, α) of the tool axis r = R a: its first and second derivatives in
+        // (α, β) = (uᵀr, wᵀr).
+        let r = data.frame_rotations[self.frame] * self.tool_axis;
+        let (alpha, beta) = (self.axis_u.dot(&r), self.axis_w.dot(&r));
+        let rho2 = alpha * alpha + beta * beta;
+        let (phi_a, phi_b) = (-beta / rho2, alpha / rho2);
+        let phi_aa = 2.0 * alpha * beta / (rho2 * rho2);
+        let phi_ab = (beta * beta - alpha * alpha) / (rho2 * rho2);
+        let jac = &eval.jacobian;
+        for b in 0..dof {
+            let (lin_b, ang_b) = jacobian_column(data, b);
+            // ∂r/∂q_b = ω_b × r, in (α, β).
+            let s_b = ang_b.cross(&r);
+            let (alpha_b, beta_b) = (self.axis_u.dot(&s_b), self.axis_w.dot(&s_b));
+            let mut kj_b = [0.0; 3];
+            for (i, v) in kj_b.iter_mut().enumerate() {
+                *v = (0..3).map(|j| k[(i, j)] * jac[(j, b)]).sum();
+            }
+            for a in 0..=b {
+                let (_, ang_a) = jacobian_column(data, a);
+                let s_a = ang_a.cross(&r);
+                let (alpha_a, beta_a) = (self.axis_u.dot(&s_a), self.axis_w.dot(&s_a));
+                let gauss_newton: f64 = (0..3).map(|i| jac[(i, a)] * kj_b[i]).sum();
+                // ∂²p/∂q_a∂q_b = ω_a × ℓ_b, ∂²r/∂q_a∂q_b = ω_a × (ω_b × r).
+                let position = force.dot(&ang_a.cross(&lin_b));
+                let s_ab = ang_a.cross(&s_b);
+                let angle = phi_aa * (alpha_a * alpha_b - beta_a * beta_b)
+                    + phi_ab * (alpha_a * beta_b + beta_a * alpha_b)
+                    + phi_a * self.axis_u.dot(&s_ab)
+                    + phi_b * self.axis_w.dot(&s_ab);
+                let h = gauss_newton + position + ke[2] * angle;
+                out[(a, b)] = h;
+                out[(b, a)] = h;
+            }
+        }
+    }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
         quadratic_target_power(&self.stiffness, &eval.error, rate)
@@ -257,6 +350,29 @@ impl TaskPotential for PositionTask {
             }
         }
         quadratic_potential_and_gradient(&self.stiffness, eval, columns);
+    }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        _target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let k = &self.stiffness;
+        let ke = stiffness_times_error(k, &eval.error);
+        let force = Vector3::new(ke[0], ke[1], ke[2]);
+        for b in 0..dof {
+            let (lin_b, _) = jacobian_column(data, b);
+            let k_lin_b = Matrix3::from_fn(|i, j| k[(i, j)]) * lin_b;
+            for a in 0..=b {
+                let (lin_a, ang_a) = jacobian_column(data, a);
+                let h = lin_a.dot(&k_lin_b) + force.dot(&ang_a.cross(&lin_b));
+                out[(a, b)] = h;
+                out[(b, a)] = h;
+            }
+        }
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         quadratic_target_power(&self.stiffness, &eval.error, rate)
@@ -371,6 +487,46 @@ impl TaskPotential for SpatialPoseTask {
             eval.gradient[c] = col.fixed_rows::<3>(0).dot(&kt_dp) + col.fixed_rows::<3>(3).dot(&m);
         }
     }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let kt = &self.translational_stiffness;
+        let kt_dp = kt * Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
+        let r0 = Self::target_rotation(target);
+        let moment = self.orientation_moment(eval, &r0);
+        // The moment's rate along a tool rotation ω (world): ṁ = W ω with
+        // W = R₀ Ω R₀ᵀ, Ω = −Kε εᵀ + (ηK − [Kε]ₓ + [ε]ₓK)(ηI − [ε]ₓ), from ε̇ = ½(ηI − [ε]ₓ)ω₀
+        // and η̇ = −½εᵀω₀ (ω₀ = R₀ᵀω, the relative rotation's angular velocity).
+        let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
+        let eta = self.last_eta(eval);
+        let ko = &self.rotational_stiffness;
+        let k_eps = ko * eps;
+        let e_mat = Matrix3::identity() * eta - eps.cross_matrix();
+        let omega = -(k_eps * eps.transpose())
+            + (ko * eta - k_eps.cross_matrix() + eps.cross_matrix() * ko) * e_mat;
+        let r0m = r0.to_rotation_matrix().into_inner();
+        let w = r0m * omega * r0m.transpose();
+        for b in 0..dof {
+            let (lin_b, ang_b) = jacobian_column(data, b);
+            let kt_lin_b = kt * lin_b;
+            // ω_bᵀ W, so that the entry is (ω_bᵀW) ω_a.
+            let wt_b = w.transpose() * ang_b;
+            for a in 0..=b {
+                let (lin_a, ang_a) = jacobian_column(data, a);
+                let translation = lin_a.dot(&kt_lin_b) + kt_dp.dot(&ang_a.cross(&lin_b));
+                let rotation = wt_b.dot(&ang_a) + moment.dot(&ang_a.cross(&ang_b));
+                let h = translation + rotation;
+                out[(a, b)] = h;
+                out[(b, a)] = h;
+            }
+        }
+    }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         let dp = Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
         let trans =
@@ -451,6 +607,16 @@ impl TaskPotential for Task {
         columns: usize,
     ) {
         self.inner().evaluate_columns(data, target, eval, columns)
+    }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        self.inner().potential_hessian(data, target, eval, dof, out)
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         self.inner().target_power(eval, target, rate)

@@ -6,5 +6,6 @@ mod fuzz_targets;
 mod golden;
 mod hardening;
 mod identities;
+mod newton;
 mod properties;
 mod simulation;
