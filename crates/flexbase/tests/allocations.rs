@@ -145,19 +145,24 @@ fn rigid_body_kernels_do_not_allocate_on_a_random_13_dof_tree() {
 
 #[test]
 fn warmed_up_control_steps_do_not_allocate() {
-    use flexbase::controller::{Controller, ControllerSettings, Iterations, Task, Variant};
+    use flexbase::controller::{
+        Controller, ControllerSettings, Estimator, Iterations, Task, Variant,
+    };
     let model = flexbase::builtin::paper_model();
     let theta = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
     let theta_dot = DVector::from_row_slice(&[0.1, -0.2, 0.3]);
     let base = DVector::from_row_slice(&[0.003]);
-    for (variant, iterations) in [
-        (Variant::Proposed, Iterations::Fixed(3)),
-        (Variant::Proposed, Iterations::Tolerance { tolerance: 1e-12, max_iterations: 50 }),
-        (Variant::Reference, Iterations::Fixed(0)),
-        (Variant::Ideal, Iterations::Fixed(0)),
+    let (fixed, newton) = (Estimator::FixedPoint, Estimator::Newton { steps: 2 });
+    for (variant, iterations, estimator) in [
+        (Variant::Proposed, Iterations::Fixed(3), fixed),
+        (Variant::Proposed, Iterations::Tolerance { tolerance: 1e-12, max_iterations: 50 }, fixed),
+        (Variant::Reference, Iterations::Fixed(0), fixed),
+        (Variant::Ideal, Iterations::Fixed(0), fixed),
+        (Variant::Proposed, Iterations::Fixed(3), newton),
+        (Variant::Proposed, Iterations::Fixed(3), Estimator::Newton { steps: 3 }),
     ] {
         let task = Task::Planar(flexbase::builtin::paper_task(&model));
-        let settings = ControllerSettings { variant, iterations, ..Default::default() };
+        let settings = ControllerSettings { variant, iterations, estimator, ..Default::default() };
         let mut c = Controller::new(model.clone(), task, settings).unwrap();
         let mut target = c.target_at(&theta);
         target[0] += 0.2;
@@ -169,7 +174,7 @@ fn warmed_up_control_steps_do_not_allocate() {
         let rate = [0.1, 0.0, 0.0];
         let mut scratch = DVector::zeros(1);
         let plant = model.clone();
-        assert_allocation_free(&format!("{variant:?} control step"), || {
+        assert_allocation_free(&format!("{variant:?} {estimator:?} control step"), || {
             black_box(c.step(&theta, &theta_dot, &target, Some(&base)).unwrap());
             black_box(c.power_terms(&plant, &q, &qd, &tau_ext, &target, &rate, &mut scratch));
         });
@@ -218,4 +223,51 @@ fn warmed_up_simulation_steps_do_not_allocate() {
             sim.step().unwrap();
         });
     }
+}
+
+#[test]
+fn warmed_up_newton_steps_do_not_allocate_on_six_base_dof_or_in_the_fallback() {
+    use flexbase::controller::{
+        Controller, ControllerSettings, Estimator, NewtonFallback, SpatialPoseTask, Task,
+    };
+    use nalgebra::{DMatrix, Matrix3};
+    // The 6-DoF base with the pose task (6×6 Hessian), with warm start.
+    let model = common::bench_models::bench_6p7();
+    let task = Task::Pose(SpatialPoseTask {
+        frame: model.tool_frame().unwrap(),
+        translational_stiffness: Matrix3::from_diagonal_element(1000.0),
+        rotational_stiffness: Matrix3::from_diagonal_element(100.0),
+        damping: DMatrix::identity(6, 6) * 10.0,
+    });
+    for warm_start in [false, true] {
+        let settings = ControllerSettings {
+            estimator: Estimator::Newton { steps: 2 },
+            warm_start,
+            ..Default::default()
+        };
+        let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
+        let theta = DVector::from_fn(7, |i, _| 0.8 * (1.3 * i as f64 + 0.4).sin());
+        let theta_dot = DVector::from_element(7, 0.1);
+        let mut target = c.target_at(&theta);
+        target[0] += 0.05;
+        assert_allocation_free(&format!("bench_6p7 Newton step (warm start {warm_start})"), || {
+            black_box(c.step(&theta, &theta_dot, &target, None).unwrap());
+        });
+    }
+    // The soft base: Newton falls back (indefinite Hessian) to the fixed point.
+    let paper = flexbase::builtin::paper_model();
+    let soft = paper.with_base(DMatrix::from_element(1, 1, 200.0), paper.base_damping().clone());
+    let soft = soft.unwrap();
+    let task = Task::Planar(flexbase::builtin::paper_task(&soft));
+    let settings =
+        ControllerSettings { estimator: Estimator::Newton { steps: 2 }, ..Default::default() };
+    let mut c = Controller::new(soft, task, settings).unwrap();
+    let theta = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    let target = c.target_at(&theta);
+    let mut fallback = None;
+    assert_allocation_free("Newton fallback step", || {
+        let out = c.step(&theta, &theta, &target, None).unwrap();
+        fallback = out.diagnostics.newton_fallback;
+    });
+    assert_eq!(fallback, Some(NewtonFallback::IndefiniteHessian));
 }

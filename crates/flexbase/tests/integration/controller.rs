@@ -1,12 +1,13 @@
 //! Proofs of the controller (issue: the paper's controller): equilibria (21)–(22), the
 //! potential identity (17), the contraction inequality, the pointwise energy identity
-//! (23) with its corrections, N = 0 = reference, the error decay per iteration, a too-soft
-//! base, and golden torques from the Pinocchio script.
+//! (23) with its corrections (fixed point and Newton), N = 0 = reference, the error decay
+//! per iteration, a too-soft base, and golden torques from the Pinocchio script.
 
 use flexbase::builtin::{self, PAPER_INITIAL_POSTURE};
 use flexbase::controller::energy::storage_function;
 use flexbase::controller::{
-    Controller, ControllerSettings, EstimateStatus, Iterations, Task, TaskPotential, Variant,
+    Controller, ControllerSettings, EstimateStatus, Estimator, Iterations, Task, TaskPotential,
+    Variant,
 };
 use flexbase::{forward_dynamics, forward_kinematics, frame_jacobian, Data, Model};
 use nalgebra::{DMatrix, DVector};
@@ -15,9 +16,17 @@ use serde_json::Value;
 use crate::common::Rng;
 
 fn paper_controller(variant: Variant, iterations: Iterations) -> Controller {
+    paper_controller_with(variant, iterations, Estimator::FixedPoint)
+}
+
+fn paper_controller_with(
+    variant: Variant,
+    iterations: Iterations,
+    estimator: Estimator,
+) -> Controller {
     let model = builtin::paper_model();
     let task = Task::Planar(builtin::paper_task(&model));
-    let settings = ControllerSettings { variant, iterations, ..Default::default() };
+    let settings = ControllerSettings { variant, iterations, estimator, ..Default::default() };
     Controller::new(model, task, settings).unwrap()
 }
 
@@ -249,20 +258,23 @@ impl Loop {
 #[test]
 fn storage_function_rate_equals_the_sum_of_the_power_terms() {
     let mut rng = Rng::new(23);
+    let fixed = Estimator::FixedPoint;
     let cases = [
-        (Variant::Proposed, Iterations::Fixed(1)),
-        (Variant::Proposed, Iterations::Fixed(3)),
-        (Variant::Proposed, Iterations::Fixed(5)),
-        (Variant::Proposed, converged()),
-        (Variant::Reference, Iterations::Fixed(0)),
+        (Variant::Proposed, Iterations::Fixed(1), fixed),
+        (Variant::Proposed, Iterations::Fixed(3), fixed),
+        (Variant::Proposed, Iterations::Fixed(5), fixed),
+        (Variant::Proposed, converged(), fixed),
+        (Variant::Reference, Iterations::Fixed(0), fixed),
+        (Variant::Proposed, Iterations::Fixed(3), Estimator::Newton { steps: 1 }),
+        (Variant::Proposed, Iterations::Fixed(3), Estimator::Newton { steps: 2 }),
     ];
-    for (variant, iterations) in cases {
+    for (variant, iterations, estimator) in cases {
         for moving in [false, true] {
             for wrench in [[0.0; 6], [3.0, -2.0, 0.0, 0.0, 0.0, 1.5]] {
                 let plant = builtin::paper_model();
                 let mut lp = Loop {
                     data: Data::new(&plant),
-                    controller: paper_controller(variant, iterations),
+                    controller: paper_controller_with(variant, iterations, estimator),
                     plant,
                     wrench,
                 };
@@ -311,7 +323,7 @@ fn storage_function_rate_equals_the_sum_of_the_power_terms() {
                 let err = (vdot - p.total()).abs();
                 assert!(
                     err <= 1e-7 * scale.max(1e-3),
-                    "{variant:?} {iterations:?} moving={moving} wrench={wrench:?}: V̇ = {vdot:e}, ΣP = {:e} ({p:?}), error {err:e}",
+                    "{variant:?} {iterations:?} {estimator:?} moving={moving} wrench={wrench:?}: V̇ = {vdot:e}, ΣP = {:e} ({p:?}), error {err:e}",
                     p.total()
                 );
                 if variant == Variant::Reference {

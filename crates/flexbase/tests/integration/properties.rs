@@ -7,7 +7,9 @@
 //! 64 cases per property by default (CI time); set `PROPTEST_CASES` for more.
 
 use flexbase::builtin;
-use flexbase::controller::{Controller, ControllerSettings, Iterations, PlanarPoseTask, Task};
+use flexbase::controller::{
+    Controller, ControllerSettings, Estimator, Iterations, PlanarPoseTask, Task,
+};
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
@@ -47,6 +49,7 @@ proptest! {
         warm_start in any::<bool>(),
         limits in prop::option::of(prop::collection::vec(log_uniform(1e-3, 1e4), 3)),
         steps in 1usize..4,
+        newton_steps in prop::option::of(0usize..=5),
     ) {
         let model = builtin::paper_model()
             .with_base(
@@ -60,8 +63,13 @@ proptest! {
         } else {
             Iterations::Fixed(n)
         };
+        let estimator = match newton_steps {
+            Some(steps) => Estimator::Newton { steps },
+            None => Estimator::FixedPoint,
+        };
         let settings = ControllerSettings {
             iterations,
+            estimator,
             warm_start,
             torque_limits: limits.clone(),
             torque_rate_limits: limits,
@@ -71,7 +79,10 @@ proptest! {
         let (theta, theta_dot) = (DVector::from_vec(theta), DVector::from_vec(theta_dot));
         for _ in 0..steps {
             match c.step(&theta, &theta_dot, &target, None) {
-                Ok(out) => prop_assert!(out.tau.iter().all(|t| t.is_finite()), "{:?}", out.tau),
+                Ok(out) => {
+                    prop_assert!(out.tau.iter().all(|t| t.is_finite()), "{:?}", out.tau);
+                    prop_assert!(out.base_estimate.iter().all(|x| x.is_finite()));
+                }
                 Err(_) => prop_assert!(c.output().tau.iter().all(|t| *t == 0.0)),
             }
         }
