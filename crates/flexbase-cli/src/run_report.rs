@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use flexbase::controller::{Iterations, Variant};
+use flexbase::controller::{Estimator, Iterations, Variant};
 use flexbase::scenario::Scenario;
 use flexbase::sim::{ControlMode, Integrator, Trace};
 use serde_json::{json, Value};
@@ -20,6 +20,8 @@ pub struct Run {
     pub iterations: usize,
     /// Whether the controller ran in tolerance mode.
     pub tolerance: Option<f64>,
+    /// The base estimator (`Estimator::FixedPoint` for reference and ideal too).
+    pub estimator: Estimator,
     /// The trace.
     pub trace: Trace,
     /// Final plant state.
@@ -46,6 +48,10 @@ pub fn simulate(
         Iterations::Tolerance { tolerance, max_iterations } => (max_iterations, Some(tolerance)),
     };
     let iterations = if variant == Variant::Proposed { iterations } else { 0 };
+    let estimator = match variant {
+        Variant::Proposed => scenario.controller.settings().estimator,
+        _ => Estimator::FixedPoint,
+    };
     let s = &scenario.settings;
     let settings = json!({
         "duration": s.duration,
@@ -66,6 +72,7 @@ pub fn simulate(
         variant,
         iterations,
         tolerance,
+        estimator,
         trace: sim.into_trace(),
         q_final,
         q_dot_final,
@@ -112,6 +119,11 @@ impl Run {
             "controller": self.variant.name(),
             "iterations": self.iterations,
             "tolerance": self.tolerance,
+            "estimator": self.estimator.name(),
+            "newton_steps": match self.estimator {
+                Estimator::Newton { steps } => Some(steps),
+                Estimator::FixedPoint => None,
+            },
             "steady_state": {
                 "e_t": finite(self.e_t()),
                 "e_r": finite(self.e_r()),

@@ -1,7 +1,10 @@
 //! `flexbase torque SCENARIO --theta … [--theta-dot …] [--target …] [--base-deflection …]
-//! [--variant …] [--iterations N] [--json]`: one control step of the scenario's controller.
+//! [--variant …] [--iterations N] [--estimator fixed_point|newton] [--newton-steps N]
+//! [--json]`: one control step of the scenario's controller.
 
-use flexbase::controller::{Controller, ControllerSettings, Iterations, TaskPotential, Variant};
+use flexbase::controller::{
+    Controller, ControllerSettings, Estimator, Iterations, TaskPotential, Variant,
+};
 use nalgebra::DVector;
 use serde_json::json;
 
@@ -32,9 +35,16 @@ pub struct TorqueArgs {
     /// Override the scenario's variant: proposed, reference or ideal.
     #[arg(long)]
     pub variant: Option<String>,
-    /// Override the number of estimate iterations N.
+    /// Override the number of estimate iterations N (with `--estimator newton`: of the
+    /// fallback iteration).
     #[arg(long)]
     pub iterations: Option<usize>,
+    /// Override the base estimator: fixed_point (the paper's iteration) or newton.
+    #[arg(long)]
+    pub estimator: Option<String>,
+    /// Newton steps (implies `--estimator newton`; default the scenario's, else 2).
+    #[arg(long = "newton-steps")]
+    pub newton_steps: Option<usize>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -54,6 +64,7 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
     if let Some(n) = args.iterations {
         settings.iterations = Iterations::Fixed(n);
     }
+    settings.estimator = estimator(args, settings.estimator)?;
     let mut controller = Controller::new(base.model().clone(), base.task().clone(), settings)
         .input_context(|| "controller settings".to_string())?;
     let model = controller.model().clone();
@@ -98,6 +109,8 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "contraction_estimate": d.contraction_estimate,
             "task_error": v(&out.task_error),
             "status": d.status.name(),
+            "estimator": controller.settings().estimator.name(),
+            "newton_fallback": d.newton_fallback.map(|f| f.name()),
             "error_bound": d.error_bound,
             "singular_jacobian": d.singular_jacobian,
             "saturated": out.saturated,
@@ -123,6 +136,13 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
                     .collect::<Vec<_>>()
             );
         }
+        match controller.settings().estimator {
+            Estimator::FixedPoint => println!("estimator             fixed point"),
+            Estimator::Newton { steps } => println!("estimator             Newton, {steps} steps"),
+        }
+        if let Some(f) = d.newton_fallback {
+            println!("newton fallback       {} (fixed point used)", f.name());
+        }
         println!("iterations            {iterations}");
         println!("status                {} (converged: {})", d.status.name(), d.converged);
         println!("residual [√J]         {:.3e}", d.residual);
@@ -132,4 +152,24 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// The estimator after `--estimator` and `--newton-steps`, starting from the scenario's.
+fn estimator(args: &TorqueArgs, scenario: Estimator) -> Result<Estimator, Failure> {
+    let scenario_steps = match scenario {
+        Estimator::Newton { steps } => Some(steps),
+        Estimator::FixedPoint => None,
+    };
+    match (args.estimator.as_deref(), args.newton_steps) {
+        (None, None) => Ok(scenario),
+        (None | Some("newton"), Some(steps)) => Ok(Estimator::Newton { steps }),
+        (Some("newton"), None) => Ok(Estimator::Newton { steps: scenario_steps.unwrap_or(2) }),
+        (Some("fixed_point"), None) => Ok(Estimator::FixedPoint),
+        (Some("fixed_point"), Some(_)) => {
+            Err(Failure::input("--newton-steps: needs `--estimator newton`".to_string()))
+        }
+        (Some(other), _) => {
+            Err(Failure::input(format!("--estimator: `{other}` is not fixed_point or newton")))
+        }
+    }
 }

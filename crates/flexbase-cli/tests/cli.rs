@@ -319,6 +319,48 @@ fn torque_variants_and_iterations() {
 }
 
 #[test]
+fn torque_with_the_newton_estimator() {
+    let theta = "-0.39,1.64,2.0";
+    let fixed = json_ok(&["torque", "paper", "--theta", theta, "--json"]);
+    assert_eq!(fixed["estimator"], "fixed_point");
+    assert_eq!(fixed["newton_fallback"], Value::Null);
+    let newton = json_ok(&["torque", "paper", "--theta", theta, "--estimator", "newton", "--json"]);
+    assert_eq!(newton["estimator"], "newton");
+    assert_eq!(newton["status"], "converged");
+    assert_eq!(newton["iterations"], 2);
+    assert_eq!(newton["newton_fallback"], Value::Null);
+    assert!(newton["residual"].as_f64().unwrap() < 1e-13, "{newton}");
+    // The same fixed point as the converged paper iteration, to rounding.
+    let converged = json_ok(&["torque", "paper", "--theta", theta, "--iterations", "60", "--json"]);
+    let (a, b) = (numbers(&newton["base_estimate"]), numbers(&converged["base_estimate"]));
+    assert!((a[0] - b[0]).abs() < 1e-15, "{a:?} vs {b:?}");
+    let one = json_ok(&["torque", "paper", "--theta", theta, "--newton-steps", "1", "--json"]);
+    assert_eq!((one["estimator"].as_str(), one["iterations"].as_u64()), (Some("newton"), Some(1)));
+    // A base too soft for the arm: Newton's Hessian is indefinite, the fixed point does not
+    // contract either, the law falls back to x̄ = 0.
+    let soft = scenario_file("paper_soft_base.toml");
+    let doc = json_ok(&["torque", &soft, "--theta", theta, "--estimator", "newton", "--json"]);
+    assert_eq!(doc["newton_fallback"], "indefinite_hessian");
+    assert_eq!(doc["status"], "not_contracting");
+    assert_eq!(numbers(&doc["base_estimate"]), vec![0.0]);
+    let out = flexbase(&["torque", "paper", "--theta", theta, "--estimator", "newton"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("Newton, 2 steps"), "{text}");
+    fails_with_input_error(
+        &["torque", "paper", "--theta", theta, "--estimator", "gauss"],
+        &["--estimator", "gauss"],
+    );
+    fails_with_input_error(
+        &["torque", "paper", "--theta", theta, "--estimator", "fixed_point", "--newton-steps", "2"],
+        &["--newton-steps"],
+    );
+    fails_with_input_error(
+        &["torque", "paper", "--theta", theta, "--newton-steps", "1000"],
+        &["newton_steps"],
+    );
+}
+
+#[test]
 fn torque_bad_input_exits_2() {
     fails_with_input_error(&["torque", "paper", "--theta", "1,2"], &["--theta", "3"]);
     fails_with_input_error(
