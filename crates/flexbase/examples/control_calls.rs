@@ -8,8 +8,10 @@
 //! callgrind_annotate /tmp/cg.out | head   # total Ir / 1000 = instructions per call
 //! ```
 //!
-//! Usage: `control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>`; the
-//! control step uses N = 3 (N = 5 on bench_6p7, with the pose task).
+//! Usage: `control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>
+//! [ESTIMATOR]`; the control step uses N = 3 (N = 5 on bench_6p7, with the pose task), or
+//! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps).
+//! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
 
 #[path = "../benches/support/bench_models.rs"]
 mod bench_models;
@@ -19,7 +21,8 @@ mod control_setups;
 use std::hint::black_box;
 use std::process::ExitCode;
 
-use control_setups::{control_setup, ControlSetup, PlantRk4};
+use control_setups::{control_setup_with, ControlSetup, PlantRk4};
+use flexbase::controller::Estimator;
 use flexbase::Model;
 
 #[inline(never)]
@@ -34,8 +37,11 @@ fn call_plant(p: &mut PlantRk4, model: &Model) {
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    if args.len() != 4 {
-        eprintln!("usage: control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations>");
+    if !(4..=5).contains(&args.len()) {
+        eprintln!(
+            "usage: control_calls <paper|bench_1p3|bench_6p7> <control|plant> <iterations> \
+             [fixed:N|newton:S]"
+        );
         return ExitCode::from(2);
     }
     let model = match args[1].as_str() {
@@ -54,8 +60,20 @@ fn main() -> ExitCode {
     };
     match args[2].as_str() {
         "control" => {
-            let n = if args[1].contains("6p7") { 5 } else { 3 };
-            let mut s = control_setup(&args[1], model, n);
+            let default_n = if args[1].contains("6p7") { 5 } else { 3 };
+            let spec = args.get(4).map(String::as_str).unwrap_or("");
+            let number = |prefix: &str| spec.strip_prefix(prefix).and_then(|v| v.parse().ok());
+            let (n, estimator) = if spec.is_empty() {
+                (default_n, Estimator::FixedPoint)
+            } else if let Some(n) = number("fixed:") {
+                (n, Estimator::FixedPoint)
+            } else if let Some(steps) = number("newton:") {
+                (default_n, Estimator::Newton { steps })
+            } else {
+                eprintln!("estimator must be fixed:N or newton:S, not `{spec}`");
+                return ExitCode::from(2);
+            };
+            let mut s = control_setup_with(&args[1], model, n, estimator);
             for _ in 0..iterations {
                 call_control(&mut s);
             }

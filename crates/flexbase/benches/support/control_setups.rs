@@ -6,7 +6,7 @@
 #![allow(dead_code)]
 
 use flexbase::controller::{
-    Controller, ControllerSettings, Iterations, PlanarPoseTask, SpatialPoseTask, Task,
+    Controller, ControllerSettings, Estimator, Iterations, PlanarPoseTask, SpatialPoseTask, Task,
 };
 use flexbase::{forward_dynamics, Data, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -61,6 +61,22 @@ pub fn control_setup(name: &str, model: Model, iterations: usize) -> ControlSetu
     target[0] += 0.05;
     target[1] -= 0.03;
     ControlSetup { controller, theta_dot: wave(n, 1.1, 0.3), theta, target }
+}
+
+/// [`control_setup`] with the base estimator `estimator` (the fixed point with N =
+/// `iterations`, or Newton).
+pub fn control_setup_with(
+    name: &str,
+    model: Model,
+    iterations: usize,
+    estimator: Estimator,
+) -> ControlSetup {
+    let mut s = control_setup(name, model, iterations);
+    let settings = ControllerSettings { estimator, ..s.controller.settings().clone() };
+    let c = &s.controller;
+    s.controller =
+        Controller::new(c.model().clone(), c.task().clone(), settings).expect("valid controller");
+    s
 }
 
 /// The plant alone (base springs and dampers, zero arm torque): one classic RK4 step of
