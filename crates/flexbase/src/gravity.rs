@@ -72,25 +72,29 @@ pub fn gravity_hessian(model: &Model, data: &Data, dof: usize, out: &mut nalgebr
     assert!(dof <= model.dof(), "dof {dof} exceeds the model's {} DoF", model.dof());
     assert!(out.nrows() >= dof && out.ncols() >= dof, "out is smaller than {dof}×{dof}");
     let g = model.gravity();
-    let joints = model.joints();
+    let joints = &model.joints()[..dof];
+    let axes = &data.joint_axes[..dof];
+    let rows = out.nrows();
+    let out = out.as_mut_slice();
     for b in 0..dof {
-        let (ab, m) = (data.joint_axes[b], data.subtree_masses[b]);
-        // The vector a_b × d_b (revolute) or M_b a_b (prismatic) whose rotation by q_a
-        // changes g_b: ∂g_b/∂q_a = −gᵀ(a_a × v).
+        let m = data.subtree_masses[b];
+        // v = a_b × d_b (revolute) or M_b a_b (prismatic), whose rotation by q_a changes
+        // g_b: ∂g_b/∂q_a = −gᵀ(a_a × v) = a_a·(g × v).
         let v = match joints[b].kind {
             JointKind::Revolute => {
-                ab.cross(&(data.subtree_moments[b] - data.joint_positions[b] * m))
+                axes[b].cross(&(data.subtree_moments[b] - data.joint_positions[b] * m))
             }
-            JointKind::Prismatic => ab * m,
+            JointKind::Prismatic => axes[b] * m,
         };
-        for a in 0..=b {
-            let h = if joints[a].kind == JointKind::Revolute && model.supports(a, b) {
-                -g.dot(&data.joint_axes[a].cross(&v))
-            } else {
-                0.0
-            };
-            out[(a, b)] = h;
-            out[(b, a)] = h;
+        let g_v = g.cross(&v);
+        let column = &mut out[rows * b..rows * b + b + 1];
+        for (a, ((h, joint), axis)) in column.iter_mut().zip(joints).zip(axes).enumerate() {
+            let moves = joint.kind == JointKind::Revolute && model.supports(a, b);
+            *h = if moves { axis.dot(&g_v) } else { 0.0 };
+        }
+        // The mirror into row b (strided).
+        for a in 0..b {
+            out[b + rows * a] = out[a + rows * b];
         }
     }
 }

@@ -220,7 +220,7 @@ impl Controller {
         out.copy_from(&self.x_new);
     }
 
-    pub(super) fn k_norm_of_x_new(&self) -> f64 {
+    fn k_norm_of_x_new(&self) -> f64 {
         let k = self.model.base_stiffness();
         let m = self.x_new.len();
         let mut s = 0.0;

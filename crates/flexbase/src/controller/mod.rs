@@ -501,6 +501,14 @@ impl Controller {
     /// (the base columns of the Jacobian and gradient, no rotational inertias): an
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
+        self.evaluate_base_forces_at_x(target, full);
+        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
+    }
+
+    /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
+    /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
+    #[inline]
+    fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
         let m = self.model.base_dof();
         let columns = if full { self.model.dof() } else { m };
         self.q.rows_mut(0, m).copy_from(&self.x);
@@ -514,7 +522,6 @@ impl Controller {
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
-        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
     }
 
     /// `‖a − b‖_K = sqrt((a−b)ᵀ K_b (a−b))` (√J) without allocation.

@@ -17,12 +17,13 @@
 //! Newton doubles the digits per step.
 //!
 //! Safety, per step: `H_0` must factor (positive definite: `x̄` is a minimum of `V_0`),
-//! the step and the residual must be finite, and the residual `‖x − T(x)‖_K` must drop by
-//! the Armijo fraction `1 − 10⁻⁴·t` (at the rounding level, 10⁻¹² of `‖T(x)‖_K`, the
-//! residual is noise and the step is accepted). Otherwise the estimate falls back to the
-//! fixed-point iteration from the same start (which itself falls back to `x̄ = 0` when it
-//! does not contract) and reports [`NewtonFallback`]. The cost is bounded by
-//! `steps · (1 + 4)` passes plus the fallback's.
+//! the step and the residual must be finite, and the residual must drop by the Armijo
+//! fraction `1 − 10⁻⁴·t` (measured as `‖r‖_D`, `D = diag(K_b)⁻¹`, which needs no solve and
+//! is the K_b metric's `‖x − T(x)‖_K` for a diagonal K_b; at the rounding level, 10⁻¹²
+//! of `‖K_b T(x)‖_D`, the residual is noise and the step is accepted). Otherwise the
+//! estimate falls back to the fixed-point iteration from the same start (which itself
+//! falls back to `x̄ = 0` when it does not contract) and reports [`NewtonFallback`]. The
+//! cost is bounded by `steps · (1 + 4)` passes plus the fallback's.
 //!
 //! With `steps` fixed and no fallback, `x̄` is a smooth function of θ and f₀ (warm start
 //! off), so the finite-N energy term of [`crate::controller::energy`] applies unchanged:
@@ -32,7 +33,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::base_estimate::{EstimatorDiagnostics, NewtonFallback};
 use super::{Controller, EstimateStatus, Iterations, TaskPotential};
-use crate::dynamics::forward::{cholesky_in_place, cholesky_solve_in_place};
+use crate::dynamics::forward::{cholesky_in_place, cholesky_solve_in_place, DynamicsError};
 use crate::gravity::gravity_hessian;
 
 /// Line-search halvings per Newton step before the estimate falls back (t ≥ 1/16).
@@ -62,7 +63,7 @@ impl Controller {
         out: &mut DVector<f64>,
     ) {
         self.evaluate_at_base(x, theta, target, out.len());
-        self.residual_from_evaluation();
+        self.residual_from_base_forces();
         out.copy_from(&self.base_residual);
     }
 
@@ -103,21 +104,35 @@ impl Controller {
         );
         self.q.rows_mut(m, n).copy_from(theta);
         self.x.copy_from(x);
-        self.evaluate_at_x(target, false);
+        self.evaluate_base_forces_at_x(target, false);
     }
 
-    /// `r = K_b x + g_b − (∂V_c/∂x_b)ᵀ` at `self.x` from the last evaluation there, into
-    /// `self.base_residual`. Direct, not `K_b(x − T(x))`: no round trip through K_b⁻¹.
-    fn residual_from_evaluation(&mut self) {
-        let k = self.model.base_stiffness();
+    /// With `self.x_new` = `K_b T(x)` = `(∂V_c/∂x_b)ᵀ − g_b` (after
+    /// [`Controller::evaluate_base_forces_at_x`]): the residual `r = K_b x − K_b T(x)` into
+    /// `self.base_residual`, and the line-search measures `(‖r‖_D, 10⁻¹² ‖K_b T(x)‖_D)`
+    /// with `D = diag(K_b)⁻¹` (√J; the K_b metric's norm `‖x − T(x)‖_K` for a diagonal
+    /// K_b, without a solve), or `None` when they are not finite.
+    fn residual_from_base_forces(&mut self) -> Option<(f64, f64)> {
         let m = self.x.len();
-        for i in 0..m {
-            let mut s = self.data.gravity_torques[i] - self.eval.gradient[i];
-            for j in 0..m {
-                s += k[(i, j)] * self.x[j];
-            }
-            self.base_residual[i] = s;
+        // Zipped slices: no bounds checks (checked (i, j) indexing doubles these loops).
+        let k = &self.model.base_stiffness().as_slice()[..m * m];
+        let forces = &self.x_new.as_slice()[..m];
+        let r = &mut self.base_residual.as_mut_slice()[..m];
+        for (r, f) in r.iter_mut().zip(forces) {
+            *r = -f;
         }
+        for (col, xj) in k.chunks_exact(m).zip(self.x.as_slice()) {
+            for (r, kij) in r.iter_mut().zip(col) {
+                *r += kij * xj;
+            }
+        }
+        let (mut res2, mut scale2) = (0.0, 0.0);
+        for ((r, f), kii) in r.iter().zip(forces).zip(k.iter().step_by(m + 1)) {
+            res2 += r * r / kii;
+            scale2 += f * f / kii;
+        }
+        let ok = res2.is_finite() && scale2.is_finite();
+        ok.then(|| (res2.sqrt(), ROUNDING * scale2.sqrt().max(f64::MIN_POSITIVE)))
     }
 
     /// `H_0 = K_b + H_g − H_c` at the last evaluation, into `self.hessian` (unfactored).
@@ -125,44 +140,39 @@ impl Controller {
         let m = self.model.base_dof();
         gravity_hessian(&self.model, &self.data, m, &mut self.hessian);
         self.task.potential_hessian(&self.data, target, &self.eval, m, &mut self.task_hessian);
-        let k = self.model.base_stiffness();
-        for j in 0..m {
-            for i in 0..m {
-                self.hessian[(i, j)] += k[(i, j)] - self.task_hessian[(i, j)];
-            }
+        let k = &self.model.base_stiffness().as_slice()[..m * m];
+        let hc = &self.task_hessian.as_slice()[..m * m];
+        for (h, (k, hc)) in self.hessian.as_mut_slice()[..m * m].iter_mut().zip(k.iter().zip(hc)) {
+            *h += k - hc;
         }
     }
 
     /// Assembles and factors `H_0` in place at the last evaluation.
     fn factor_base_hessian(&mut self, target: &[f64]) -> Result<(), NewtonFallback> {
         self.assemble_base_hessian(target);
-        if self.hessian.iter().any(|v| !v.is_finite()) {
-            return Err(NewtonFallback::NonFinite);
-        }
-        cholesky_in_place(&mut self.hessian).map_err(|_| NewtonFallback::IndefiniteHessian)
+        // Every lower-triangle entry feeds a pivot, so a non-finite entry shows as a
+        // non-finite pivot (H_0 is symmetric by construction).
+        cholesky_in_place(&mut self.hessian).map_err(|e| match e {
+            DynamicsError::SingularMassMatrix { value, .. } if !value.is_finite() => {
+                NewtonFallback::NonFinite
+            }
+            _ => NewtonFallback::IndefiniteHessian,
+        })
     }
 
     /// `‖v‖_K = sqrt(vᵀK_b v)` (√J).
     fn k_norm(&self, v: &DVector<f64>) -> f64 {
-        let k = self.model.base_stiffness();
         let m = v.len();
+        let k = &self.model.base_stiffness().as_slice()[..m * m];
         let mut s = 0.0;
-        for i in 0..m {
-            for j in 0..m {
-                s += v[i] * k[(i, j)] * v[j];
+        for (col, vj) in k.chunks_exact(m).zip(v.as_slice()) {
+            let mut kv = 0.0;
+            for (kij, vi) in col.iter().zip(v.as_slice()) {
+                kv += kij * vi;
             }
+            s += kv * vj;
         }
         s.max(0.0).sqrt()
-    }
-
-    /// The residual norm `‖x − T(x)‖_K` of the last evaluation and its rounding floor, or
-    /// `None` when it is not finite.
-    fn residual_norm_and_floor(&self) -> Option<(f64, f64)> {
-        let res = self.k_distance(&self.x_new, &self.x);
-        if !res.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
-            return None;
-        }
-        Some((res, ROUNDING * self.k_norm_of_x_new().max(f64::MIN_POSITIVE)))
     }
 
     /// [`super::Estimator::Newton`] with `steps` steps, with the protocol of
@@ -189,22 +199,24 @@ impl Controller {
                 return d;
             }
             self.evaluate_at_x(target, true);
-            let Some((res, floor)) = self.residual_norm_and_floor() else {
+            let res = self.k_distance(&self.x_new, &self.x);
+            if !res.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
                 return self.newton_fallback(
                     target,
                     final_pass,
                     from_last_estimate,
                     NewtonFallback::NonFinite,
                 );
-            };
+            }
             d.residual = res;
-            d.converged = res <= floor;
+            d.converged = res <= ROUNDING * self.k_norm(&self.x_new);
             d.status = EstimateStatus::Evaluated;
             return d;
         }
-        // x⁽⁰⁾: residual and factored Hessian.
-        self.evaluate_at_x(target, false);
-        let Some((mut res, mut floor)) = self.residual_norm_and_floor() else {
+        // x⁽⁰⁾: residual and factored Hessian. The passes before the last need only the
+        // base forces K_b T(x) (no solve with K_b); the last is the law's full one.
+        self.evaluate_base_forces_at_x(target, false);
+        let Some((mut res, mut floor)) = self.residual_from_base_forces() else {
             return self.newton_fallback(
                 target,
                 final_pass,
@@ -216,11 +228,11 @@ impl Controller {
             return self.newton_fallback(target, final_pass, from_last_estimate, why);
         }
         let mut k = 0;
+        let mut t;
         loop {
-            // Here self.x = x⁽ᵏ⁾, its evaluation is current and H_0(x⁽ᵏ⁾) is factored.
+            // Here self.x = x⁽ᵏ⁾, its residual is in base_residual, H_0(x⁽ᵏ⁾) is factored.
             let at_rounding = res <= floor;
             let last = k + 1 == steps || at_rounding;
-            self.residual_from_evaluation();
             for i in 0..self.x.len() {
                 self.newton_step[i] = -self.base_residual[i];
             }
@@ -234,15 +246,15 @@ impl Controller {
                 );
             }
             self.newton_start.copy_from(&self.x);
-            let mut t = 1.0;
+            t = 1.0;
             let mut halvings = 0;
             let (new_res, new_floor) = loop {
                 for i in 0..self.x.len() {
                     self.x[i] = self.newton_start[i] + t * self.newton_step[i];
                 }
                 // The last step's pass is the law's (full) one, as in fixed-N mode.
-                self.evaluate_at_x(target, last && final_pass);
-                let Some((r, f)) = self.residual_norm_and_floor() else {
+                self.evaluate_base_forces_at_x(target, last && final_pass);
+                let Some((r, f)) = self.residual_from_base_forces() else {
                     return self.newton_fallback(
                         target,
                         final_pass,
@@ -266,7 +278,6 @@ impl Controller {
                 }
                 t *= 0.5;
             };
-            d.last_step = t * self.k_norm(&self.newton_step);
             (res, floor) = (new_res, new_floor);
             k += 1;
             if last {
@@ -276,16 +287,35 @@ impl Controller {
                 return self.newton_fallback(target, final_pass, from_last_estimate, why);
             }
         }
+        d.iterations = k;
+        d.last_step = t * self.k_norm(&self.newton_step);
+        d.status = EstimateStatus::Evaluated;
+        if !final_pass {
+            // Only x̄ is needed (the estimate's rate).
+            return d;
+        }
+        // T(x̄) for the law's output, and the fixed point's residual ‖x̄ − T(x̄)‖_K =
+        // sqrt((x̄ − T(x̄))ᵀ r) with r = K_b(x̄ − T(x̄)).
+        cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
+        let mut res2 = 0.0;
+        for i in 0..self.x.len() {
+            res2 += (self.x[i] - self.x_new[i]) * self.base_residual[i];
+        }
+        d.residual = res2.max(0.0).sqrt();
+        if self.x_new.iter().any(|v| !v.is_finite()) || !d.residual.is_finite() {
+            return self.newton_fallback(
+                target,
+                final_pass,
+                from_last_estimate,
+                NewtonFallback::NonFinite,
+            );
+        }
         // The next Newton step with the last factor (H_0 at x⁽ᵏ⁻¹⁾): the first-order error.
-        self.residual_from_evaluation();
         self.newton_step.copy_from(&self.base_residual);
         cholesky_solve_in_place(&self.hessian, &mut self.newton_step);
         let estimate = self.k_norm(&self.newton_step);
-        d.iterations = k;
-        d.residual = res;
         d.error_bound = estimate.is_finite().then_some(estimate);
         d.converged = res <= floor || d.error_bound.is_some_and(|b| b <= tolerance);
-        d.status = EstimateStatus::Evaluated;
         d
     }
 

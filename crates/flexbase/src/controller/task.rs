@@ -154,21 +154,59 @@ fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f
     p
 }
 
-/// `K e` for an r×r `K` (r ≤ 6), in the first r entries.
-fn stiffness_times_error(k: &DMatrix<f64>, e: &DVector<f64>) -> [f64; 6] {
-    let mut ke = [0.0; 6];
-    for i in 0..e.len() {
-        for j in 0..e.len() {
-            ke[i] += k[(i, j)] * e[j];
-        }
-    }
-    ke
+/// The linear (rows 0–2) and angular (rows 3–5) parts of Jacobian column `c`.
+#[inline]
+fn jacobian_column(data: &Data, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let col = &data.jacobian.as_slice()[6 * c..6 * c + 6];
+    (Vector3::new(col[0], col[1], col[2]), Vector3::new(col[3], col[4], col[5]))
 }
 
-/// The linear (rows 0–2) and angular (rows 3–5) parts of Jacobian column `c`.
-fn jacobian_column(data: &Data, c: usize) -> (Vector3<f64>, Vector3<f64>) {
-    let col = data.jacobian.fixed_view::<6, 1>(0, c);
-    (col.fixed_rows::<3>(0).into_owned(), col.fixed_rows::<3>(3).into_owned())
+/// `m v` for a 3×3 `m`, written out (nalgebra's generic product costs ~3× here).
+#[inline]
+fn mul3(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let a = m.as_slice();
+    Vector3::new(
+        a[0] * v.x + a[3] * v.y + a[6] * v.z,
+        a[1] * v.x + a[4] * v.y + a[7] * v.z,
+        a[2] * v.x + a[5] * v.y + a[8] * v.z,
+    )
+}
+
+/// `a b` for 3×3 matrices, written out (the generic product's loops are not unrolled).
+#[inline]
+fn mul3x3(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let (a, b) = (a.as_slice(), b.as_slice());
+    let mut c = [0.0; 9];
+    for (j, cj) in c.chunks_exact_mut(3).enumerate() {
+        let (b0, b1, b2) = (b[3 * j], b[3 * j + 1], b[3 * j + 2]);
+        cj[0] = a[0] * b0 + a[3] * b1 + a[6] * b2;
+        cj[1] = a[1] * b0 + a[4] * b1 + a[7] * b2;
+        cj[2] = a[2] * b0 + a[5] * b1 + a[8] * b2;
+    }
+    Matrix3::from_column_slice(&c)
+}
+
+/// Column b of a task Hessian written as `H[a, b] = ℓ_a·y_lin + ω_a·y_ang` for a ≤ b
+/// (every task's second derivatives are linear in the Jacobian column of the ancestor
+/// a), mirrored into row b. On raw column-major slices (checked indexing triples the cost).
+fn fill_hessian_column(
+    data: &Data,
+    b: usize,
+    y_lin: &Vector3<f64>,
+    y_ang: &Vector3<f64>,
+    out: &mut DMatrix<f64>,
+) {
+    let rows = out.nrows();
+    let (y0, y1, y2, y3, y4, y5) = (y_lin.x, y_lin.y, y_lin.z, y_ang.x, y_ang.y, y_ang.z);
+    let out = out.as_mut_slice();
+    let jac = data.jacobian.as_slice()[..6 * (b + 1)].chunks_exact(6);
+    for (h, col) in out[rows * b..rows * b + b + 1].iter_mut().zip(jac) {
+        *h = col[0] * y0 + col[1] * y1 + col[2] * y2 + col[3] * y3 + col[4] * y4 + col[5] * y5;
+    }
+    // The mirror into row b (strided).
+    for a in 0..b {
+        out[b + rows * a] = out[a + rows * b];
+    }
 }
 
 #[track_caller]
@@ -260,44 +298,36 @@ impl TaskPotential for PlanarPoseTask {
         out: &mut DMatrix<f64>,
     ) {
         check_hessian_size(out, dof);
-        let k = &self.stiffness;
-        let ke = stiffness_times_error(k, &eval.error);
+        let k = Matrix3::from_column_slice(&self.stiffness.as_slice()[..9]);
+        let ke = mul3(&k, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
+        let (u, w) = (&self.axis_u, &self.axis_w);
         // The world force on the tool point of the two position rows.
-        let force = self.axis_u * ke[0] + self.axis_w * ke[1];
-        // φ = atan2(β, α) of the tool axis r = R a: its first and second derivatives in
-        // (α, β) = (uᵀr, wᵀr).
+        let force = u * ke[0] + w * ke[1];
+        // φ = atan2(β, α) of the tool axis r = R a, (α, β) = (uᵀr, wᵀr): its gradient
+        // g_r = ∂φ/∂r and second derivatives in (α, β); ∂φ/∂q_c = ω_c·(r × g_r).
         let r = data.frame_rotations[self.frame] * self.tool_axis;
-        let (alpha, beta) = (self.axis_u.dot(&r), self.axis_w.dot(&r));
+        let (alpha, beta) = (u.dot(&r), w.dot(&r));
         let rho2 = alpha * alpha + beta * beta;
-        let (phi_a, phi_b) = (-beta / rho2, alpha / rho2);
+        let g_r = (w * alpha - u * beta) / rho2;
+        let d = r.cross(&g_r);
         let phi_aa = 2.0 * alpha * beta / (rho2 * rho2);
         let phi_ab = (beta * beta - alpha * alpha) / (rho2 * rho2);
+        // (α_a, β_a) = ω_a·(r × u, r × w): the in-plane rates of r.
+        let (r_u, r_w) = (r.cross(u), r.cross(w));
         let jac = &eval.jacobian;
         for b in 0..dof {
             let (lin_b, ang_b) = jacobian_column(data, b);
-            // ∂r/∂q_b = ω_b × r, in (α, β).
+            let kj_b = mul3(&k, &Vector3::new(jac[(0, b)], jac[(1, b)], jac[(2, b)]));
             let s_b = ang_b.cross(&r);
-            let (alpha_b, beta_b) = (self.axis_u.dot(&s_b), self.axis_w.dot(&s_b));
-            let mut kj_b = [0.0; 3];
-            for (i, v) in kj_b.iter_mut().enumerate() {
-                *v = (0..3).map(|j| k[(i, j)] * jac[(j, b)]).sum();
-            }
-            for a in 0..=b {
-                let (_, ang_a) = jacobian_column(data, a);
-                let s_a = ang_a.cross(&r);
-                let (alpha_a, beta_a) = (self.axis_u.dot(&s_a), self.axis_w.dot(&s_a));
-                let gauss_newton: f64 = (0..3).map(|i| jac[(i, a)] * kj_b[i]).sum();
-                // ∂²p/∂q_a∂q_b = ω_a × ℓ_b, ∂²r/∂q_a∂q_b = ω_a × (ω_b × r).
-                let position = force.dot(&ang_a.cross(&lin_b));
-                let s_ab = ang_a.cross(&s_b);
-                let angle = phi_aa * (alpha_a * alpha_b - beta_a * beta_b)
-                    + phi_ab * (alpha_a * beta_b + beta_a * alpha_b)
-                    + phi_a * self.axis_u.dot(&s_ab)
-                    + phi_b * self.axis_w.dot(&s_ab);
-                let h = gauss_newton + position + ke[2] * angle;
-                out[(a, b)] = h;
-                out[(b, a)] = h;
-            }
+            let (alpha_b, beta_b) = (u.dot(&s_b), w.dot(&s_b));
+            // JᵀKJ: ∂e/∂q_a = (uᵀℓ_a, wᵀℓ_a, dᵀω_a). Position: ∂²p/∂q_a∂q_b = ω_a × ℓ_b.
+            // Angle: ∂²r/∂q_a∂q_b = ω_a × (ω_b × r).
+            let y_lin = u * kj_b[0] + w * kj_b[1];
+            let angle = r_u * (phi_aa * alpha_b + phi_ab * beta_b)
+                + r_w * (phi_ab * alpha_b - phi_aa * beta_b)
+                + s_b.cross(&g_r);
+            let y_ang = d * kj_b[2] + lin_b.cross(&force) + angle * ke[2];
+            fill_hessian_column(data, b, &y_lin, &y_ang, out);
         }
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
@@ -360,18 +390,12 @@ impl TaskPotential for PositionTask {
         out: &mut DMatrix<f64>,
     ) {
         check_hessian_size(out, dof);
-        let k = &self.stiffness;
-        let ke = stiffness_times_error(k, &eval.error);
-        let force = Vector3::new(ke[0], ke[1], ke[2]);
+        let k = Matrix3::from_column_slice(&self.stiffness.as_slice()[..9]);
+        let force = mul3(&k, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
         for b in 0..dof {
+            // ℓ_aᵀKℓ_b + (Ke)·(ω_a × ℓ_b).
             let (lin_b, _) = jacobian_column(data, b);
-            let k_lin_b = Matrix3::from_fn(|i, j| k[(i, j)]) * lin_b;
-            for a in 0..=b {
-                let (lin_a, ang_a) = jacobian_column(data, a);
-                let h = lin_a.dot(&k_lin_b) + force.dot(&ang_a.cross(&lin_b));
-                out[(a, b)] = h;
-                out[(b, a)] = h;
-            }
+            fill_hessian_column(data, b, &mul3(&k, &lin_b), &lin_b.cross(&force), out);
         }
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
@@ -497,34 +521,28 @@ impl TaskPotential for SpatialPoseTask {
     ) {
         check_hessian_size(out, dof);
         let kt = &self.translational_stiffness;
-        let kt_dp = kt * Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
+        let kt_dp = mul3(kt, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
         let r0 = Self::target_rotation(target);
         let moment = self.orientation_moment(eval, &r0);
         // The moment's rate along a tool rotation ω (world): ṁ = W ω with
         // W = R₀ Ω R₀ᵀ, Ω = −Kε εᵀ + (ηK − [Kε]ₓ + [ε]ₓK)(ηI − [ε]ₓ), from ε̇ = ½(ηI − [ε]ₓ)ω₀
-        // and η̇ = −½εᵀω₀ (ω₀ = R₀ᵀω, the relative rotation's angular velocity).
+        // and η̇ = −½εᵀω₀ (ω₀ = R₀ᵀω, the relative rotation's angular velocity). The loop
+        // needs Wᵀ = R₀ΩᵀR₀ᵀ, Ωᵀ = −ε(Kε)ᵀ + (ηI + [ε]ₓ)(ηK + [Kε]ₓ − K[ε]ₓ) (K = Kᵀ).
         let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
         let eta = self.last_eta(eval);
         let ko = &self.rotational_stiffness;
-        let k_eps = ko * eps;
-        let e_mat = Matrix3::identity() * eta - eps.cross_matrix();
-        let omega = -(k_eps * eps.transpose())
-            + (ko * eta - k_eps.cross_matrix() + eps.cross_matrix() * ko) * e_mat;
+        let k_eps = mul3(ko, &eps);
+        let eps_x = eps.cross_matrix();
+        let a_transpose = ko * eta + k_eps.cross_matrix() - mul3x3(ko, &eps_x);
+        let omega_transpose =
+            mul3x3(&(Matrix3::identity() * eta + eps_x), &a_transpose) - eps * k_eps.transpose();
         let r0m = r0.to_rotation_matrix().into_inner();
-        let w = r0m * omega * r0m.transpose();
+        let w_transpose = mul3x3(&mul3x3(&r0m, &omega_transpose), &r0m.transpose());
         for b in 0..dof {
+            // ℓ_aᵀK_tℓ_b + (K_tΔp)·(ω_a × ℓ_b) + ω_bᵀWω_a + m·(ω_a × ω_b).
             let (lin_b, ang_b) = jacobian_column(data, b);
-            let kt_lin_b = kt * lin_b;
-            // ω_bᵀ W, so that the entry is (ω_bᵀW) ω_a.
-            let wt_b = w.transpose() * ang_b;
-            for a in 0..=b {
-                let (lin_a, ang_a) = jacobian_column(data, a);
-                let translation = lin_a.dot(&kt_lin_b) + kt_dp.dot(&ang_a.cross(&lin_b));
-                let rotation = wt_b.dot(&ang_a) + moment.dot(&ang_a.cross(&ang_b));
-                let h = translation + rotation;
-                out[(a, b)] = h;
-                out[(b, a)] = h;
-            }
+            let y_ang = lin_b.cross(&kt_dp) + mul3(&w_transpose, &ang_b) + ang_b.cross(&moment);
+            fill_hessian_column(data, b, &mul3(kt, &lin_b), &y_ang, out);
         }
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
