@@ -51,8 +51,9 @@ mod control_setups;
 
 use std::hint::black_box;
 
-use control_setups::{control_setup, PlantRk4};
+use control_setups::{control_setup, control_setup_with, PlantRk4};
 use criterion::{criterion_group, criterion_main, Criterion};
+use flexbase::controller::Estimator;
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
 
@@ -72,6 +73,29 @@ fn control_steps(c: &mut Criterion) {
             })
         });
     }
+    // The Newton estimate (issue 5) beside the paper's N = 3 on the same set-ups.
+    for (name, model, steps) in [
+        ("bench_6p7", bench_models::bench_6p7(), 1),
+        ("bench_6p7", bench_models::bench_6p7(), 2),
+        ("paper", flexbase::builtin::paper_model(), 2),
+    ] {
+        let mut s = control_setup_with(name, model, 3, Estimator::Newton { steps });
+        group.bench_function(format!("{name} newton {steps}"), |b| {
+            b.iter(|| {
+                black_box(
+                    s.controller.step(black_box(&s.theta), &s.theta_dot, &s.target, None).unwrap(),
+                );
+            })
+        });
+    }
+    let mut s = control_setup("bench_6p7", bench_models::bench_6p7(), 3);
+    group.bench_function("bench_6p7 N=3", |b| {
+        b.iter(|| {
+            black_box(
+                s.controller.step(black_box(&s.theta), &s.theta_dot, &s.target, None).unwrap(),
+            );
+        })
+    });
     group.finish();
 }
 

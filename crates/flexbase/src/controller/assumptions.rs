@@ -12,7 +12,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{Controller, Iterations, TaskPotential, Variant};
+use super::{Controller, Estimator, Iterations, TaskPotential, Variant};
 use crate::gravity::gravity_torques;
 use crate::jacobian::frame_jacobian;
 use crate::kinematics::forward_kinematics;
@@ -218,6 +218,7 @@ pub fn local_report(
     let mut c = controller.clone();
     c.settings.variant = Variant::Proposed;
     c.settings.warm_start = false;
+    c.settings.estimator = Estimator::FixedPoint;
     c.settings.iterations = Iterations::Tolerance { tolerance: 1e-13, max_iterations: 200 };
     let (m, n, r) = (c.model.base_dof(), c.model.arm_dof(), c.task.dim());
     let zero = DVector::zeros(n);

@@ -7,6 +7,9 @@
 //!
 //! For a contraction with factor ρ: a priori `‖x⁽ᴺ⁾ − x̄‖_K ≤ ρᴺ‖x̄‖_K` (from 0), a
 //! posteriori `‖x⁽ᵏ⁾ − x̄‖_K ≤ ‖x⁽ᵏ⁺¹⁾ − x⁽ᵏ⁾‖_K / (1 − ρ)`.
+//!
+//! [`Estimator`] selects this iteration (the default) or Newton's method on the same
+//! fixed point ([`super::newton`]); both share the diagnostics below.
 
 use super::{Controller, ControllerConfigError};
 

@@ -9,7 +9,9 @@
 //! `P_target = ∂V_c/∂f₀ · ḟ₀` (for the planar task `−ḟ₀ᵀK_d e`) and the estimate term
 //! `P_estimate = −(x̄ − T(x̄))ᵀ K_b dx̄/dt` (the finite-N correction; zero for an exact
 //! fixed point and for the reference variant). The identity is exact along any trajectory
-//! when the controller's model equals the plant's.
+//! when the controller's model equals the plant's, for the fixed point and for the Newton
+//! estimate alike: both give x̄ as a smooth function of θ and f₀, and `∂V_0/∂x_b =
+//! (K_b(x̄ − T(x̄)))ᵀ` whatever produced x̄.
 
 use nalgebra::DVector;
 

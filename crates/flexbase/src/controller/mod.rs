@@ -296,6 +296,8 @@ pub struct Controller {
     newton_step: DVector<f64>,
     /// Newton: the iterate the line search starts from (m).
     newton_start: DVector<f64>,
+    /// Newton: `1 / K_b[i, i]` (the line-search metric `diag(K_b)⁻¹`; m).
+    stiffness_inverse_diagonal: DVector<f64>,
     eval: TaskEvaluation,
     jjt: DMatrix<f64>,
     task_velocity: DVector<f64>,
@@ -424,6 +426,7 @@ impl Controller {
             base_residual: DVector::zeros(m),
             newton_step: DVector::zeros(m),
             newton_start: DVector::zeros(m),
+            stiffness_inverse_diagonal: model.base_stiffness().diagonal().map(|k| 1.0 / k),
             eval: TaskEvaluation::new(r, nv),
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),
@@ -507,7 +510,6 @@ impl Controller {
 
     /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
     /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
-    #[inline]
     fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
         let m = self.model.base_dof();
         let columns = if full { self.model.dof() } else { m };
@@ -544,7 +546,8 @@ impl Controller {
     ///
     /// A non-contracting estimate (Assumption 2 violated) is reported in the diagnostics
     /// and the law falls back to x̄ = 0 (the passive reference controller), so torques stay
-    /// finite and bounded. Torque rate and magnitude limits (see [`ControllerSettings`])
+    /// finite and bounded. A failed Newton estimate ([`Estimator::Newton`]) falls back to
+    /// the fixed-point iteration first ([`EstimatorDiagnostics::newton_fallback`]). Torque rate and magnitude limits (see [`ControllerSettings`])
     /// are applied last, to `tau` only, with flags in [`ControlOutput`].
     ///
     /// # Errors

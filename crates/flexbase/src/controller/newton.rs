@@ -127,9 +127,9 @@ impl Controller {
             }
         }
         let (mut res2, mut scale2) = (0.0, 0.0);
-        for ((r, f), kii) in r.iter().zip(forces).zip(k.iter().step_by(m + 1)) {
-            res2 += r * r / kii;
-            scale2 += f * f / kii;
+        for ((r, f), w) in r.iter().zip(forces).zip(self.stiffness_inverse_diagonal.as_slice()) {
+            res2 += r * r * w;
+            scale2 += f * f * w;
         }
         let ok = res2.is_finite() && scale2.is_finite();
         ok.then(|| (res2.sqrt(), ROUNDING * scale2.sqrt().max(f64::MIN_POSITIVE)))
