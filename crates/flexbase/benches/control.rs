@@ -6,7 +6,8 @@
 //!
 //! - `control_step`: one full control cycle (N estimate iterations plus the final
 //!   evaluation, the law and the diagnostics) on `bench_1p3` (planar task, N = 3),
-//!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3).
+//!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3); and the Newton estimate
+//!   (`bench_6p7 newton 1/2`, `paper newton 2`) beside `bench_6p7 N=3`.
 //! - `plant_rk4_step`: one RK4 step (4 forward-dynamics evaluations with base springs) of
 //!   the plant alone, comparable with MuJoCo's `mj_step` (RK4, contacts off).
 //! - `paper_closed_loop_1s`: 1 s of the paper's simulation 1 (RK4 at 1 ms, N = 3 controller
@@ -16,9 +17,11 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,368 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 50,548 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, paper model, N = 3 | 13,599 | | |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,495 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 51,013 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, paper model, N = 3 | 13,737 | | |
+//! | control step, bench_6p7, Newton 2 steps | 40,223 | ≤ N = 3 (37,213) | |
+//! | control step, paper model, Newton 2 steps | 13,352 | ≤ N = 3 (13,737) | |
 //! | plant RK4 step, bench_1p3 | 25,179 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 101,325 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //!
@@ -26,7 +29,35 @@
 //! step is below MuJoCo's count but not at a third of it (4 evaluations of
 //! RNEA + CRBA + Cholesky per step; an ABA would not beat that here, see `core.rs`).
 //! Before the light estimate passes, cached joint sin/cos and the closed-form quaternion
-//! the control steps were 21,102 (1+3) and 122,229 (6+7).
+//! the control steps were 21,102 (1+3) and 122,229 (6+7). The fixed-point rows were
+//! 13,368 / 50,548 / 13,599 before the Newton estimate; its parent commit (3e7b350)
+//! measures 13,308 / 50,335 / 13,574 on this machine. The fixed-point source is unchanged
+//! apart from the estimator dispatch: the +1.0–1.4 % is code generation (e.g.
+//! `joint_kinematics` costs +24 instructions per call with identical source).
+//!
+//! ## Estimators: error of x̄_b versus cost (issue 5)
+//!
+//! `cargo run --release -p flexbase --example estimator_table -- --callgrind` (after
+//! building `control_calls`) prints every row; ‖x̄ − x*‖_K/‖x*‖_K against 300 plain
+//! iterations of T, instructions per control step:
+//!
+//! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
+//! |---|---:|---:|---:|---:|---:|---:|
+//! | fixed point N = 1 | 1.4e-1 | 8,499 | 4.8e-2 | 8,377 | 7.5e-3 | 23,413 |
+//! | fixed point N = 2 | 1.9e-2 | 11,118 | 2.3e-3 | 10,936 | 2.3e-4 | 30,313 |
+//! | fixed point N = 3 | 2.7e-3 | 13,737 | 1.1e-4 | 13,495 | 8.7e-6 | 37,213 |
+//! | fixed point N = 4 | 3.8e-4 | 16,356 | 5.2e-6 | 16,054 | 3.4e-7 | 44,113 |
+//! | fixed point N = 5 | 5.3e-5 | 18,975 | 2.5e-7 | 18,613 | 1.3e-8 | 51,013 |
+//! | fixed point N = 6 | 7.4e-6 | 21,594 | 1.2e-8 | 21,172 | 5.1e-10 | 57,909 |
+//! | fixed point N = 7 | 1.0e-6 | 24,213 | 5.7e-10 | 23,727 | 2.0e-11 | 64,805 |
+//! | fixed point N = 8 | 1.4e-7 | 26,832 | 2.7e-11 | 26,282 | 7.7e-13 | 71,695 |
+//! | Newton, 1 step | 2.8e-7 | 9,778 | 8.2e-5 | 9,656 | 1.5e-5 | 28,938 |
+//! | Newton, 2 steps | 2.7e-15 | 13,352 | 5.7e-13 | 13,170 | 1.4e-14 | 40,223 |
+//! | Newton, 3 steps | 1.5e-16 | 16,926 | 1.4e-16 | 16,684 | 5.1e-16 | 51,508 |
+//!
+//! Two Newton steps beat the paper's N = 3 in cost on the two 1-DoF bases and miss it by
+//! 8 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
+//! the shared `cholesky_in_place` factor + solve, ~1,900), for 10⁸ times less error.
 //!
 //! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
 //! measured one optimisation step before the final counts above)
