@@ -17,13 +17,13 @@
 //! Newton doubles the digits per step.
 //!
 //! Safety, per step: `H_0` must factor (positive definite: `x̄` is a minimum of `V_0`),
-//! the step and the residual must be finite, and the residual must drop by the Armijo
+//! the step must be finite, and the residual must be finite and drop by the Armijo
 //! fraction `1 − 10⁻⁴·t` (measured as `‖r‖_D`, `D = diag(K_b)⁻¹`, which needs no solve and
 //! is the K_b metric's `‖x − T(x)‖_K` for a diagonal K_b; at the rounding level, 10⁻¹²
 //! of `‖K_b T(x)‖_D`, the residual is noise and the step is accepted). Otherwise the
 //! estimate falls back to the fixed-point iteration from the same start (which itself
 //! falls back to `x̄ = 0` when it does not contract) and reports [`NewtonFallback`]. The
-//! cost is bounded by `steps · (1 + 4)` passes plus the fallback's.
+//! cost is bounded by `1 + 5·steps` passes plus the fallback's.
 //!
 //! With `steps` fixed and no fallback, `x̄` is a smooth function of θ and f₀ (warm start
 //! off), so the finite-N energy term of [`crate::controller::energy`] applies unchanged:
@@ -254,27 +254,24 @@ impl Controller {
                 }
                 // The last step's pass is the law's (full) one, as in fixed-N mode.
                 self.evaluate_base_forces_at_x(target, last && final_pass);
-                let Some((r, f)) = self.residual_from_base_forces() else {
-                    return self.newton_fallback(
-                        target,
-                        final_pass,
-                        from_last_estimate,
-                        NewtonFallback::NonFinite,
-                    );
-                };
-                // At the rounding level the residual is noise: the step (itself ~10⁻¹²
-                // relative) is taken without the descent test.
-                if r <= f || r <= (1.0 - ARMIJO * t) * res || (at_rounding && r <= 10.0 * floor) {
-                    break (r, f);
+                // A non-finite trial (a step into a singular configuration) is shortened
+                // like one that does not descend.
+                let trial = self.residual_from_base_forces();
+                if let Some((r, f)) = trial {
+                    // At the rounding level the residual is noise: the step (itself
+                    // ~10⁻¹² relative) is taken without the descent test.
+                    let descends = r <= (1.0 - ARMIJO * t) * res;
+                    if r <= f || descends || (at_rounding && r <= 10.0 * floor) {
+                        break (r, f);
+                    }
                 }
                 halvings += 1;
                 if halvings > MAX_HALVINGS {
-                    return self.newton_fallback(
-                        target,
-                        final_pass,
-                        from_last_estimate,
-                        NewtonFallback::NoDescent,
-                    );
+                    let why = match trial {
+                        None => NewtonFallback::NonFinite,
+                        Some(_) => NewtonFallback::NoDescent,
+                    };
+                    return self.newton_fallback(target, final_pass, from_last_estimate, why);
                 }
                 t *= 0.5;
             };

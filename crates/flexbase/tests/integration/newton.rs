@@ -361,3 +361,50 @@ fn newton_closed_loop_energy_balance_closes() {
         }
     }
 }
+
+#[test]
+fn every_newton_fallback_is_the_fixed_point_result_exactly() {
+    // Random bases (K_b 10²…10⁷), gains (10⁻³…10⁶), postures and targets: Newton either
+    // succeeds or its fallback reports why and returns exactly what the fixed-point
+    // controller returns (bit for bit), never NaN. The seeded set reaches all the
+    // failure paths but NonFinite (about 0.5 % of the cases do not descend, a quarter
+    // have an indefinite Hessian).
+    let mut rng = Rng::new(99);
+    let (mut no_descent, mut indefinite, mut converged) = (0, 0, 0);
+    for _ in 0..3000 {
+        let kb = 10f64.powf(rng.uniform(2.0, 7.0));
+        let model = builtin::paper_model()
+            .with_base(DMatrix::from_element(1, 1, kb), DMatrix::from_element(1, 1, 100.0))
+            .unwrap();
+        let g = 10f64.powf(rng.uniform(-3.0, 6.0));
+        let task = Task::Planar(flexbase::controller::PlanarPoseTask {
+            stiffness: DMatrix::from_diagonal(&DVector::from_vec(vec![g, 0.7 * g, 0.3 * g])),
+            ..builtin::paper_task(&model)
+        });
+        let newton =
+            ControllerSettings { estimator: Estimator::Newton { steps: 3 }, ..Default::default() };
+        let mut c = Controller::new(model, task, newton).unwrap();
+        let mut fixed = with_settings(&c, ControllerSettings::default());
+        let theta = rng.vector(3, -3.0, 3.0);
+        let theta_dot = rng.vector(3, -1.0, 1.0);
+        let target: Vec<f64> = rng.vector(3, -3.0, 3.0).iter().copied().collect();
+        let out = c.step(&theta, &theta_dot, &target, None).unwrap();
+        assert!(out.tau.iter().chain(&out.base_estimate).all(|v| v.is_finite()));
+        let d = out.diagnostics;
+        match d.newton_fallback {
+            None => converged += usize::from(d.converged),
+            Some(why) => {
+                no_descent += usize::from(why == NewtonFallback::NoDescent);
+                indefinite += usize::from(why == NewtonFallback::IndefiniteHessian);
+                let f = fixed.step(&theta, &theta_dot, &target, None).unwrap();
+                assert_eq!(out.tau, f.tau, "{why:?}");
+                assert_eq!(out.base_estimate, f.base_estimate);
+                assert_eq!(d.status, f.diagnostics.status);
+            }
+        }
+    }
+    assert!(
+        no_descent > 0 && indefinite > 0 && converged > 1000,
+        "{no_descent} {indefinite} {converged}"
+    );
+}
