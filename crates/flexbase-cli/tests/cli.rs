@@ -650,6 +650,20 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
             "setting `torque_limits[1]` = 0 must be finite and positive",
         ),
         (
+            File {
+                name: "s.toml",
+                contents: scenario("iterations = 3", "iterations = 3\nestimator = \"gauss\""),
+            },
+            "`controller.estimator`: `gauss` is not `fixed_point` or `newton`",
+        ),
+        (
+            File {
+                name: "s.toml",
+                contents: scenario("iterations = 3", "iterations = 3\nnewton_steps = 2"),
+            },
+            "`controller.newton_steps`: needs `estimator = \"newton\"`",
+        ),
+        (
             File { name: "s.toml", contents: scenario("duration = 30.0", "duration = -1.0") },
             "`simulation.duration`: must be finite and positive, got -1",
         ),
@@ -670,6 +684,10 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
             "--theta: expected 3 comma-separated values (one per DoF), got 2",
         ),
         (Args(&["--theta", "1,,2"]), "--theta: entry 1 `` is not a number"),
+        (
+            Args(&["--theta", "1,2,3", "--estimator", "gauss"]),
+            "--estimator: `gauss` is not fixed_point or newton",
+        ),
         (Args(&["--theta", "1,2,x"]), "--theta: entry 2 `x` is not a number"),
         (
             Args(&["--theta", "1,2,3", "--target", "1,2"]),
