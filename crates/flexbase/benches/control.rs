@@ -59,6 +59,11 @@
 //! 8 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
 //! the shared `cholesky_in_place` factor + solve, ~1,900), for 10⁸ times less error.
 //!
+//! Criterion medians of the same run (2026-12-13, the 2-core machine shared with parallel
+//! builds, load ≈ 3: ±30 % between runs, compare within a run): control_step bench_1p3
+//! N=3 2.06 µs, bench_6p7 N=5 6.96 µs, paper N=3 2.10 µs, bench_6p7 N=3 6.02 µs,
+//! bench_6p7 newton 1 4.37 µs, bench_6p7 newton 2 6.26 µs, paper newton 2 2.15 µs.
+//!
 //! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
 //! measured one optimisation step before the final counts above)
 //!
