@@ -9,7 +9,7 @@
 //! free functions that write into `Data`:
 //!
 //! - [`forward_kinematics`], [`frame_jacobian`] (world-aligned at the frame origin),
-//! - [`potential_energy`], [`gravity_torques`],
+//! - [`potential_energy`], [`gravity_torques`], [`gravity_hessian`],
 //! - [`rnea`], [`nonlinear_effects`], [`mass_matrix`], [`kinetic_energy`],
 //!   [`forward_dynamics`].
 //!
@@ -48,7 +48,7 @@ pub use dynamics::energy::kinetic_energy;
 pub use dynamics::forward::{forward_dynamics, forward_dynamics_after_kinematics, DynamicsError};
 pub use dynamics::rnea::{nonlinear_effects, rnea};
 pub use error::{LoadError, ModelError};
-pub use gravity::{gravity_torques, potential_energy};
+pub use gravity::{gravity_hessian, gravity_torques, potential_energy};
 pub use jacobian::frame_jacobian;
 pub use kinematics::forward_kinematics;
 pub use model::{
