@@ -17,22 +17,23 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,495 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 51,013 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, paper model, N = 3 | 13,737 | | |
-//! | control step, bench_6p7, Newton 2 steps | 40,223 | ≤ N = 3 (37,213) | |
-//! | control step, paper model, Newton 2 steps | 13,352 | ≤ N = 3 (13,737) | |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,451 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 50,881 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, paper model, N = 3 | 13,701 | | |
+//! | control step, bench_6p7, Newton 2 steps | 40,147 | ≤ N = 3 (37,125) | |
+//! | control step, paper model, Newton 2 steps | 13,330 | ≤ N = 3 (13,701) | |
 //! | plant RK4 step, bench_1p3 | 25,179 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 101,325 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //!
-//! The control step meets both targets; the plant
+//! The fixed-point control step meets both targets; Newton meets its target on the paper
+//! model (and bench_1p3) but not on bench_6p7 (+8 %, see below); the plant
 //! step is below MuJoCo's count but not at a third of it (4 evaluations of
 //! RNEA + CRBA + Cholesky per step; an ABA would not beat that here, see `core.rs`).
 //! Before the light estimate passes, cached joint sin/cos and the closed-form quaternion
 //! the control steps were 21,102 (1+3) and 122,229 (6+7). The fixed-point rows were
 //! 13,368 / 50,548 / 13,599 before the Newton estimate; its parent commit (3e7b350)
 //! measures 13,308 / 50,335 / 13,574 on this machine. The fixed-point source is unchanged
-//! apart from the estimator dispatch: the +1.0–1.4 % is code generation (e.g.
+//! apart from the estimator dispatch: the +0.9–1.1 % is code generation (e.g.
 //! `joint_kinematics` costs +24 instructions per call with identical source).
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
@@ -43,17 +44,17 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 8,499 | 4.8e-2 | 8,377 | 7.5e-3 | 23,413 |
-//! | fixed point N = 2 | 1.9e-2 | 11,118 | 2.3e-3 | 10,936 | 2.3e-4 | 30,313 |
-//! | fixed point N = 3 | 2.7e-3 | 13,737 | 1.1e-4 | 13,495 | 8.7e-6 | 37,213 |
-//! | fixed point N = 4 | 3.8e-4 | 16,356 | 5.2e-6 | 16,054 | 3.4e-7 | 44,113 |
-//! | fixed point N = 5 | 5.3e-5 | 18,975 | 2.5e-7 | 18,613 | 1.3e-8 | 51,013 |
-//! | fixed point N = 6 | 7.4e-6 | 21,594 | 1.2e-8 | 21,172 | 5.1e-10 | 57,909 |
-//! | fixed point N = 7 | 1.0e-6 | 24,213 | 5.7e-10 | 23,727 | 2.0e-11 | 64,805 |
-//! | fixed point N = 8 | 1.4e-7 | 26,832 | 2.7e-11 | 26,282 | 7.7e-13 | 71,695 |
-//! | Newton, 1 step | 2.8e-7 | 9,778 | 8.2e-5 | 9,656 | 1.5e-5 | 28,938 |
-//! | Newton, 2 steps | 2.7e-15 | 13,352 | 5.7e-13 | 13,170 | 1.4e-14 | 40,223 |
-//! | Newton, 3 steps | 1.5e-16 | 16,926 | 1.4e-16 | 16,684 | 5.1e-16 | 51,508 |
+//! | fixed point N = 1 | 1.4e-1 | 8,481 | 4.8e-2 | 8,355 | 7.5e-3 | 23,369 |
+//! | fixed point N = 2 | 1.9e-2 | 11,091 | 2.3e-3 | 10,903 | 2.3e-4 | 30,247 |
+//! | fixed point N = 3 | 2.7e-3 | 13,701 | 1.1e-4 | 13,451 | 8.7e-6 | 37,125 |
+//! | fixed point N = 4 | 3.8e-4 | 16,311 | 5.2e-6 | 15,999 | 3.4e-7 | 44,003 |
+//! | fixed point N = 5 | 5.3e-5 | 18,921 | 2.5e-7 | 18,547 | 1.3e-8 | 50,881 |
+//! | fixed point N = 6 | 7.4e-6 | 21,531 | 1.2e-8 | 21,095 | 5.1e-10 | 57,755 |
+//! | fixed point N = 7 | 1.0e-6 | 24,141 | 5.7e-10 | 23,639 | 2.0e-11 | 64,629 |
+//! | fixed point N = 8 | 1.4e-7 | 26,751 | 2.7e-11 | 26,183 | 7.7e-13 | 71,497 |
+//! | Newton, 1 step | 2.8e-7 | 9,761 | 8.2e-5 | 9,635 | 1.5e-5 | 28,887 |
+//! | Newton, 2 steps | 2.7e-15 | 13,330 | 5.7e-13 | 13,142 | 1.4e-14 | 40,147 |
+//! | Newton, 3 steps | 1.5e-16 | 16,899 | 1.4e-16 | 16,649 | 5.1e-16 | 51,407 |
 //!
 //! Two Newton steps beat the paper's N = 3 in cost on the two 1-DoF bases and miss it by
 //! 8 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
