@@ -6,7 +6,8 @@
 //!
 //! - `control_step`: one full control cycle (N estimate iterations plus the final
 //!   evaluation, the law and the diagnostics) on `bench_1p3` (planar task, N = 3),
-//!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3).
+//!   `bench_6p7` (pose task, N = 5) and the paper model (N = 3); and the Newton estimate
+//!   (`bench_6p7 newton 1/2`, `paper newton 2`) beside `bench_6p7 N=3`.
 //! - `plant_rk4_step`: one RK4 step (4 ABA evaluations with base springs) of
 //!   the plant alone, comparable with MuJoCo's `mj_step` (RK4, contacts off).
 //! - `paper_closed_loop_1s`: 1 s of the paper's simulation 1 (RK4 at 1 ms, N = 3 controller
@@ -20,6 +21,8 @@
 //! | control step, bench_6p7, pose task, N = 5 | 49,764 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
 //! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,722 | ≤ 60,000 | |
 //! | control step, paper model, N = 3 | 13,459 | | |
+//! | control step, bench_6p7, Newton 2 steps | 40,147 | ≤ N = 3 (37,125) | |
+//! | control step, paper model, Newton 2 steps | 13,330 | ≤ N = 3 (13,701) | |
 //! | plant RK4 step, bench_1p3 | 16,441 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 46,642 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //! | plant RK4 step, panda_6dof | 50,138 | | |
@@ -31,6 +34,37 @@
 //! and 55,558. History: with RNEA + CRBA + Cholesky they were 25,179 and 101,325; before
 //! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
 //! control steps were 21,102 (1+3) and 122,229 (6+7).
+//! Newton meets its cost target on the paper model (and bench_1p3) but not on bench_6p7
+//! (+8 %, see below).
+//!
+//! ## Estimators: error of x̄_b versus cost (issue 5)
+//!
+//! `cargo run --release -p flexbase --example estimator_table -- --callgrind` (after
+//! building `control_calls`) prints every row; ‖x̄ − x*‖_K/‖x*‖_K against 300 plain
+//! iterations of T, instructions per control step:
+//!
+//! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
+//! |---|---:|---:|---:|---:|---:|---:|
+//! | fixed point N = 1 | 1.4e-1 | 8,481 | 4.8e-2 | 8,355 | 7.5e-3 | 23,369 |
+//! | fixed point N = 2 | 1.9e-2 | 11,091 | 2.3e-3 | 10,903 | 2.3e-4 | 30,247 |
+//! | fixed point N = 3 | 2.7e-3 | 13,701 | 1.1e-4 | 13,451 | 8.7e-6 | 37,125 |
+//! | fixed point N = 4 | 3.8e-4 | 16,311 | 5.2e-6 | 15,999 | 3.4e-7 | 44,003 |
+//! | fixed point N = 5 | 5.3e-5 | 18,921 | 2.5e-7 | 18,547 | 1.3e-8 | 50,881 |
+//! | fixed point N = 6 | 7.4e-6 | 21,531 | 1.2e-8 | 21,095 | 5.1e-10 | 57,755 |
+//! | fixed point N = 7 | 1.0e-6 | 24,141 | 5.7e-10 | 23,639 | 2.0e-11 | 64,629 |
+//! | fixed point N = 8 | 1.4e-7 | 26,751 | 2.7e-11 | 26,183 | 7.7e-13 | 71,497 |
+//! | Newton, 1 step | 2.8e-7 | 9,761 | 8.2e-5 | 9,635 | 1.5e-5 | 28,887 |
+//! | Newton, 2 steps | 2.7e-15 | 13,330 | 5.7e-13 | 13,142 | 1.4e-14 | 40,147 |
+//! | Newton, 3 steps | 1.5e-16 | 16,899 | 1.4e-16 | 16,649 | 5.1e-16 | 51,407 |
+//!
+//! Two Newton steps beat the paper's N = 3 in cost on the two 1-DoF bases and miss it by
+//! 8 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
+//! the shared `cholesky_in_place` factor + solve, ~1,900), for 10⁸ times less error.
+//!
+//! Criterion medians of the same run (2026-12-13, the 2-core machine shared with parallel
+//! builds, load ≈ 3: ±30 % between runs, compare within a run): control_step bench_1p3
+//! N=3 2.06 µs, bench_6p7 N=5 6.96 µs, paper N=3 2.10 µs, bench_6p7 N=3 6.02 µs,
+//! bench_6p7 newton 1 4.37 µs, bench_6p7 newton 2 6.26 µs, paper newton 2 2.15 µs.
 //!
 //! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
 //! measured one optimisation step before the final counts above)
@@ -55,8 +89,9 @@ mod control_setups;
 
 use std::hint::black_box;
 
-use control_setups::{control_setup, PlantRk4};
+use control_setups::{control_setup, control_setup_with, PlantRk4};
 use criterion::{criterion_group, criterion_main, Criterion};
+use flexbase::controller::Estimator;
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
 
@@ -77,6 +112,29 @@ fn control_steps(c: &mut Criterion) {
             })
         });
     }
+    // The Newton estimate (issue 5) beside the paper's N = 3 on the same set-ups.
+    for (name, model, steps) in [
+        ("bench_6p7", bench_models::bench_6p7(), 1),
+        ("bench_6p7", bench_models::bench_6p7(), 2),
+        ("paper", flexbase::builtin::paper_model(), 2),
+    ] {
+        let mut s = control_setup_with(name, model, 3, Estimator::Newton { steps });
+        group.bench_function(format!("{name} newton {steps}"), |b| {
+            b.iter(|| {
+                black_box(
+                    s.controller.step(black_box(&s.theta), &s.theta_dot, &s.target, None).unwrap(),
+                );
+            })
+        });
+    }
+    let mut s = control_setup("bench_6p7", bench_models::bench_6p7(), 3);
+    group.bench_function("bench_6p7 N=3", |b| {
+        b.iter(|| {
+            black_box(
+                s.controller.step(black_box(&s.theta), &s.theta_dot, &s.target, None).unwrap(),
+            );
+        })
+    });
     group.finish();
 }
 

@@ -14,6 +14,9 @@
 //! τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇                                 (10)–(14)
 //! ```
 //!
+//! [`Estimator::Newton`] replaces the contraction by Newton's method on the same fixed
+//! point (module [`newton`]): machine precision in two steps on the paper's model.
+//!
 //! The [`Variant::Reference`] controller ignores the base (`x̄ ≡ 0`, identical to N = 0);
 //! the [`Variant::Ideal`] one is handed the true deflection (for comparison only).
 //!
@@ -33,12 +36,15 @@
 pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
+pub mod newton;
 pub mod nullspace;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
 
-pub use base_estimate::{EstimateStatus, EstimatorDiagnostics, Iterations};
+pub use base_estimate::{
+    EstimateStatus, Estimator, EstimatorDiagnostics, Iterations, NewtonFallback, MAX_NEWTON_STEPS,
+};
 pub use nullspace::NullSpacePotential;
 pub use task::{
     PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
@@ -88,8 +94,12 @@ impl Variant {
 pub struct ControllerSettings {
     /// Which variant.
     pub variant: Variant,
-    /// How many estimate iterations (fixed N, or a tolerance with a cap).
+    /// How many estimate iterations (fixed N, or a tolerance with a cap). With
+    /// [`Estimator::Newton`] this configures the fallback iteration, and a tolerance here
+    /// is the one Newton's `converged` flag uses.
     pub iterations: Iterations,
+    /// Which estimator: the paper's fixed point (default) or Newton's method.
+    pub estimator: Estimator,
     /// Start each cycle from the previous cycle's estimate instead of 0. More accurate, but
     /// makes the controller dynamic (x̄ is no longer a function of θ alone) and voids the
     /// passivity proof's storage function.
@@ -131,6 +141,7 @@ impl Default for ControllerSettings {
         Self {
             variant: Variant::Proposed,
             iterations: Iterations::Fixed(3),
+            estimator: Estimator::FixedPoint,
             warm_start: false,
             convergence_tolerance: 1e-6,
             divergence_ratio: 0.95,
@@ -297,6 +308,18 @@ pub struct Controller {
     x: DVector<f64>,
     x_new: DVector<f64>,
     warm: DVector<f64>,
+    /// Newton: `H_0` (m×m), then its Cholesky factor.
+    hessian: DMatrix<f64>,
+    /// Newton: `H_c` (m×m) during assembly.
+    task_hessian: DMatrix<f64>,
+    /// Newton: the residual `K_b x + g_b − (∂V_c/∂x_b)ᵀ` (m).
+    base_residual: DVector<f64>,
+    /// Newton: the step `−H_0⁻¹ r` (m).
+    newton_step: DVector<f64>,
+    /// Newton: the iterate the line search starts from (m).
+    newton_start: DVector<f64>,
+    /// Newton: `1 / K_b[i, i]` (the line-search metric `diag(K_b)⁻¹`; m).
+    stiffness_inverse_diagonal: DVector<f64>,
     eval: TaskEvaluation,
     jjt: DMatrix<f64>,
     task_velocity: DVector<f64>,
@@ -372,6 +395,7 @@ impl Controller {
             }
         }
         settings.iterations.validate()?;
+        settings.estimator.validate()?;
         for (setting, value) in [
             ("convergence_tolerance", settings.convergence_tolerance),
             ("divergence_ratio", settings.divergence_ratio),
@@ -427,6 +451,12 @@ impl Controller {
             x: DVector::zeros(m),
             x_new: DVector::zeros(m),
             warm: DVector::zeros(m),
+            hessian: DMatrix::zeros(m, m),
+            task_hessian: DMatrix::zeros(m, m),
+            base_residual: DVector::zeros(m),
+            newton_step: DVector::zeros(m),
+            newton_start: DVector::zeros(m),
+            stiffness_inverse_diagonal: model.base_stiffness().diagonal().map(|k| 1.0 / k),
             eval: TaskEvaluation::new(r, nv),
             jjt: DMatrix::zeros(r, r),
             task_velocity: DVector::zeros(r),
@@ -508,6 +538,13 @@ impl Controller {
     /// (the base columns of the Jacobian and gradient, no rotational inertias): an
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
+        self.evaluate_base_forces_at_x(target, full);
+        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
+    }
+
+    /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
+    /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
+    fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
         let m = self.model.base_dof();
         let columns = if full { self.model.dof() } else { m };
         self.q.rows_mut(0, m).copy_from(&self.x);
@@ -521,7 +558,6 @@ impl Controller {
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
-        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
     }
 
     /// `‖a − b‖_K = sqrt((a−b)ᵀ K_b (a−b))` (√J) without allocation.
@@ -544,7 +580,8 @@ impl Controller {
     ///
     /// A non-contracting estimate (Assumption 2 violated) is reported in the diagnostics
     /// and the law falls back to x̄ = 0 (the passive reference controller), so torques stay
-    /// finite and bounded. Torque rate and magnitude limits (see [`ControllerSettings`])
+    /// finite and bounded. A failed Newton estimate ([`Estimator::Newton`]) falls back to
+    /// the fixed-point iteration first ([`EstimatorDiagnostics::newton_fallback`]). Torque rate and magnitude limits (see [`ControllerSettings`])
     /// are applied last, to `tau` only, with flags in [`ControlOutput`].
     ///
     /// # Errors

@@ -69,6 +69,28 @@ pub trait TaskPotential {
     /// `∂V_c/∂f₀ · ḟ₀` (W), with `target_rate` the time derivative of the target
     /// coordinates. Uses the error stored in `eval` by [`TaskPotential::evaluate`].
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], target_rate: &[f64]) -> f64;
+    /// The leading `dof`×`dof` block of the Hessian `∂²V_c/∂q²` (N·m/rad², N/m, N/rad),
+    /// written to `out` (at least `dof`×`dof`; the rest is left as it was). Reads the
+    /// placement and frame Jacobian in `data` and the error in `eval` after
+    /// [`TaskPotential::evaluate_columns`] with at least `dof` columns at the same
+    /// configuration and `target`. Allocation-free.
+    ///
+    /// Exact second derivatives from the Jacobian columns `(ℓ_c, ω_c)` (tool-point linear
+    /// and angular velocity per unit joint rate): for a ⪯ b (a supports b)
+    /// `∂ℓ_b/∂q_a = ω_a × ℓ_b`, `∂ω_b/∂q_a = ω_a × ω_b`, and two DoF that both move the
+    /// tool are always so ordered (DoF are numbered parents first). With `V_c = ½eᵀK e`
+    /// this is `H = JᵀK J + Σᵢ (K e)ᵢ ∂²eᵢ/∂q²` (NOTES §2, `H_c` for the base block).
+    ///
+    /// # Panics
+    /// If `out` is smaller than `dof`×`dof` (a caller bug).
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    );
     /// Cartesian damping `D_d` (r×r) acting on the task velocity `J q̇`.
     fn damping(&self) -> &DMatrix<f64>;
     /// Whether `target` is a valid target (finite; unit quaternion for poses).
@@ -130,6 +152,66 @@ fn quadratic_target_power(k: &DMatrix<f64>, e: &DVector<f64>, rate: &[f64]) -> f
         }
     }
     p
+}
+
+/// The linear (rows 0–2) and angular (rows 3–5) parts of Jacobian column `c`.
+#[inline]
+fn jacobian_column(data: &Data, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let col = &data.jacobian.as_slice()[6 * c..6 * c + 6];
+    (Vector3::new(col[0], col[1], col[2]), Vector3::new(col[3], col[4], col[5]))
+}
+
+/// `m v` for a 3×3 `m`, written out (nalgebra's generic product costs ~3× here).
+#[inline]
+fn mul3(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let a = m.as_slice();
+    Vector3::new(
+        a[0] * v.x + a[3] * v.y + a[6] * v.z,
+        a[1] * v.x + a[4] * v.y + a[7] * v.z,
+        a[2] * v.x + a[5] * v.y + a[8] * v.z,
+    )
+}
+
+/// `a b` for 3×3 matrices, written out (the generic product's loops are not unrolled).
+#[inline]
+fn mul3x3(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let (a, b) = (a.as_slice(), b.as_slice());
+    let mut c = [0.0; 9];
+    for (j, cj) in c.chunks_exact_mut(3).enumerate() {
+        let (b0, b1, b2) = (b[3 * j], b[3 * j + 1], b[3 * j + 2]);
+        cj[0] = a[0] * b0 + a[3] * b1 + a[6] * b2;
+        cj[1] = a[1] * b0 + a[4] * b1 + a[7] * b2;
+        cj[2] = a[2] * b0 + a[5] * b1 + a[8] * b2;
+    }
+    Matrix3::from_column_slice(&c)
+}
+
+/// Column b of a task Hessian written as `H[a, b] = ℓ_a·y_lin + ω_a·y_ang` for a ≤ b
+/// (every task's second derivatives are linear in the Jacobian column of the ancestor
+/// a), mirrored into row b. On raw column-major slices (checked indexing triples the cost).
+fn fill_hessian_column(
+    data: &Data,
+    b: usize,
+    y_lin: &Vector3<f64>,
+    y_ang: &Vector3<f64>,
+    out: &mut DMatrix<f64>,
+) {
+    let rows = out.nrows();
+    let (y0, y1, y2, y3, y4, y5) = (y_lin.x, y_lin.y, y_lin.z, y_ang.x, y_ang.y, y_ang.z);
+    let out = out.as_mut_slice();
+    let jac = data.jacobian.as_slice()[..6 * (b + 1)].chunks_exact(6);
+    for (h, col) in out[rows * b..rows * b + b + 1].iter_mut().zip(jac) {
+        *h = col[0] * y0 + col[1] * y1 + col[2] * y2 + col[3] * y3 + col[4] * y4 + col[5] * y5;
+    }
+    // The mirror into row b (strided).
+    for a in 0..b {
+        out[b + rows * a] = out[a + rows * b];
+    }
+}
+
+#[track_caller]
+fn check_hessian_size(out: &DMatrix<f64>, dof: usize) {
+    assert!(out.nrows() >= dof && out.ncols() >= dof, "out is smaller than {dof}×{dof}");
 }
 
 /// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation. On raw
@@ -207,6 +289,47 @@ impl TaskPotential for PlanarPoseTask {
         }
         quadratic_potential_and_gradient(&self.stiffness, eval, columns);
     }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        _target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let k = Matrix3::from_column_slice(&self.stiffness.as_slice()[..9]);
+        let ke = mul3(&k, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
+        let (u, w) = (&self.axis_u, &self.axis_w);
+        // The world force on the tool point of the two position rows.
+        let force = u * ke[0] + w * ke[1];
+        // φ = atan2(β, α) of the tool axis r = R a, (α, β) = (uᵀr, wᵀr): its gradient
+        // g_r = ∂φ/∂r and second derivatives in (α, β); ∂φ/∂q_c = ω_c·(r × g_r).
+        let r = data.frame_rotations[self.frame] * self.tool_axis;
+        let (alpha, beta) = (u.dot(&r), w.dot(&r));
+        let rho2 = alpha * alpha + beta * beta;
+        let g_r = (w * alpha - u * beta) / rho2;
+        let d = r.cross(&g_r);
+        let phi_aa = 2.0 * alpha * beta / (rho2 * rho2);
+        let phi_ab = (beta * beta - alpha * alpha) / (rho2 * rho2);
+        // (α_a, β_a) = ω_a·(r × u, r × w): the in-plane rates of r.
+        let (r_u, r_w) = (r.cross(u), r.cross(w));
+        let jac = &eval.jacobian;
+        for b in 0..dof {
+            let (lin_b, ang_b) = jacobian_column(data, b);
+            let kj_b = mul3(&k, &Vector3::new(jac[(0, b)], jac[(1, b)], jac[(2, b)]));
+            let s_b = ang_b.cross(&r);
+            let (alpha_b, beta_b) = (u.dot(&s_b), w.dot(&s_b));
+            // JᵀKJ: ∂e/∂q_a = (uᵀℓ_a, wᵀℓ_a, dᵀω_a). Position: ∂²p/∂q_a∂q_b = ω_a × ℓ_b.
+            // Angle: ∂²r/∂q_a∂q_b = ω_a × (ω_b × r).
+            let y_lin = u * kj_b[0] + w * kj_b[1];
+            let angle = r_u * (phi_aa * alpha_b + phi_ab * beta_b)
+                + r_w * (phi_ab * alpha_b - phi_aa * beta_b)
+                + s_b.cross(&g_r);
+            let y_ang = d * kj_b[2] + lin_b.cross(&force) + angle * ke[2];
+            fill_hessian_column(data, b, &y_lin, &y_ang, out);
+        }
+    }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         // V_c = ½ eᵀKe with ∂e/∂f₀ = −1 (the angle error's derivative too).
         quadratic_target_power(&self.stiffness, &eval.error, rate)
@@ -257,6 +380,23 @@ impl TaskPotential for PositionTask {
             }
         }
         quadratic_potential_and_gradient(&self.stiffness, eval, columns);
+    }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        _target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let k = Matrix3::from_column_slice(&self.stiffness.as_slice()[..9]);
+        let force = mul3(&k, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
+        for b in 0..dof {
+            // ℓ_aᵀKℓ_b + (Ke)·(ω_a × ℓ_b).
+            let (lin_b, _) = jacobian_column(data, b);
+            fill_hessian_column(data, b, &mul3(&k, &lin_b), &lin_b.cross(&force), out);
+        }
     }
     fn target_power(&self, eval: &TaskEvaluation, _target: &[f64], rate: &[f64]) -> f64 {
         quadratic_target_power(&self.stiffness, &eval.error, rate)
@@ -371,6 +511,40 @@ impl TaskPotential for SpatialPoseTask {
             eval.gradient[c] = col.fixed_rows::<3>(0).dot(&kt_dp) + col.fixed_rows::<3>(3).dot(&m);
         }
     }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        check_hessian_size(out, dof);
+        let kt = &self.translational_stiffness;
+        let kt_dp = mul3(kt, &Vector3::new(eval.error[0], eval.error[1], eval.error[2]));
+        let r0 = Self::target_rotation(target);
+        let moment = self.orientation_moment(eval, &r0);
+        // The moment's rate along a tool rotation ω (world): ṁ = W ω with
+        // W = R₀ Ω R₀ᵀ, Ω = −Kε εᵀ + (ηK − [Kε]ₓ + [ε]ₓK)(ηI − [ε]ₓ), from ε̇ = ½(ηI − [ε]ₓ)ω₀
+        // and η̇ = −½εᵀω₀ (ω₀ = R₀ᵀω, the relative rotation's angular velocity). The loop
+        // needs Wᵀ = R₀ΩᵀR₀ᵀ, Ωᵀ = −ε(Kε)ᵀ + (ηI + [ε]ₓ)(ηK + [Kε]ₓ − K[ε]ₓ) (K = Kᵀ).
+        let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
+        let eta = self.last_eta(eval);
+        let ko = &self.rotational_stiffness;
+        let k_eps = mul3(ko, &eps);
+        let eps_x = eps.cross_matrix();
+        let a_transpose = ko * eta + k_eps.cross_matrix() - mul3x3(ko, &eps_x);
+        let omega_transpose =
+            mul3x3(&(Matrix3::identity() * eta + eps_x), &a_transpose) - eps * k_eps.transpose();
+        let r0m = r0.to_rotation_matrix().into_inner();
+        let w_transpose = mul3x3(&mul3x3(&r0m, &omega_transpose), &r0m.transpose());
+        for b in 0..dof {
+            // ℓ_aᵀK_tℓ_b + (K_tΔp)·(ω_a × ℓ_b) + ω_bᵀWω_a + m·(ω_a × ω_b).
+            let (lin_b, ang_b) = jacobian_column(data, b);
+            let y_ang = lin_b.cross(&kt_dp) + mul3(&w_transpose, &ang_b) + ang_b.cross(&moment);
+            fill_hessian_column(data, b, &mul3(kt, &lin_b), &y_ang, out);
+        }
+    }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         let dp = Vector3::new(eval.error[0], eval.error[1], eval.error[2]);
         let trans =
@@ -451,6 +625,16 @@ impl TaskPotential for Task {
         columns: usize,
     ) {
         self.inner().evaluate_columns(data, target, eval, columns)
+    }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        self.inner().potential_hessian(data, target, eval, dof, out)
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         self.inner().target_power(eval, target, rate)

@@ -6,6 +6,7 @@ mod fuzz_targets;
 mod golden;
 mod hardening;
 mod identities;
+mod newton;
 mod nullspace;
 mod panda;
 mod properties;
