@@ -272,12 +272,14 @@ pub struct RawSignal {
     pub offset_at_theta: Option<Vec<f64>>,
     /// Target only: added to the default offset (task coordinates).
     pub offset_shift: Option<Vec<f64>>,
-    /// `constant` (default), `ramp` or `prefiltered_step`.
+    /// `constant` (default), `ramp`, `prefiltered_step` or `oscillation`.
     pub shape: Option<String>,
     /// Start time (s), default 0.
     pub start: Option<f64>,
     /// Ramp rise time (s).
     pub duration: Option<f64>,
+    /// Oscillation period (s), default 10: `offset + amplitude·½(1 − cos(2π(t − start)/period))`.
+    pub period: Option<f64>,
     /// Wrench only: the frame it acts at (default: the tool frame).
     pub frame: Option<String>,
 }
@@ -617,13 +619,29 @@ fn build_signal(
             }
             Shape::Ramp { start, duration: d }
         }
+        "oscillation" => {
+            let period = raw.period.unwrap_or(10.0);
+            if !(period.is_finite() && period > 0.0) {
+                return Err(invalid(
+                    &format!("{path}.period"),
+                    format!("must be finite and positive, got {period}"),
+                ));
+            }
+            Shape::Oscillation { start, period }
+        }
         other => {
             return Err(invalid(
                 &format!("{path}.shape"),
-                format!("`{other}` is not `constant`, `ramp` or `prefiltered_step`"),
+                format!("`{other}` is not `constant`, `ramp`, `prefiltered_step` or `oscillation`"),
             ))
         }
     };
+    if raw.period.is_some() && !matches!(shape, Shape::Oscillation { .. }) {
+        return Err(invalid(
+            &format!("{path}.period"),
+            "only the `oscillation` shape has a period",
+        ));
+    }
     if path == "wrench" && (raw.offset_at_theta.is_some() || raw.offset_shift.is_some()) {
         return Err(invalid("wrench", "`offset_at_theta` and `offset_shift` are for the target"));
     }

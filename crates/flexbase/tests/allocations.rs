@@ -219,3 +219,33 @@ fn warmed_up_simulation_steps_do_not_allocate() {
         });
     }
 }
+
+#[path = "../examples/soak/harness.rs"]
+mod soak;
+
+fn thread_allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
+
+/// The soak example's code path (`examples/soak`), for 2 simulated seconds on both
+/// scenarios: every bound holds, nothing allocates after the warm-up, and the run does
+/// move (the target oscillates).
+#[test]
+fn soak_harness_runs_both_scenarios_within_its_bounds() {
+    for model in [soak::SoakModel::Paper, soak::SoakModel::Bench6p7] {
+        let config = soak::SoakConfig { model, duration: 2.0, rate: 1000.0, warm_up: 0.2 };
+        let mut calls = 0;
+        let report = soak::run(&config, thread_allocations, |_, _| calls += 1).unwrap();
+        assert!(report.failures.is_empty(), "{}: {:?}", model.name(), report.failures);
+        assert_eq!(report.steps, 2000);
+        assert_eq!(report.allocations, 0);
+        assert!(calls >= 10, "progress at every tenth: {calls}");
+        // Measured: 9e-13 J (paper), 1.3e-9 J (bench_6p7, from its first 0.1 s).
+        assert!(report.energy_residual_max < 1e-8, "{}", report.energy_residual_max);
+        assert!(report.tau_max.is_finite() && report.tau_max > 0.0);
+        assert!(report.q_dot_max > 1e-3, "{}: the target moves the arm", model.name());
+        assert!(!report.drift_checked, "2 s is too short for the drift check");
+    }
+    let bad = soak::SoakConfig { rate: 0.0, ..Default::default() };
+    assert!(soak::run(&bad, thread_allocations, |_, _| {}).unwrap_err().contains("--rate"));
+}

@@ -1,5 +1,5 @@
-//! Time signals for targets and external wrenches: constants, ramps and the paper's
-//! prefiltered step.
+//! Time signals for targets and external wrenches: constants, ramps, the paper's
+//! prefiltered step and a smooth oscillation.
 
 /// The time shape `s(t)` of a [`Signal`] (dimensionless, 0 before the start).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,6 +18,15 @@ pub enum Shape {
     PrefilteredStep {
         /// Start time (s).
         start: f64,
+    },
+    /// A smooth periodic motion from `start` (s) with `period` (s):
+    /// `s(t) = ½(1 − cos(2πτ/period))`, `τ = t − start`. It leaves 0 at rest (value and
+    /// rate continuous), swings between 0 and 1 and never settles: for soak runs.
+    Oscillation {
+        /// Start time (s).
+        start: f64,
+        /// Period (s), > 0.
+        period: f64,
     },
 }
 
@@ -43,6 +52,16 @@ impl Shape {
                 } else {
                     let e = (-tau).exp();
                     (1.0 - (1.0 + tau) * e, tau * e)
+                }
+            }
+            Shape::Oscillation { start, period } => {
+                let tau = t - start;
+                if tau <= 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    let omega = std::f64::consts::TAU / period;
+                    let (sin, cos) = (omega * tau).sin_cos();
+                    (0.5 * (1.0 - cos), 0.5 * omega * sin)
                 }
             }
         }
