@@ -41,6 +41,7 @@ pub mod model;
 pub mod scenario;
 pub mod sim;
 pub mod spatial;
+pub mod sweep;
 
 pub use data::{Data, Jacobian};
 pub use dynamics::crba::mass_matrix;

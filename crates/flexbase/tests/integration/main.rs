@@ -8,3 +8,4 @@ mod hardening;
 mod identities;
 mod properties;
 mod simulation;
+mod sweep;
