@@ -15,6 +15,7 @@ mod paper;
 mod run_report;
 mod scenario_arg;
 mod simulate;
+mod sweep;
 mod torque;
 
 use std::process::ExitCode;
@@ -46,6 +47,9 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Reproduce the paper's Section IV: simulations 1 and 2, figures, claims.
     Paper(paper::PaperArgs),
+    /// Run a scenario over a grid of parameter values in parallel; write sweep.csv,
+    /// sweep.json and a figure of the steady-state error.
+    Sweep(sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -68,5 +72,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Check(args) => check::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Paper(args) => paper::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
     }
 }

@@ -41,11 +41,7 @@ pub fn simulate(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Run, Failure> {
     let variant = scenario.controller.settings().variant;
-    let (iterations, tolerance) = match scenario.controller.settings().iterations {
-        Iterations::Fixed(n) => (n, None),
-        Iterations::Tolerance { tolerance, max_iterations } => (max_iterations, Some(tolerance)),
-    };
-    let iterations = if variant == Variant::Proposed { iterations } else { 0 };
+    let (iterations, tolerance) = iterations_of(&scenario);
     let s = &scenario.settings;
     let settings = json!({
         "duration": s.duration,
@@ -73,6 +69,17 @@ pub fn simulate(
         duration,
         settings,
     })
+}
+
+/// The `iterations` and `tolerance` of a run summary: N (the cap in tolerance mode; 0 for
+/// the reference and ideal variants) and the tolerance in tolerance mode.
+pub fn iterations_of(scenario: &Scenario) -> (usize, Option<f64>) {
+    let settings = scenario.controller.settings();
+    let (iterations, tolerance) = match settings.iterations {
+        Iterations::Fixed(n) => (n, None),
+        Iterations::Tolerance { tolerance, max_iterations } => (max_iterations, Some(tolerance)),
+    };
+    (if settings.variant == Variant::Proposed { iterations } else { 0 }, tolerance)
 }
 
 impl Run {

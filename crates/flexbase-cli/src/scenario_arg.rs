@@ -21,9 +21,10 @@ pub struct Loaded {
     pub dir: Option<PathBuf>,
 }
 
-/// Loads SCENARIO, resolving its model; does not resolve `from_scenario`.
-pub fn load(arg: &str) -> Result<Loaded, Failure> {
-    let (text, dir, label) = match scenario::builtin(arg) {
+/// The text of SCENARIO, the directory its paths are relative to, and a label for
+/// messages (`built-in scenario `paper``, `scenario file `x.toml``).
+pub fn read(arg: &str) -> Result<(String, Option<PathBuf>, String), Failure> {
+    Ok(match scenario::builtin(arg) {
         Some(text) => (text.to_string(), None, format!("built-in scenario `{arg}`")),
         None => {
             let path = Path::new(arg);
@@ -37,7 +38,12 @@ pub fn load(arg: &str) -> Result<Loaded, Failure> {
                 .input_context(|| format!("cannot read scenario file `{arg}`"))?;
             (text, path.parent().map(Path::to_path_buf), format!("scenario file `{arg}`"))
         }
-    };
+    })
+}
+
+/// Loads SCENARIO, resolving its model; does not resolve `from_scenario`.
+pub fn load(arg: &str) -> Result<Loaded, Failure> {
+    let (text, dir, label) = read(arg)?;
     let spec = ScenarioSpec::from_toml_str(&text).input_context(|| label.clone())?;
     let scenario = build(&spec, dir.as_deref()).map_err(|f| match f {
         Failure::Input(e) => Failure::Input(e.context(label.clone())),

@@ -438,6 +438,8 @@ enum BadInput {
     File { name: &'static str, contents: Vec<u8> },
     /// `torque paper ARGS`.
     Args(&'static [&'static str]),
+    /// `sweep paper --out DIR ARGS`.
+    Sweep(&'static [&'static str]),
 }
 
 fn edited(relative: &str, from: &str, to: &str) -> Vec<u8> {
@@ -449,7 +451,7 @@ fn edited(relative: &str, from: &str, to: &str) -> Vec<u8> {
 
 #[test]
 fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
-    use BadInput::{Args, File};
+    use BadInput::{Args, File, Sweep};
     let model = |from, to| edited("models/paper_planar.toml", from, to);
     let scenario = |from, to| edited("scenarios/paper_sim1.toml", from, to);
     let cycle = br#"<robot name="loop"><link name="a"/><link name="b"/>
@@ -633,6 +635,36 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
             Args(&["--theta", "1,2,3", "--target", "1,2"]),
             "--target: expected 3 comma-separated finite values for the planar task",
         ),
+        (
+            Sweep(&["--set", "plant.bogus=1"]),
+            "`plant.bogus` = `1`: unknown field `bogus`",
+        ),
+        (
+            Sweep(&["--set", "plant.base_stiffness_scale=1,abc"]),
+            "`plant.base_stiffness_scale` = `abc`: invalid type: string \"abc\", expected f64",
+        ),
+        (
+            Sweep(&["--set", "controller.iterations=2.5"]),
+            "`controller.iterations` = `2.5`: invalid type: floating point `2.5`, expected usize",
+        ),
+        (
+            Sweep(&["--set", "plant.base_stiffness_scale=-1"]),
+            "sweep point plant.base_stiffness_scale=-1: scenario: `plant.base_stiffness_scale`: must be positive, got -1",
+        ),
+        (
+            Sweep(&["--set", "controller.variant=proposed,magic"]),
+            "sweep point controller.variant=magic: scenario: `controller.variant`: `magic` is not `proposed`, `reference` or `ideal`",
+        ),
+        (
+            Sweep(&["--set", "controller.stiffness[3]=1"]),
+            "key `controller.stiffness[3]`: index 3 is out of range: `controller.stiffness` has 3 entries",
+        ),
+        (Sweep(&["--set", "simulation.duration"]), "`simulation.duration`: expected KEY=V1,V2,…"),
+        (
+            Sweep(&["--set", "simulation.duration=1", "--set", "simulation.duration=2"]),
+            "key `simulation.duration` is swept twice",
+        ),
+        (Sweep(&["--set", "simulation.duration=1", "--threads", "0"]), "--threads: must be at least 1, got 0"),
     ];
     let docs = std::fs::read_to_string(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/errors.md"),
@@ -656,7 +688,142 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
                 all.extend_from_slice(args);
                 fails_with_input_error(&all, &[fragment]);
             }
+            Sweep(args) => {
+                let out = dir.join(format!("{i}-sweep"));
+                let mut all = vec!["sweep", "paper", "--out", out.to_str().unwrap()];
+                all.extend_from_slice(args);
+                fails_with_input_error(&all, &[fragment]);
+                assert!(!out.exists(), "row {i}: nothing is written on bad input");
+            }
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `flexbase sweep paper --out DIR ARGS…` and returns the output.
+fn sweep_paper(dir: &std::path::Path, args: &[&str]) -> Output {
+    let mut all = vec!["sweep", "paper", "--out", dir.to_str().unwrap()];
+    all.extend_from_slice(args);
+    flexbase(&all)
+}
+
+/// Issue 5/6: a sweep's files do not depend on the thread count (each run is independent
+/// and deterministic, results are collected in grid order), and a row has the summary's
+/// steady-state fields.
+#[test]
+fn sweep_threads_1_and_2_write_byte_identical_csv_and_json() {
+    let grid = [
+        "--set",
+        "plant.base_stiffness_scale=0.75,1.25",
+        "--set",
+        "controller.variant=proposed,reference",
+        "--set",
+        "simulation.duration=0.2",
+    ];
+    let (one, two) = (temp_dir("sweep-1"), temp_dir("sweep-2"));
+    for (dir, threads) in [(&one, "1"), (&two, "2")] {
+        let mut args = grid.to_vec();
+        args.extend(["--threads", threads]);
+        let out = sweep_paper(dir, &args);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains(&format!("4 runs on {threads} thread")), "{text}");
+    }
+    for file in ["sweep.csv", "sweep.json"] {
+        let (a, b) =
+            (std::fs::read(one.join(file)).unwrap(), std::fs::read(two.join(file)).unwrap());
+        assert!(a == b, "{file} differs between --threads 1 and 2");
+    }
+    let csv = std::fs::read_to_string(one.join("sweep.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 5, "{csv}");
+    assert_eq!(
+        lines[0],
+        "plant.base_stiffness_scale,controller.variant,simulation.duration,controller,iterations,\
+         e_t [m],e_r [rad],x_b_base_tilt [rad],x_b_estimate_base_tilt [rad],energy_residual_max [J],status"
+    );
+    assert!(lines[1].starts_with("0.75,proposed,0.2,proposed,3,") && lines[1].ends_with(",ok"));
+    assert!(lines[4].starts_with("1.25,reference,0.2,reference,0,"), "{}", lines[4]);
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(doc["keys"][0], "plant.base_stiffness_scale");
+    let runs = doc["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for (i, run) in runs.iter().enumerate() {
+        assert_eq!(run["index"], i);
+        assert_eq!(run["status"], "ok");
+        for key in ["e_t", "e_r", "x_b", "x_b_estimate"] {
+            assert!(run["steady_state"].get(key).is_some(), "run {i}: steady_state.{key}");
+        }
+        assert!(run.get("wall_time_s").is_none(), "timing would differ between runs");
+        // Continuous control, matching models: the balance closes.
+        assert!(run["energy_residual_max"].as_f64().unwrap() < 1e-9);
+    }
+    assert_eq!(runs[3]["parameters"]["plant.base_stiffness_scale"], 1.25);
+    assert_eq!(runs[3]["steady_state"]["x_b_estimate"][0], 0.0, "reference: x̄ = 0");
+    // The softer plant tilts more.
+    let tilt = |r: &Value| r["steady_state"]["x_b"][0].as_f64().unwrap().abs();
+    assert!(tilt(&runs[0]) > tilt(&runs[2]));
+    for ext in ["png", "svg"] {
+        assert!(one.join(format!("sweep_e_t.{ext}")).metadata().unwrap().len() > 5000);
+    }
+}
+
+/// The same run through `sweep` and through `simulate` has the same summary values.
+#[test]
+fn a_sweep_row_matches_simulate_and_one_numeric_key_is_a_line_plot() {
+    let dir = temp_dir("sweep-line");
+    let out = sweep_paper(
+        &dir,
+        &["--set", "controller.iterations=0,3", "--set", "simulation.duration=0.1"],
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(dir.join("sweep_e_t.png").exists() && dir.join("sweep_e_t.svg").exists());
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    let row = &doc["runs"][1];
+    assert_eq!(row["iterations"], 3);
+    let scenario = dir.join("short.toml");
+    let text = std::fs::read_to_string(scenario_file("paper_sim1.toml"))
+        .unwrap()
+        .replace("duration = 30.0", "duration = 0.1");
+    std::fs::write(&scenario, text).unwrap();
+    let sim_dir = dir.join("simulate");
+    let out =
+        flexbase(&["simulate", scenario.to_str().unwrap(), "--out", sim_dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(sim_dir.join("summary.json")).unwrap())
+            .unwrap();
+    let run = &summary["runs"][0];
+    assert_eq!(row["steady_state"], run["steady_state"]);
+    assert_eq!(row["energy_residual_max"], run["energy_residual_max"]);
+}
+
+/// A run that fails (an explicit integrator at a stiffness of 10¹² N/m) is a `failed`
+/// row; the others are written, and the sweep exits 1.
+#[test]
+fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
+    let dir = temp_dir("sweep-failed");
+    let out = sweep_paper(
+        &dir,
+        &[
+            "--set",
+            "controller.stiffness=[100;100;50],[1e12;1e12;1e12]",
+            "--set",
+            "simulation.duration=0.2",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("1 of 2 runs failed"), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[1].starts_with("[100;100;50],") && lines[1].ends_with(",ok"), "{csv}");
+    assert!(lines[2].starts_with("[1000000000000;") && lines[2].ends_with(",,failed"), "{csv}");
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(doc["runs"][1]["status"], "failed");
+    assert!(doc["runs"][1]["steady_state"].is_null());
+    assert!(doc["runs"][1]["error"].as_str().unwrap().contains("not finite"), "{}", doc["runs"][1]);
+    assert!(dir.join("sweep_e_t.png").exists());
 }

@@ -29,7 +29,9 @@
 //! assert_eq!(spec.controller.variant.as_deref(), Some("reference"));
 //! ```
 
-use toml::{Table, Value};
+use toml::Table;
+/// A swept value: a TOML value (re-exported, so callers need no `toml` dependency).
+pub use toml::Value;
 
 use crate::scenario::ScenarioSpec;
 

@@ -9,9 +9,11 @@
 //!   [`time_series`] takes one from a [`flexbase::sim::Trace`] column.
 //! - [`arm_figure`]: postures of the arm projected on the world xy plane.
 //! - [`animation`]: runs side by side, the arm moving with the base deflection magnified.
+//! - [`heat_map`]: one value over a grid of two swept keys, log colour scale.
 
 mod animation;
 mod arm;
+mod heat_map;
 mod line_plot;
 
 use std::sync::OnceLock;
@@ -23,6 +25,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 pub use animation::animation;
 pub use arm::arm_figure;
+pub use heat_map::{heat_map, HeatMap};
 pub use line_plot::{line_plot, time_series, Series};
 
 /// The font family every figure uses; the embedded font is registered under this name.

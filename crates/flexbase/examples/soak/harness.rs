@@ -1,7 +1,7 @@
 //! The soak run (issue 6), shared by the `soak` example and its fast test in
 //! `tests/allocations.rs` (through `#[path]`, so the code path cannot rot): one long
 //! closed-loop simulation of a shipped soak scenario (`scenarios/soak_paper.toml`,
-//! `scenarios/soak_bench_6p7.toml`), stepped through the public [`Simulation`] API, with
+//! `scenarios/soak_bench_6p7.toml`), stepped through the public `Simulation` API, with
 //! the run's bounds checked every step.
 //!
 //! Bounds (a failed one makes [`SoakReport::failures`] non-empty):
@@ -10,6 +10,9 @@
 //!   and the controller's model is the plant's;
 //! - no allocation after the warm-up (counted by the caller's global allocator);
 //! - the state and every torque stay finite (the simulation would stop otherwise);
+//! - every joint stays within the limits its model gives (URDF `<limit>`: position,
+//!   velocity, and effort for the commanded arm torques); the simulator does not enforce
+//!   them, so a violation is what a real robot would have hit;
 //! - no drift: the peak base deflection ‖x_b‖_K (√J) and the peak arm speed |θ̇|∞ over the
 //!   last tenth of the run are at most 5 % above those over the second tenth (checked when
 //!   the run spans at least 20 target periods, so both windows are in the periodic
@@ -20,7 +23,7 @@
 use std::time::Instant;
 
 use flexbase::scenario::{Scenario, ScenarioSpec};
-use flexbase::sim::{ControlMode, Shape, Simulation};
+use flexbase::sim::{ControlMode, Shape};
 
 /// The largest energy-balance residual a soak run accepts (J).
 pub const ENERGY_RESIDUAL_BOUND: f64 = 1e-6;
@@ -98,6 +101,8 @@ pub struct SoakReport {
     pub speed_peak: (f64, f64),
     /// Whether the run was long enough for the drift check.
     pub drift_checked: bool,
+    /// The first time (s) some joint left its model limits, and which.
+    pub first_limit_violation: Option<(f64, String)>,
     /// Wall time (s).
     pub wall_time: f64,
     /// Every bound that failed, described.
@@ -157,6 +162,9 @@ pub fn run(
     let total = sim.total_steps();
     let (m, nv) = (sim.plant().base_dof(), sim.plant().dof());
     let kb = sim.plant().base_stiffness().clone();
+    let joints: Vec<(String, flexbase::JointLimits)> =
+        sim.plant().joints().iter().map(|j| (j.name.clone(), j.limits)).collect();
+    let mut tau_max_joint = vec![0.0_f64; nv - m];
     let step = 1.0 / config.rate;
     let warm_up = ((config.warm_up / step).round() as usize).min(total);
     let tenth = (total / 10).max(1);
@@ -173,6 +181,7 @@ pub fn run(
         base_peak: (0.0, 0.0),
         speed_peak: (0.0, 0.0),
         drift_checked: false,
+        first_limit_violation: None,
         wall_time: 0.0,
         failures: Vec::new(),
     };
@@ -192,8 +201,9 @@ pub fn run(
             let k = sim.steps_done();
             report.energy_residual_max =
                 report.energy_residual_max.max(sim.energy_residual().abs());
-            for &t in sim.controller().output().tau.iter() {
+            for (i, &t) in sim.controller().output().tau.iter().enumerate() {
                 report.tau_max = report.tau_max.max(t.abs());
+                tau_max_joint[i] = tau_max_joint[i].max(t.abs());
             }
             let (q, q_dot) = (sim.q(), sim.q_dot());
             let mut base = 0.0;
@@ -212,6 +222,11 @@ pub fn run(
                 if i >= m {
                     speed = speed.max(q_dot[i].abs());
                 }
+            }
+            if report.first_limit_violation.is_none() {
+                report.first_limit_violation =
+                    limit_violation(&joints, q, q_dot, &tau_max_joint, m)
+                        .map(|what| (sim.time(), what));
             }
             let window = (k - 1) / tenth;
             if window == 1 {
@@ -246,6 +261,20 @@ pub fn run(
     if !report.tau_max.is_finite() {
         f.push(format!("a torque became non-finite ({})", report.tau_max));
     }
+    for (i, (name, limits)) in joints.iter().enumerate() {
+        let (lo, hi) = report.q_range[i];
+        let outside = limits.lower.is_some_and(|l| lo < l) || limits.upper.is_some_and(|u| hi > u);
+        if outside {
+            f.push(format!(
+                "joint `{name}` ranged over [{lo:.4}, {hi:.4}], outside its limits [{}, {}]",
+                limits.lower.map_or("-inf".into(), |l| l.to_string()),
+                limits.upper.map_or("inf".into(), |u| u.to_string())
+            ));
+        }
+    }
+    if let Some((t, what)) = &report.first_limit_violation {
+        f.push(format!("first limit violation at t = {t:.3} s: {what}"));
+    }
     report.drift_checked = period.is_some_and(|p| config.duration >= 20.0 * p);
     if report.drift_checked {
         let grew = |(early, late): (f64, f64)| late > 1.05 * early + 1e-12;
@@ -263,6 +292,32 @@ pub fn run(
         }
     }
     Ok(report)
+}
+
+/// The first joint outside its position, velocity or (arm) effort limit, described.
+fn limit_violation(
+    joints: &[(String, flexbase::JointLimits)],
+    q: &nalgebra::DVector<f64>,
+    q_dot: &nalgebra::DVector<f64>,
+    tau_max: &[f64],
+    m: usize,
+) -> Option<String> {
+    for (i, (name, l)) in joints.iter().enumerate() {
+        if l.lower.is_some_and(|lo| q[i] < lo) || l.upper.is_some_and(|hi| q[i] > hi) {
+            return Some(format!("`{name}` at {:.4}, limits [{:?}, {:?}]", q[i], l.lower, l.upper));
+        }
+        if l.velocity.is_some_and(|v| q_dot[i].abs() > v) {
+            return Some(format!("`{name}` moving at {:.4}, limit {:?}", q_dot[i], l.velocity));
+        }
+        if i >= m && l.effort.is_some_and(|e| tau_max[i - m] > e) {
+            return Some(format!(
+                "`{name}` commanded {:.4}, effort limit {:?}",
+                tau_max[i - m],
+                l.effort
+            ));
+        }
+    }
+    None
 }
 
 /// VmHWM (KiB) from `/proc/self/status`, or `None` off Linux.

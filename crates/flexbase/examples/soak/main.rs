@@ -2,7 +2,8 @@
 //! stage) of `scenarios/soak_paper.toml` or `scenarios/soak_bench_6p7.toml`, a target
 //! that never stops moving, and the bounds of `harness.rs` checked on every step:
 //! energy-balance residual below 1e-6 J, no allocation after the warm-up (a counting
-//! global allocator wraps the system one), finite state and torques, no drift. Reports
+//! global allocator wraps the system one), finite state and torques, the model's joint
+//! limits, no drift. Reports
 //! the residual, the largest |τ|, the allocations, peak memory (VmHWM), state bounds and
 //! wall time; exits 1 if a bound fails, 2 on bad arguments.
 //!
@@ -124,6 +125,10 @@ fn main() {
     );
     for (i, (lo, hi)) in report.q_range.iter().enumerate() {
         println!("q[{i:>2}] range           [{lo:+.6e}, {hi:+.6e}]");
+    }
+    match &report.first_limit_violation {
+        Some((t, what)) => println!("joint limits          first left at t = {t:.3} s: {what}"),
+        None => println!("joint limits          never left"),
     }
     println!(
         "wall time             {:.1} s ({:.1}x real time)",
