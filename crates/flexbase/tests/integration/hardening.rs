@@ -229,3 +229,230 @@ fn bad_inputs_give_a_typed_error_and_zero_torque() {
         assert!(!o.saturated);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Near-singular task Jacobians (issue 6).
+//
+// The law τ = g_m(x̄, θ) − J_mᵀ F − J_mᵀ D_d J_m θ̇ (F the task force, (∂V_c/∂θ)ᵀ = J_mᵀ F)
+// uses J_mᵀ only, never a (pseudo-)inverse, so with σ = σ_max(J_m):
+//
+//   |τ| ≤ |g| + σ (|F| + ‖D_d‖ σ |θ̇|),
+//
+// with |F| = |K_d e| for the planar task and |F| ≤ √((‖K_t‖|Δp|)² + (√2 ‖K_o‖ |2ε|)²) for
+// the pose task (the moment is 2(ηK_oε + ε × K_oε) and η + |ε| ≤ √2). σ is bounded by
+// the arm's reach, so the torque stays bounded through a singular posture, where the
+// margin (smallest pivot of J_m J_mᵀ over its largest diagonal entry) goes to 0.
+
+use flexbase::controller::{TaskEvaluation, TaskPotential};
+use flexbase::{forward_kinematics, frame_jacobian, Data};
+use nalgebra::DMatrix;
+
+fn spectral_norm(a: &DMatrix<f64>) -> f64 {
+    a.clone().singular_values().max()
+}
+
+/// The right-hand side of the torque bound at the controller's last step, and σ_max(J_m).
+fn law_bound(
+    c: &Controller,
+    theta: &DVector<f64>,
+    theta_dot: &DVector<f64>,
+    target: &[f64],
+) -> (f64, f64) {
+    let model = c.model();
+    let (m, n) = (model.base_dof(), model.arm_dof());
+    let out = c.output();
+    let mut q = DVector::zeros(m + n);
+    q.rows_mut(0, m).copy_from(&out.base_estimate);
+    q.rows_mut(m, n).copy_from(theta);
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &q);
+    frame_jacobian(model, &mut data, c.task_frame());
+    let mut eval = TaskEvaluation::new(c.task().dim(), m + n);
+    c.task().evaluate(&data, target, &mut eval);
+    let sigma = spectral_norm(&eval.jacobian.columns(m, n).clone_owned());
+    let k = c.task().stiffness_matrix();
+    let e = &out.task_error;
+    let force = match c.task() {
+        Task::Pose(_) => {
+            let kt = spectral_norm(&k.view((0, 0), (3, 3)).clone_owned());
+            let ko = spectral_norm(&k.view((3, 3), (3, 3)).clone_owned());
+            (kt * e.rows(0, 3).norm()).hypot(std::f64::consts::SQRT_2 * ko * e.rows(3, 3).norm())
+        }
+        _ => (&k * e).norm(),
+    };
+    let damping = spectral_norm(c.task().damping());
+    (out.tau_gravity.norm() + sigma * (force + damping * sigma * theta_dot.norm()), sigma)
+}
+
+/// One step at (θ, θ̇): the torque is finite and within the bound, the estimate finite.
+/// Returns (margin, singular flag, |τ|, bound).
+#[track_caller]
+fn step_within_bound(
+    c: &mut Controller,
+    theta: &DVector<f64>,
+    theta_dot: &DVector<f64>,
+    target: &[f64],
+) -> (f64, bool, f64, f64) {
+    let out = c.step(theta, theta_dot, target, None).unwrap();
+    let (tau, d) = (out.tau.norm(), out.diagnostics);
+    assert!(out.tau.iter().chain(out.base_estimate.iter()).all(|v| v.is_finite()));
+    let (bound, _) = law_bound(c, theta, theta_dot, target);
+    assert!(
+        tau <= bound * (1.0 + 1e-12) + 1e-12,
+        "|τ| = {tau} above the bound {bound} at θ = {theta:?}"
+    );
+    (d.jacobian_margin, d.singular_jacobian, tau, bound)
+}
+
+/// The planar arm through the stretched posture θ₂ = θ₃ = 0 (det J_m = l₁l₂ sin θ₂): the
+/// margin falls as θ₂² to 0 (flagged), and the torque stays within its bound.
+#[test]
+fn planar_arm_through_the_stretched_singularity_keeps_torques_bounded() {
+    let mut c = controller(ControllerSettings::default()).unwrap();
+    let theta_dot = DVector::from_row_slice(&[0.3, -0.8, 0.5]);
+    let at = |t2: f64| DVector::from_row_slice(&[-0.6, t2, 0.0]);
+    // A target near the stretched posture, with an error, so the stiffness term acts.
+    let mut target = c.target_at(&at(0.3));
+    target[0] += 0.1;
+    target[1] -= 0.05;
+    let mut margins = Vec::new();
+    let mut bounds = Vec::new();
+    for k in -20..=20 {
+        let t2 = 0.02 * k as f64;
+        let (margin, singular, tau, bound) =
+            step_within_bound(&mut c, &at(t2), &theta_dot, &target);
+        margins.push((t2, margin, singular));
+        bounds.push((tau, bound));
+    }
+    let (_, m0, flagged) = margins[20];
+    assert!(m0 < 1e-14 && flagged, "θ₂ = 0: margin {m0:e}, flagged {flagged}");
+    for &(t2, margin, singular) in &margins {
+        if t2.abs() >= 0.02 {
+            assert!(!singular, "θ₂ = {t2}: flagged with margin {margin:e}");
+            assert!(margin > 1e-6, "θ₂ = {t2}: margin {margin:e}");
+        }
+    }
+    // margin ∝ θ₂² near the singularity, falling monotonically towards it.
+    let (m1, m2) = (margins[21].1, margins[22].1);
+    assert!((m2 / m1 - 4.0).abs() < 0.2, "margin ratio θ₂ = 0.04 vs 0.02: {}", m2 / m1);
+    for k in 20..40 {
+        assert!(margins[k].1 < margins[k + 1].1, "margin not monotone at θ₂ = {}", margins[k].0);
+        assert!(margins[20 - (k - 20)].1 < margins[20 - (k - 20) - 1].1);
+    }
+    // Nothing peaks at the singularity: the bound there is no larger than at the path's
+    // ends (it is a smooth function of the state), and so is the torque.
+    let ends = bounds[0].1.max(bounds[40].1);
+    assert!(bounds[20].1 <= 1.2 * ends, "bound {} at θ₂ = 0 vs {ends} at the ends", bounds[20].1);
+    assert!(bounds[20].0 <= ends, "|τ| {} at θ₂ = 0", bounds[20].0);
+}
+
+/// A closed loop pulled into the singularity: the target is out of reach (1.6 m along +x
+/// from the arm's shoulder, reach 1.2 m), so the arm stretches towards it and θ₂ goes to
+/// 0 and through it. Torques stay within the bound at every step, the base estimate stays
+/// finite and within the plant's deflection, and the margin reaches ~0 (4.7e-9 measured;
+/// flagged with a threshold of 1e-4).
+#[test]
+fn a_closed_loop_stretched_towards_an_unreachable_target_stays_bounded() {
+    use flexbase::sim::{Inputs, Shape, Signal, Simulation, SimulationSettings};
+    let model = builtin::paper_model();
+    let settings = ControllerSettings { singularity_threshold: 1e-4, ..Default::default() };
+    let mut c = controller(settings).unwrap();
+    let start = c.target_at(&theta0());
+    let goal = [1.6, 1.0, 0.0]; // x, y (m), angle (rad): the arm pointing along +x
+    let inputs = Inputs {
+        target: Signal {
+            offset: start.clone(),
+            amplitude: goal.iter().zip(&start).map(|(g, s)| g - s).collect(),
+            shape: Shape::Ramp { start: 0.0, duration: 1.0 },
+        },
+        wrench: Signal::constant(vec![0.0; 6]),
+        wrench_frame: model.tool_frame().unwrap(),
+    };
+    let sim_settings =
+        SimulationSettings { duration: 4.0, record_every: 1000, ..Default::default() };
+    let mut q0 = DVector::zeros(4);
+    q0.rows_mut(1, 3).copy_from(&theta0());
+    let mut sim =
+        Simulation::new(model, c.clone(), inputs.clone(), sim_settings, q0, DVector::zeros(4))
+            .unwrap();
+    let (mut margin_min, mut flagged, mut theta2_signs) = (f64::INFINITY, 0usize, (false, false));
+    let mut target = vec![0.0; 3];
+    let mut rate = vec![0.0; 3];
+    let (mut estimate_max, mut base_max, mut final_gap) = (0.0_f64, 0.0_f64, 0.0);
+    while sim.steps_done() < sim.total_steps() {
+        sim.step().unwrap();
+        let (q, q_dot) = (sim.q().clone(), sim.q_dot().clone());
+        let theta = q.rows(1, 3).clone_owned();
+        let theta_dot = q_dot.rows(1, 3).clone_owned();
+        inputs.target.eval(sim.time(), &mut target, &mut rate);
+        // The same controller state at the same inputs (continuous control is memoryless).
+        let (margin, singular, _, _) = step_within_bound(&mut c, &theta, &theta_dot, &target);
+        let out = sim.controller().output();
+        assert_eq!(out.tau, c.output().tau, "the replayed step equals the simulation's");
+        assert!(out.base_estimate[0].is_finite());
+        estimate_max = estimate_max.max(out.base_estimate[0].abs());
+        base_max = base_max.max(q[0].abs());
+        final_gap = (out.base_estimate[0] - q[0]).abs();
+        margin_min = margin_min.min(margin);
+        flagged += usize::from(singular);
+        theta2_signs.0 |= theta[1] > 0.0;
+        theta2_signs.1 |= theta[1] < 0.0;
+    }
+    assert!(margin_min < 1e-5, "the arm reaches the stretched posture: margin {margin_min:e}");
+    assert!(flagged > 0, "the singularity is flagged (threshold 1e-4)");
+    assert!(theta2_signs.0 && theta2_signs.1, "θ₂ passes through 0: {theta2_signs:?}");
+    // The quasi-static estimate never runs away near the singularity: it stays within the
+    // deflection the plant really reached (measured: 7.1e-3 vs 1.7e-2 rad; the arm is
+    // still creeping towards the stretched equilibrium at 4 s, gap 4.5e-3 rad).
+    assert!(estimate_max <= base_max, "estimate {estimate_max:e} vs plant {base_max:e}");
+    assert!(final_gap < 1e-2, "{final_gap:e}");
+}
+
+/// bench_6p7 through a wrist-type singularity: with θ₄ = θ₆ = 0 the axes of joints 3, 5
+/// and 7 line up (three equal Jacobian columns, rank 5 < 6 for the pose task).
+#[test]
+fn bench_6p7_through_a_wrist_singularity_keeps_torques_bounded() {
+    use flexbase::controller::SpatialPoseTask;
+    use nalgebra::Matrix3;
+    let model = crate::common::bench_models::bench_6p7();
+    let task = Task::Pose(SpatialPoseTask {
+        frame: model.tool_frame().unwrap(),
+        translational_stiffness: Matrix3::from_diagonal_element(1000.0),
+        rotational_stiffness: Matrix3::from_diagonal_element(100.0),
+        damping: DMatrix::from_diagonal(&DVector::from_row_slice(&[
+            60.0, 60.0, 60.0, 6.0, 6.0, 6.0,
+        ])),
+    });
+    let settings = ControllerSettings { iterations: Iterations::Fixed(5), ..Default::default() };
+    let mut c = Controller::new(model, task, settings).unwrap();
+    let regular = [0.3, 0.8, 0.1, -0.7, -0.5, 0.5, 0.7];
+    let at = |s: f64| {
+        let mut t = DVector::from_row_slice(&regular);
+        t[3] = s;
+        t[5] = s;
+        t
+    };
+    let mut target = c.target_at(&at(0.4));
+    target[0] += 0.05;
+    target[2] -= 0.03;
+    let theta_dot = DVector::from_row_slice(&[0.2, -0.1, 0.3, 0.5, -0.2, 0.5, 0.1]);
+    let mut margins = Vec::new();
+    for k in -10..=10 {
+        let s = 0.04 * k as f64;
+        let (margin, singular, _, _) = step_within_bound(&mut c, &at(s), &theta_dot, &target);
+        margins.push((s, margin, singular));
+    }
+    let (_, m0, flagged) = margins[10];
+    assert!(m0 < 1e-14 && flagged, "θ₄ = θ₆ = 0: margin {m0:e}, flagged {flagged}");
+    for &(s, margin, singular) in &margins {
+        if s.abs() > 0.03 {
+            assert!(!singular && margin > 1e-8, "s = {s}: margin {margin:e}, flagged {singular}");
+        }
+    }
+    assert!(margins[11].1 < margins[12].1 && margins[9].1 < margins[8].1);
+    // The fully stretched arm (θ = 0: all z axes on one line) is far more singular, still
+    // with bounded torques.
+    let (margin, singular, _, _) =
+        step_within_bound(&mut c, &DVector::zeros(7), &theta_dot, &target);
+    assert!(margin < 1e-14 && singular);
+}
