@@ -380,8 +380,9 @@ fn figure(
             _ => None,
         };
     }
-    let caption = if axes.len() > 2 {
-        let rest: Vec<&str> = axes[2..].iter().map(|a| a.key.as_str()).collect();
+    let rest: Vec<&str> =
+        axes.iter().skip(2).filter(|a| a.values.len() > 1).map(|a| a.key.as_str()).collect();
+    let caption = if !rest.is_empty() {
         format!(
             "e_t at the end of each run; each cell is the largest over {} (grey: a failed run)",
             rest.join(", ")

@@ -249,7 +249,8 @@ pub fn run(
     if let Some(e) = failure {
         f.push(format!("the simulation stopped: {e}"));
     }
-    if !(report.energy_residual_max < ENERGY_RESIDUAL_BOUND) {
+    // NaN fails too.
+    if report.energy_residual_max.is_nan() || report.energy_residual_max >= ENERGY_RESIDUAL_BOUND {
         f.push(format!(
             "energy residual {:.3e} J is not below {ENERGY_RESIDUAL_BOUND:e} J",
             report.energy_residual_max

@@ -111,3 +111,34 @@ fn scenario_errors_name_the_key_path() {
     let e = build_error("step = 0.001", "step = nan");
     assert!(e.contains("simulation.step"), "{e}");
 }
+
+/// The `oscillation` target shape (soak runs): starts at rest, swings between 0 and 1 with
+/// its period, and its rate is the derivative of its value (the energy audit's moving-
+/// target power uses the rate).
+#[test]
+fn oscillation_shape_rate_is_its_derivative_and_bad_periods_name_the_key() {
+    use flexbase::sim::Shape;
+    let shape = Shape::Oscillation { start: 1.0, period: 4.0 };
+    assert_eq!(shape.value_and_rate(0.5), (0.0, 0.0));
+    let (v, r) = shape.value_and_rate(3.0);
+    assert!((v - 1.0).abs() < 1e-15 && r.abs() < 1e-15, "half a period in: ({v}, {r})");
+    let h = 1e-6;
+    for t in [1.001, 1.7, 2.9, 4.2, 8.8] {
+        let (_, rate) = shape.value_and_rate(t);
+        let fd = (shape.value_and_rate(t + h).0 - shape.value_and_rate(t - h).0) / (2.0 * h);
+        assert!((rate - fd).abs() < 1e-8, "t = {t}: rate {rate} vs {fd}");
+    }
+    let with = |shape: &str| PAPER_SIM1.replace("shape = \"prefiltered_step\"", shape);
+    let spec = ScenarioSpec::from_toml_str(&with("shape = \"oscillation\"\nperiod = 5.0")).unwrap();
+    let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+    assert_eq!(s.inputs.target.shape, Shape::Oscillation { start: 0.0, period: 5.0 });
+    for (text, key) in [
+        ("shape = \"oscillation\"\nperiod = 0.0", "target.period"),
+        ("shape = \"oscillation\"\nperiod = nan", "target.period"),
+        ("shape = \"ramp\"\nperiod = 2.0", "target.period"),
+    ] {
+        let spec = ScenarioSpec::from_toml_str(&with(text)).unwrap();
+        let e = spec.build(flexbase::builtin::paper_model()).err().unwrap().to_string();
+        assert!(e.contains(key), "{text}: {e}");
+    }
+}
