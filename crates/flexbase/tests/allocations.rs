@@ -249,3 +249,25 @@ fn soak_harness_runs_both_scenarios_within_its_bounds() {
     let bad = soak::SoakConfig { rate: 0.0, ..Default::default() };
     assert!(soak::run(&bad, thread_allocations, |_, _| {}).unwrap_err().contains("--rate"));
 }
+
+/// The soak's joint-limit bound: the first joint outside its position, velocity or effort
+/// limit is found and named (the simulator does not enforce limits; the soak reports them).
+#[test]
+fn soak_limit_check_finds_and_names_the_first_violation() {
+    use flexbase::JointLimits;
+    use soak::{limit_violation, LimitKind};
+    let limits =
+        JointLimits { lower: Some(-1.0), upper: Some(1.0), velocity: Some(2.0), effort: Some(5.0) };
+    let joints = vec![("base".to_string(), JointLimits::default()), ("elbow".to_string(), limits)];
+    let (q, q_dot) = (DVector::from_row_slice(&[9.0, 0.5]), DVector::from_row_slice(&[9.0, 1.0]));
+    assert_eq!(limit_violation(&joints, &q, &q_dot, &[4.0], 1), None, "the base has no limits");
+    let v = limit_violation(&joints, &q, &q_dot, &[6.0], 1).unwrap();
+    assert_eq!((v.joint, v.kind, v.value), (1, LimitKind::Effort, 6.0));
+    let v =
+        limit_violation(&joints, &q, &DVector::from_row_slice(&[0.0, -3.0]), &[0.0], 1).unwrap();
+    assert_eq!((v.kind, v.value), (LimitKind::Velocity, -3.0));
+    let v =
+        limit_violation(&joints, &DVector::from_row_slice(&[0.0, 1.5]), &q_dot, &[0.0], 1).unwrap();
+    assert_eq!(v.kind, LimitKind::Position);
+    assert!(v.describe(&joints).contains("`elbow` at 1.5000"), "{}", v.describe(&joints));
+}

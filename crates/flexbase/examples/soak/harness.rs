@@ -101,8 +101,10 @@ pub struct SoakReport {
     pub speed_peak: (f64, f64),
     /// Whether the run was long enough for the drift check.
     pub drift_checked: bool,
-    /// The first time (s) some joint left its model limits, and which.
-    pub first_limit_violation: Option<(f64, String)>,
+    /// The joints' names and model limits (base first, then arm).
+    pub joints: Vec<(String, flexbase::JointLimits)>,
+    /// The first time (s) some joint left its model limits, and how.
+    pub first_limit_violation: Option<(f64, LimitViolation)>,
     /// Wall time (s).
     pub wall_time: f64,
     /// Every bound that failed, described.
@@ -181,6 +183,7 @@ pub fn run(
         base_peak: (0.0, 0.0),
         speed_peak: (0.0, 0.0),
         drift_checked: false,
+        joints: joints.clone(),
         first_limit_violation: None,
         wall_time: 0.0,
         failures: Vec::new(),
@@ -273,8 +276,8 @@ pub fn run(
             ));
         }
     }
-    if let Some((t, what)) = &report.first_limit_violation {
-        f.push(format!("first limit violation at t = {t:.3} s: {what}"));
+    if let Some((t, v)) = &report.first_limit_violation {
+        f.push(format!("first limit violation at t = {t:.3} s: {}", v.describe(&joints)));
     }
     report.drift_checked = period.is_some_and(|p| config.duration >= 20.0 * p);
     if report.drift_checked {
@@ -295,27 +298,62 @@ pub fn run(
     Ok(report)
 }
 
-/// The first joint outside its position, velocity or (arm) effort limit, described.
-fn limit_violation(
+/// A joint outside one of its model limits (recorded without allocating, described
+/// after the run).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LimitViolation {
+    /// Joint index (base first, then arm).
+    pub joint: usize,
+    /// Which limit.
+    pub kind: LimitKind,
+    /// The value that left it (rad or m, rad/s or m/s, N·m or N).
+    pub value: f64,
+}
+
+/// Which joint limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitKind {
+    /// Position (`lower`, `upper`).
+    Position,
+    /// Velocity magnitude.
+    Velocity,
+    /// Effort magnitude of the commanded arm torque.
+    Effort,
+}
+
+impl LimitViolation {
+    /// One line naming the joint, the value and the limit.
+    pub fn describe(&self, joints: &[(String, flexbase::JointLimits)]) -> String {
+        let (name, l) = &joints[self.joint];
+        let v = self.value;
+        match self.kind {
+            LimitKind::Position => {
+                format!("`{name}` at {v:.4}, limits [{:?}, {:?}]", l.lower, l.upper)
+            }
+            LimitKind::Velocity => format!("`{name}` moving at {v:.4}, limit {:?}", l.velocity),
+            LimitKind::Effort => format!("`{name}` commanded {v:.4}, effort limit {:?}", l.effort),
+        }
+    }
+}
+
+/// The first joint outside its position, velocity or (arm) effort limit.
+pub fn limit_violation(
     joints: &[(String, flexbase::JointLimits)],
     q: &nalgebra::DVector<f64>,
     q_dot: &nalgebra::DVector<f64>,
     tau_max: &[f64],
     m: usize,
-) -> Option<String> {
-    for (i, (name, l)) in joints.iter().enumerate() {
-        if l.lower.is_some_and(|lo| q[i] < lo) || l.upper.is_some_and(|hi| q[i] > hi) {
-            return Some(format!("`{name}` at {:.4}, limits [{:?}, {:?}]", q[i], l.lower, l.upper));
+) -> Option<LimitViolation> {
+    for (joint, (_, l)) in joints.iter().enumerate() {
+        let at = |kind, value| Some(LimitViolation { joint, kind, value });
+        if l.lower.is_some_and(|lo| q[joint] < lo) || l.upper.is_some_and(|hi| q[joint] > hi) {
+            return at(LimitKind::Position, q[joint]);
         }
-        if l.velocity.is_some_and(|v| q_dot[i].abs() > v) {
-            return Some(format!("`{name}` moving at {:.4}, limit {:?}", q_dot[i], l.velocity));
+        if l.velocity.is_some_and(|v| q_dot[joint].abs() > v) {
+            return at(LimitKind::Velocity, q_dot[joint]);
         }
-        if i >= m && l.effort.is_some_and(|e| tau_max[i - m] > e) {
-            return Some(format!(
-                "`{name}` commanded {:.4}, effort limit {:?}",
-                tau_max[i - m],
-                l.effort
-            ));
+        if joint >= m && l.effort.is_some_and(|e| tau_max[joint - m] > e) {
+            return at(LimitKind::Effort, tau_max[joint - m]);
         }
     }
     None

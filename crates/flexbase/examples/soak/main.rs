@@ -127,7 +127,10 @@ fn main() {
         println!("q[{i:>2}] range           [{lo:+.6e}, {hi:+.6e}]");
     }
     match &report.first_limit_violation {
-        Some((t, what)) => println!("joint limits          first left at t = {t:.3} s: {what}"),
+        Some((t, v)) => println!(
+            "joint limits          first left at t = {t:.3} s: {}",
+            v.describe(&report.joints)
+        ),
         None => println!("joint limits          never left"),
     }
     println!(
