@@ -93,8 +93,12 @@ pub struct SoakReport {
     pub peak_memory_kib: Option<u64>,
     /// Smallest and largest value of each q (base, then arm; m or rad).
     pub q_range: Vec<(f64, f64)>,
-    /// The largest |q̇_i| (m/s or rad/s).
+    /// The largest |q̇_i| (m/s or rad/s) over all joints.
     pub q_dot_max: f64,
+    /// The largest |q̇_i| of each joint (m/s or rad/s).
+    pub q_dot_max_joint: Vec<f64>,
+    /// The largest |τ_i| of each arm joint (N·m or N).
+    pub tau_max_joint: Vec<f64>,
     /// Peak ‖x_b‖_K (√J) in the second and the last tenth of the run.
     pub base_peak: (f64, f64),
     /// Peak |θ̇|∞ (rad/s) in the second and the last tenth of the run.
@@ -166,7 +170,6 @@ pub fn run(
     let kb = sim.plant().base_stiffness().clone();
     let joints: Vec<(String, flexbase::JointLimits)> =
         sim.plant().joints().iter().map(|j| (j.name.clone(), j.limits)).collect();
-    let mut tau_max_joint = vec![0.0_f64; nv - m];
     let step = 1.0 / config.rate;
     let warm_up = ((config.warm_up / step).round() as usize).min(total);
     let tenth = (total / 10).max(1);
@@ -180,6 +183,8 @@ pub fn run(
         peak_memory_kib: None,
         q_range: sim.q().iter().map(|&q| (q, q)).collect(),
         q_dot_max: 0.0,
+        q_dot_max_joint: vec![0.0; nv],
+        tau_max_joint: vec![0.0; nv - m],
         base_peak: (0.0, 0.0),
         speed_peak: (0.0, 0.0),
         drift_checked: false,
@@ -206,7 +211,7 @@ pub fn run(
                 report.energy_residual_max.max(sim.energy_residual().abs());
             for (i, &t) in sim.controller().output().tau.iter().enumerate() {
                 report.tau_max = report.tau_max.max(t.abs());
-                tau_max_joint[i] = tau_max_joint[i].max(t.abs());
+                report.tau_max_joint[i] = report.tau_max_joint[i].max(t.abs());
             }
             let (q, q_dot) = (sim.q(), sim.q_dot());
             let mut base = 0.0;
@@ -222,13 +227,14 @@ pub fn run(
                 r.0 = r.0.min(q[i]);
                 r.1 = r.1.max(q[i]);
                 report.q_dot_max = report.q_dot_max.max(q_dot[i].abs());
+                report.q_dot_max_joint[i] = report.q_dot_max_joint[i].max(q_dot[i].abs());
                 if i >= m {
                     speed = speed.max(q_dot[i].abs());
                 }
             }
             if report.first_limit_violation.is_none() {
                 report.first_limit_violation =
-                    limit_violation(&joints, q, q_dot, &tau_max_joint, m)
+                    limit_violation(&joints, q, q_dot, &report.tau_max_joint, m)
                         .map(|what| (sim.time(), what));
             }
             let window = (k - 1) / tenth;
@@ -273,6 +279,20 @@ pub fn run(
                 "joint `{name}` ranged over [{lo:.4}, {hi:.4}], outside its limits [{}, {}]",
                 limits.lower.map_or("-inf".into(), |l| l.to_string()),
                 limits.upper.map_or("inf".into(), |u| u.to_string())
+            ));
+        }
+    }
+    for (i, (name, limits)) in joints.iter().enumerate() {
+        if let Some(v) = limits.velocity.filter(|v| report.q_dot_max_joint[i] > *v) {
+            f.push(format!(
+                "joint `{name}` moved at up to {:.4}, above its velocity limit {v}",
+                report.q_dot_max_joint[i]
+            ));
+        }
+        if let Some(e) = limits.effort.filter(|e| i >= m && report.tau_max_joint[i - m] > *e) {
+            f.push(format!(
+                "joint `{name}` was commanded up to {:.4}, above its effort limit {e}",
+                report.tau_max_joint[i - m]
             ));
         }
     }
