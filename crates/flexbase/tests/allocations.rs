@@ -271,3 +271,55 @@ fn warmed_up_newton_steps_do_not_allocate_on_six_base_dof_or_in_the_fallback() {
     });
     assert_eq!(fallback, Some(NewtonFallback::IndefiniteHessian));
 }
+
+#[path = "../examples/soak/harness.rs"]
+mod soak;
+
+fn thread_allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
+
+/// The soak example's code path (`examples/soak`), for 2 simulated seconds on both
+/// scenarios: every bound holds, nothing allocates after the warm-up, and the run does
+/// move (the target oscillates).
+#[test]
+fn soak_harness_runs_both_scenarios_within_its_bounds() {
+    for model in [soak::SoakModel::Paper, soak::SoakModel::Bench6p7] {
+        let config = soak::SoakConfig { model, duration: 2.0, rate: 1000.0, warm_up: 0.2 };
+        let mut calls = 0;
+        let report = soak::run(&config, thread_allocations, |_, _| calls += 1).unwrap();
+        assert!(report.failures.is_empty(), "{}: {:?}", model.name(), report.failures);
+        assert_eq!(report.steps, 2000);
+        assert_eq!(report.allocations, 0);
+        assert!(calls >= 10, "progress at every tenth: {calls}");
+        // Measured: 9e-13 J (paper), 1.3e-9 J (bench_6p7, from its first 0.1 s).
+        assert!(report.energy_residual_max < 1e-8, "{}", report.energy_residual_max);
+        assert!(report.tau_max.is_finite() && report.tau_max > 0.0);
+        assert!(report.q_dot_max > 1e-3, "{}: the target moves the arm", model.name());
+        assert!(!report.drift_checked, "2 s is too short for the drift check");
+    }
+    let bad = soak::SoakConfig { rate: 0.0, ..Default::default() };
+    assert!(soak::run(&bad, thread_allocations, |_, _| {}).unwrap_err().contains("--rate"));
+}
+
+/// The soak's joint-limit bound: the first joint outside its position, velocity or effort
+/// limit is found and named (the simulator does not enforce limits; the soak reports them).
+#[test]
+fn soak_limit_check_finds_and_names_the_first_violation() {
+    use flexbase::JointLimits;
+    use soak::{limit_violation, LimitKind};
+    let limits =
+        JointLimits { lower: Some(-1.0), upper: Some(1.0), velocity: Some(2.0), effort: Some(5.0) };
+    let joints = vec![("base".to_string(), JointLimits::default()), ("elbow".to_string(), limits)];
+    let (q, q_dot) = (DVector::from_row_slice(&[9.0, 0.5]), DVector::from_row_slice(&[9.0, 1.0]));
+    assert_eq!(limit_violation(&joints, &q, &q_dot, &[4.0], 1), None, "the base has no limits");
+    let v = limit_violation(&joints, &q, &q_dot, &[6.0], 1).unwrap();
+    assert_eq!((v.joint, v.kind, v.value), (1, LimitKind::Effort, 6.0));
+    let v =
+        limit_violation(&joints, &q, &DVector::from_row_slice(&[0.0, -3.0]), &[0.0], 1).unwrap();
+    assert_eq!((v.kind, v.value), (LimitKind::Velocity, -3.0));
+    let v =
+        limit_violation(&joints, &DVector::from_row_slice(&[0.0, 1.5]), &q_dot, &[0.0], 1).unwrap();
+    assert_eq!(v.kind, LimitKind::Position);
+    assert!(v.describe(&joints).contains("`elbow` at 1.5000"), "{}", v.describe(&joints));
+}

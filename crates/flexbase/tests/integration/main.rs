@@ -11,3 +11,4 @@ mod nullspace;
 mod panda;
 mod properties;
 mod simulation;
+mod sweep;
