@@ -17,14 +17,14 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,189 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 49,764 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,722 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 13,459 | | |
-//! | control step, bench_6p7, Newton 2 steps | 40,147 | ≤ N = 3 (37,125) | |
-//! | control step, paper model, Newton 2 steps | 13,330 | ≤ N = 3 (13,701) | |
-//! | plant RK4 step, bench_1p3 | 16,441 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 46,642 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,176 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 49,663 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,067 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 13,426 | | |
+//! | control step, bench_6p7, Newton 2 steps | 39,629 | ≤ N = 3 (36,339) | |
+//! | control step, paper model, Newton 2 steps | 13,129 | ≤ N = 3 (13,426) | |
+//! | plant RK4 step, bench_1p3 | 16,605 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 47,201 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //! | plant RK4 step, panda_6dof | 50,138 | | |
 //!
 //! Both control steps and both plant steps meet their targets. The plant's forward dynamics
@@ -35,7 +35,7 @@
 //! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
 //! control steps were 21,102 (1+3) and 122,229 (6+7).
 //! Newton meets its cost target on the paper model (and bench_1p3) but not on bench_6p7
-//! (+8 %, see below).
+//! (+9 %, see below).
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
 //!
@@ -45,20 +45,20 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 8,481 | 4.8e-2 | 8,355 | 7.5e-3 | 23,369 |
-//! | fixed point N = 2 | 1.9e-2 | 11,091 | 2.3e-3 | 10,903 | 2.3e-4 | 30,247 |
-//! | fixed point N = 3 | 2.7e-3 | 13,701 | 1.1e-4 | 13,451 | 8.7e-6 | 37,125 |
-//! | fixed point N = 4 | 3.8e-4 | 16,311 | 5.2e-6 | 15,999 | 3.4e-7 | 44,003 |
-//! | fixed point N = 5 | 5.3e-5 | 18,921 | 2.5e-7 | 18,547 | 1.3e-8 | 50,881 |
-//! | fixed point N = 6 | 7.4e-6 | 21,531 | 1.2e-8 | 21,095 | 5.1e-10 | 57,755 |
-//! | fixed point N = 7 | 1.0e-6 | 24,141 | 5.7e-10 | 23,639 | 2.0e-11 | 64,629 |
-//! | fixed point N = 8 | 1.4e-7 | 26,751 | 2.7e-11 | 26,183 | 7.7e-13 | 71,497 |
-//! | Newton, 1 step | 2.8e-7 | 9,761 | 8.2e-5 | 9,635 | 1.5e-5 | 28,887 |
-//! | Newton, 2 steps | 2.7e-15 | 13,330 | 5.7e-13 | 13,142 | 1.4e-14 | 40,147 |
-//! | Newton, 3 steps | 1.5e-16 | 16,899 | 1.4e-16 | 16,649 | 5.1e-16 | 51,407 |
+//! | fixed point N = 1 | 1.4e-1 | 8,354 | 4.8e-2 | 8,228 | 7.5e-3 | 23,015 |
+//! | fixed point N = 2 | 1.9e-2 | 10,890 | 2.3e-3 | 10,702 | 2.3e-4 | 29,677 |
+//! | fixed point N = 3 | 2.7e-3 | 13,426 | 1.1e-4 | 13,176 | 8.7e-6 | 36,339 |
+//! | fixed point N = 4 | 3.8e-4 | 15,962 | 5.2e-6 | 15,650 | 3.4e-7 | 43,001 |
+//! | fixed point N = 5 | 5.3e-5 | 18,498 | 2.5e-7 | 18,124 | 1.3e-8 | 49,663 |
+//! | fixed point N = 6 | 7.4e-6 | 21,034 | 1.2e-8 | 20,598 | 5.1e-10 | 56,321 |
+//! | fixed point N = 7 | 1.0e-6 | 23,570 | 5.7e-10 | 23,068 | 2.0e-11 | 62,979 |
+//! | fixed point N = 8 | 1.4e-7 | 26,106 | 2.7e-11 | 25,538 | 7.7e-13 | 69,631 |
+//! | Newton, 1 step | 2.8e-7 | 9,634 | 8.2e-5 | 9,508 | 1.5e-5 | 28,559 |
+//! | Newton, 2 steps | 2.1e-15 | 13,129 | 5.7e-13 | 12,941 | 1.4e-14 | 39,629 |
+//! | Newton, 3 steps | 0.0e0 | 16,624 | 2.7e-16 | 16,374 | 8.8e-17 | 50,645 |
 //!
 //! Two Newton steps beat the paper's N = 3 in cost on the two 1-DoF bases and miss it by
-//! 8 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
+//! 9 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
 //! the shared `cholesky_in_place` factor + solve, ~1,900), for 10⁸ times less error.
 //!
 //! Criterion medians of the same run (2026-12-13, the 2-core machine shared with parallel
