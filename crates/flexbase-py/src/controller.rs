@@ -42,6 +42,7 @@ pub struct PyController {
 pub struct PyStepResult {
     output: ControlOutput,
     variant: Variant,
+    estimator: flexbase::controller::Estimator,
 }
 
 /// The base estimate's diagnostics of one control step.
@@ -199,9 +200,10 @@ impl PyController {
         base_deflection: Option<VectorArg<'_>>,
     ) -> PyResult<PyStepResult> {
         let variant = self.inner.settings().variant;
+        let estimator = self.inner.settings().estimator;
         let out =
             self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
-        Ok(PyStepResult { output: out.clone(), variant })
+        Ok(PyStepResult { output: out.clone(), variant, estimator })
     }
 
     /// The commanded torques τ (n,) alone (N·m, N): `step(...).tau` without building the
@@ -452,7 +454,8 @@ impl PyStepResult {
     /// The keys and values of `flexbase torque ... --json`: variant, tau, tau_gravity,
     /// tau_stiffness, tau_damping, base_estimate, iterations, converged, residual,
     /// contraction_estimate, task_error, status, error_bound, singular_jacobian, saturated,
-    /// torque_limited, rate_limited.
+    /// torque_limited, rate_limited, tau_nullspace, nullspace_potential, estimator,
+    /// newton_fallback.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let o = &self.output;
@@ -474,6 +477,10 @@ impl PyStepResult {
         d.set_item("saturated", o.saturated)?;
         d.set_item("torque_limited", self.torque_limited(py))?;
         d.set_item("rate_limited", self.rate_limited(py))?;
+        d.set_item("tau_nullspace", convert::vector(py, &o.tau_nullspace))?;
+        d.set_item("nullspace_potential", o.nullspace_potential)?;
+        d.set_item("estimator", self.estimator.name())?;
+        d.set_item("newton_fallback", o.diagnostics.newton_fallback.map(|f| f.name()))?;
         Ok(d)
     }
 
