@@ -35,7 +35,9 @@
 //! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
 //! control steps were 21,102 (1+3) and 122,229 (6+7).
 //! Newton meets its cost target on the paper model (and bench_1p3) but not on bench_6p7
-//! (+9 %, see below).
+//! (+9 %, see below; +7 % after the Cholesky kernels moved to raw slices: Newton 2 39,195
+//! against N = 3 36,546 on bench_6p7, paper Newton 2 12,933). Counts move by about ±1 %
+//! between builds with code layout alone (the same source measured 13,189 and 13,176).
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
 //!

@@ -79,45 +79,62 @@ pub fn forward_dynamics_after_kinematics<'d>(
 ///
 /// # Errors
 /// The first non-positive (or non-finite) pivot.
+///
+/// # Panics
+/// If `a` is not square (a caller bug).
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), DynamicsError> {
     let n = a.nrows();
+    assert_eq!(a.ncols(), n, "cholesky_in_place needs a square matrix");
+    // Column-major: entry (i, j) is at j·n + i. Row j of L is read along a stride, so the
+    // products below run over columns k < j of rows i and j.
+    let m = &mut a.as_mut_slice()[..n * n];
     for j in 0..n {
-        let mut d = a[(j, j)];
+        let mut d = m[j * n + j];
         for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+            let l = m[k * n + j];
+            d -= l * l;
         }
         if !(d > 0.0 && d.is_finite()) {
             return Err(DynamicsError::SingularMassMatrix { pivot: j, value: d });
         }
         let l = d.sqrt();
-        a[(j, j)] = l;
+        m[j * n + j] = l;
+        let inv = 1.0 / l;
         for i in j + 1..n {
-            let mut s = a[(i, j)];
+            let mut s = m[j * n + i];
             for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
+                s -= m[k * n + i] * m[k * n + j];
             }
-            a[(i, j)] = s / l;
-            a[(j, i)] = 0.0;
+            m[j * n + i] = s * inv;
+            m[i * n + j] = 0.0;
         }
     }
     Ok(())
 }
 
 /// Solves `L Lᵀ x = b` in place for a factor from [`cholesky_in_place`].
+///
+/// # Panics
+/// If the sizes differ (a caller bug).
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[(i, k)] * b[k];
+    assert_eq!(b.len(), n, "cholesky_solve_in_place: b has {} entries, L is {n}×{n}", b.len());
+    let m = &l.as_slice()[..n * n];
+    let x = &mut b.as_mut_slice()[..n];
+    // L y = b: forward, column by column (axpy on the rows below).
+    for j in 0..n {
+        let y = x[j] / m[j * n + j];
+        x[j] = y;
+        for i in j + 1..n {
+            x[i] -= m[j * n + i] * y;
         }
-        b[i] = s / l[(i, i)];
     }
+    // Lᵀ x = y: backward, a dot product with column i of L below the diagonal.
     for i in (0..n).rev() {
-        let mut s = b[i];
+        let mut s = x[i];
         for k in i + 1..n {
-            s -= l[(k, i)] * b[k];
+            s -= m[i * n + k] * x[k];
         }
-        b[i] = s / l[(i, i)];
+        x[i] = s / m[i * n + i];
     }
 }
