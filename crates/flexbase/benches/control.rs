@@ -68,18 +68,29 @@
 //! N=3 2.06 µs, bench_6p7 N=5 6.96 µs, paper N=3 2.10 µs, bench_6p7 N=3 6.02 µs,
 //! bench_6p7 newton 1 4.37 µs, bench_6p7 newton 2 6.26 µs, paper newton 2 2.15 µs.
 //!
-//! ## Criterion medians (2026-12-13, 2-core machine busy with parallel builds: ±30 %,
-//! measured one optimisation step before the final counts above)
+//! ## Criterion medians (2026-12-14 00:09 UTC, the other core idle, load ≈ 1; this
+//! shared VM still swings ±40 % between sessions, so compare within one run)
+//!
+//! `cargo bench -p flexbase --bench control -- "paper_closed_loop|control_step|plant_rk4"`
 //!
 //! | bench | median |
 //! |---|---:|
-//! | control_step bench_1p3 N=3 | 3.66 µs |
-//! | control_step bench_6p7 N=5 | 13.6 µs |
-//! | control_step paper N=3 | 4.24 µs |
-//! | plant_rk4_step bench_1p3 | 7.49 µs |
-//! | plant_rk4_step bench_6p7 | 28.4 µs |
-//! | paper_closed_loop_1s, sampled 1 kHz | 13.0 ms (77× real time) |
-//! | paper_closed_loop_1s, sampled 1 kHz, audit | 26.3 ms (38× real time) |
+//! | control_step bench_1p3 N=3 | 2.40 µs |
+//! | control_step bench_6p7 N=5 | 9.12 µs |
+//! | control_step panda_6dof N=5 | 9.22 µs (target ≤ 10 µs) |
+//! | control_step paper N=3 | 2.45 µs |
+//! | plant_rk4_step bench_1p3 | 2.92 µs (MuJoCo: about 7 µs) |
+//! | plant_rk4_step bench_6p7 | 7.55 µs (MuJoCo: about 12 µs) |
+//! | paper_closed_loop_1s, sampled 1 kHz | 5.77 ms (173× real time; target ≥ 300×) |
+//! | paper_closed_loop_1s, sampled 1 kHz, audit | 13.3 ms (75× real time) |
+//!
+//! The closed loop misses its target. Per 1 ms step it costs about 34,000 instructions
+//! (callgrind over `flexbase simulate` of a 1 s sampled paper_sim1): the N = 3 control step
+//! 11,900, four ABA evaluations 10,700 (2,700 each on the 4-body paper model, whose planar
+//! structure the general 6-D recursion does not exploit), joint placements 2,000, the
+//! stage bookkeeping and signals about 6,000, the trace row 1,300. At this machine's
+//! ~6 instructions/ns that is ~5.8 µs; 300× needs 3.3 µs. Earlier: 13.0 ms (77×) with
+//! RNEA + CRBA + Cholesky under load.
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]
