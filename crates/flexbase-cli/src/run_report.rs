@@ -3,14 +3,15 @@
 
 use std::time::Instant;
 
-use flexbase::controller::{Estimator, Iterations, Variant};
+use flexbase::controller::Variant;
 use flexbase::scenario::Scenario;
-use flexbase::sim::{ControlMode, Integrator, Trace};
+use flexbase::sim::{RunSummary, Trace};
 use serde_json::{json, Value};
 
 use crate::failure::Failure;
 
-/// A finished run.
+/// A finished run: its summary (the library's [`RunSummary`], the `runs[]` object of
+/// `summary.json`) and what figures and claims read.
 pub struct Run {
     /// Run name (e.g. `sim1_proposed_n3`).
     pub name: String,
@@ -20,8 +21,8 @@ pub struct Run {
     pub iterations: usize,
     /// Whether the controller ran in tolerance mode.
     pub tolerance: Option<f64>,
-    /// The base estimator (`Estimator::FixedPoint` for reference and ideal too).
-    pub estimator: Estimator,
+    /// The summary (steady state, energy residual, settings).
+    pub summary: RunSummary,
     /// The trace.
     pub trace: Trace,
     /// Final plant state.
@@ -32,8 +33,6 @@ pub struct Run {
     pub wall_time: f64,
     /// Simulated duration (s).
     pub duration: f64,
-    /// Settings description.
-    pub settings: Value,
 }
 
 /// Simulates `scenario` (whose initial state is resolved) under the name `name`.
@@ -42,20 +41,9 @@ pub fn simulate(
     scenario: Scenario,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Run, Failure> {
-    let variant = scenario.controller.settings().variant;
+    let controller = scenario.controller.settings().clone();
     let (iterations, tolerance) = iterations_of(&scenario);
-    let estimator = match variant {
-        Variant::Proposed => scenario.controller.settings().estimator,
-        _ => Estimator::FixedPoint,
-    };
-    let s = &scenario.settings;
-    let settings = json!({
-        "duration": s.duration,
-        "step": s.step,
-        "integrator": match s.integrator { Integrator::Rk4 => "rk4", Integrator::SemiImplicitEuler => "semi_implicit_euler" },
-        "control": match s.control { ControlMode::Continuous => "continuous".to_string(), ControlMode::Sampled { rate } => format!("sampled at {rate} Hz") },
-    });
-    let duration = s.duration;
+    let settings = scenario.settings.clone();
     let start = Instant::now();
     let mut sim =
         scenario.into_simulation().map_err(|e| Failure::input(format!("run `{name}`: {e}")))?;
@@ -63,94 +51,56 @@ pub fn simulate(
     let wall_time = start.elapsed().as_secs_f64();
     let q_final = sim.q().clone();
     let q_dot_final = sim.q_dot().clone();
+    let summary = RunSummary::new(name, &controller, &settings, sim.trace(), &q_final);
     Ok(Run {
         name: name.to_string(),
-        variant,
+        variant: controller.variant,
         iterations,
         tolerance,
-        estimator,
+        summary,
         trace: sim.into_trace(),
         q_final,
         q_dot_final,
         wall_time,
-        duration,
-        settings,
+        duration: settings.duration,
     })
 }
 
 /// The `iterations` and `tolerance` of a run summary: N (the cap in tolerance mode; 0 for
 /// the reference and ideal variants) and the tolerance in tolerance mode.
 pub fn iterations_of(scenario: &Scenario) -> (usize, Option<f64>) {
-    let settings = scenario.controller.settings();
-    let (iterations, tolerance) = match settings.iterations {
-        Iterations::Fixed(n) => (n, None),
-        Iterations::Tolerance { tolerance, max_iterations } => (max_iterations, Some(tolerance)),
-    };
-    (if settings.variant == Variant::Proposed { iterations } else { 0 }, tolerance)
+    flexbase::sim::summary::reported_iterations(scenario.controller.settings())
 }
 
 impl Run {
-    /// Base deflection columns' final values: (true x_b, estimate x̄_b).
+    /// Base deflection's final values: (true x_b, estimate x̄_b).
     pub fn final_base(&self) -> (Vec<f64>, Vec<f64>) {
-        let (_, m, _, _) = self.trace.dims();
-        let names: Vec<&str> = self
-            .trace
-            .columns
-            .iter()
-            .filter(|c| c.name.starts_with("base_estimate_"))
-            .map(|c| c.name.as_str())
-            .collect();
-        let xb = self.q_final.iter().take(m).copied().collect();
-        let est = names.iter().map(|n| self.trace.last(n).unwrap_or(0.0)).collect();
-        (xb, est)
+        let s = &self.summary.steady_state;
+        (s.x_b.clone(), s.x_b_estimate.clone())
     }
 
-    /// Steady-state translational error (m): the final `e_t`.
+    /// Steady-state translational error (m): the final `e_t` (NaN if not finite).
     pub fn e_t(&self) -> f64 {
-        self.trace.last("e_t").unwrap_or(f64::NAN)
+        self.summary.steady_state.e_t.unwrap_or(f64::NAN)
     }
-    /// Steady-state orientation error (rad): the final `e_r`.
+    /// Steady-state orientation error (rad): the final `e_r` (NaN if not finite).
     pub fn e_r(&self) -> f64 {
-        self.trace.last("e_r").unwrap_or(f64::NAN)
+        self.summary.steady_state.e_r.unwrap_or(f64::NAN)
     }
-    /// The largest |energy-balance residual| over the run (J).
+    /// The largest |energy-balance residual| over the run (J; NaN if not finite).
     pub fn energy_residual_max(&self) -> f64 {
-        self.trace.max_abs("energy_residual").unwrap_or(f64::NAN)
+        self.summary.energy_residual_max.unwrap_or(f64::NAN)
     }
 
-    /// The `runs[]` object of `summary.json`.
+    /// The `runs[]` object of `summary.json`: the summary plus `wall_time_s` and
+    /// `real_time_factor`.
     pub fn to_json(&self) -> Value {
-        let (xb, est) = self.final_base();
-        json!({
-            "name": self.name,
-            "controller": self.variant.name(),
-            "iterations": self.iterations,
-            "tolerance": self.tolerance,
-            "estimator": self.estimator.name(),
-            "newton_steps": match self.estimator {
-                Estimator::Newton { steps } => Some(steps),
-                Estimator::FixedPoint => None,
-            },
-            "steady_state": {
-                "e_t": finite(self.e_t()),
-                "e_r": finite(self.e_r()),
-                "x_b": xb,
-                "x_b_estimate": est,
-            },
-            "energy_residual_max": finite(self.energy_residual_max()),
-            "settings": self.settings,
-            "wall_time_s": self.wall_time,
-            "real_time_factor": self.duration / self.wall_time.max(1e-12),
-        })
-    }
-}
-
-/// A JSON number, or null for a non-finite value (never printed as NaN).
-pub fn finite(x: f64) -> Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        Value::Null
+        let mut v = serde_json::to_value(&self.summary).unwrap_or(Value::Null);
+        if let Some(o) = v.as_object_mut() {
+            o.insert("wall_time_s".into(), json!(self.wall_time));
+            o.insert("real_time_factor".into(), json!(self.duration / self.wall_time.max(1e-12)));
+        }
+        v
     }
 }
 

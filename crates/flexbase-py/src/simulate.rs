@@ -3,8 +3,7 @@
 
 use std::time::Instant;
 
-use flexbase::controller::{Iterations, Variant};
-use flexbase::sim::{ControlMode, Integrator, Trace};
+use flexbase::sim::{RunSummary, Trace};
 use nalgebra::DVector;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -15,58 +14,39 @@ use crate::scenario::{resolve_initial, PyScenario};
 
 /// A finished run, before conversion to Python.
 struct Run {
-    name: String,
-    variant: Variant,
-    iterations: usize,
-    tolerance: Option<f64>,
+    summary: RunSummary,
     trace: Trace,
     q_final: DVector<f64>,
     q_dot_final: DVector<f64>,
     wall_time: f64,
-    duration: f64,
-    integrator: &'static str,
-    control: String,
-    step: f64,
-}
-
-/// `None` for a non-finite value (the CLI writes JSON null).
-fn finite(x: f64) -> Option<f64> {
-    x.is_finite().then_some(x)
 }
 
 impl Run {
+    /// The library's [`RunSummary`] as a dict, plus the timing keys the CLI adds.
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let (_, m, _, _) = self.trace.dims();
-        let x_b: Vec<f64> = self.q_final.iter().take(m).copied().collect();
-        let estimate: Vec<f64> = self
-            .trace
-            .columns
-            .iter()
-            .filter(|c| c.name.starts_with("base_estimate_"))
-            .map(|c| c.values.last().copied().unwrap_or(0.0))
-            .collect();
-        let last = |name: &str| self.trace.last(name).unwrap_or(f64::NAN);
+        let s = &self.summary;
         let steady = PyDict::new(py);
-        steady.set_item("e_t", finite(last("e_t")))?;
-        steady.set_item("e_r", finite(last("e_r")))?;
-        steady.set_item("x_b", x_b)?;
-        steady.set_item("x_b_estimate", estimate)?;
+        steady.set_item("e_t", s.steady_state.e_t)?;
+        steady.set_item("e_r", s.steady_state.e_r)?;
+        steady.set_item("x_b", &s.steady_state.x_b)?;
+        steady.set_item("x_b_estimate", &s.steady_state.x_b_estimate)?;
         let settings = PyDict::new(py);
-        settings.set_item("duration", self.duration)?;
-        settings.set_item("step", self.step)?;
-        settings.set_item("integrator", self.integrator)?;
-        settings.set_item("control", &self.control)?;
+        settings.set_item("duration", s.settings.duration)?;
+        settings.set_item("step", s.settings.step)?;
+        settings.set_item("integrator", s.settings.integrator)?;
+        settings.set_item("control", &s.settings.control)?;
         let d = PyDict::new(py);
-        d.set_item("name", &self.name)?;
-        d.set_item("controller", self.variant.name())?;
-        d.set_item("iterations", self.iterations)?;
-        d.set_item("tolerance", self.tolerance)?;
+        d.set_item("name", &s.name)?;
+        d.set_item("controller", s.controller)?;
+        d.set_item("iterations", s.iterations)?;
+        d.set_item("tolerance", s.tolerance)?;
+        d.set_item("estimator", s.estimator)?;
+        d.set_item("newton_steps", s.newton_steps)?;
         d.set_item("steady_state", steady)?;
-        let residual = self.trace.max_abs("energy_residual").unwrap_or(f64::NAN);
-        d.set_item("energy_residual_max", finite(residual))?;
+        d.set_item("energy_residual_max", s.energy_residual_max)?;
         d.set_item("settings", settings)?;
         d.set_item("wall_time_s", self.wall_time)?;
-        d.set_item("real_time_factor", self.duration / self.wall_time.max(1e-12))?;
+        d.set_item("real_time_factor", s.settings.duration / self.wall_time.max(1e-12))?;
         Ok(d)
     }
 }
@@ -80,8 +60,9 @@ impl Run {
 ///   `contraction`, `storage` J, `energy_<term>` J, `energy_residual` J);
 /// - `"units"`: column name → unit string (as in the CLI's `trace.csv` header);
 /// - `"summary"`: the CLI's `summary.json` `runs[]` object (`name`, `controller`,
-///   `iterations`, `tolerance`, `steady_state` {`e_t`, `e_r`, `x_b`, `x_b_estimate`},
-///   `energy_residual_max`, `settings`, `wall_time_s`, `real_time_factor`);
+///   `iterations`, `tolerance`, `estimator`, `newton_steps`, `steady_state` {`e_t`, `e_r`,
+///   `x_b`, `x_b_estimate`}, `energy_residual_max`, `settings`, `wall_time_s`,
+///   `real_time_factor`; the library's `flexbase::sim::RunSummary`);
 /// - `"q_final"`, `"q_dot_final"`: the final plant state (all DoF, base first).
 ///
 /// A `from_scenario` initial state is resolved first (that scenario is simulated). The GIL
@@ -109,25 +90,8 @@ pub fn simulate<'py>(
     let sc = s.inner;
     let name = name.unwrap_or_else(|| sc.name.clone());
     let run = py.detach(move || -> PyResult<Run> {
-        let settings = sc.controller.settings().clone();
-        let variant = settings.variant;
-        let (iterations, tolerance) = match settings.iterations {
-            Iterations::Fixed(n) => (n, None),
-            Iterations::Tolerance { tolerance, max_iterations } => {
-                (max_iterations, Some(tolerance))
-            }
-        };
-        let iterations = if variant == Variant::Proposed { iterations } else { 0 };
-        let st = &sc.settings;
-        let integrator = match st.integrator {
-            Integrator::Rk4 => "rk4",
-            Integrator::SemiImplicitEuler => "semi_implicit_euler",
-        };
-        let control = match st.control {
-            ControlMode::Continuous => "continuous".to_string(),
-            ControlMode::Sampled { rate } => format!("sampled at {rate} Hz"),
-        };
-        let (duration, step) = (st.duration, st.step);
+        let controller = sc.controller.settings().clone();
+        let settings = sc.settings.clone();
         let start = Instant::now();
         let mut sim =
             sc.into_simulation().map_err(|e| errors::value(format!("run `{name}`: {e}")))?;
@@ -135,20 +99,8 @@ pub fn simulate<'py>(
         let wall_time = start.elapsed().as_secs_f64();
         let q_final = sim.q().clone();
         let q_dot_final = sim.q_dot().clone();
-        Ok(Run {
-            name,
-            variant,
-            iterations,
-            tolerance,
-            trace: sim.into_trace(),
-            q_final,
-            q_dot_final,
-            wall_time,
-            duration,
-            integrator,
-            control,
-            step,
-        })
+        let summary = RunSummary::new(&name, &controller, &settings, sim.trace(), &q_final);
+        Ok(Run { summary, trace: sim.into_trace(), q_final, q_dot_final, wall_time })
     })?;
     let trace = PyDict::new(py);
     let units = PyDict::new(py);

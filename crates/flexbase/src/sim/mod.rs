@@ -11,6 +11,7 @@
 //! repeatable, and a step allocates nothing after [`Simulation::new`].
 
 pub mod signal;
+pub mod summary;
 pub mod trace;
 
 use nalgebra::DVector;
@@ -24,6 +25,7 @@ use crate::jacobian::frame_jacobian;
 use crate::kinematics::{forward_kinematics, joint_kinematics};
 use crate::model::Model;
 pub use signal::{Shape, Signal};
+pub use summary::RunSummary;
 pub use trace::Trace;
 
 /// Fixed-step integrator.

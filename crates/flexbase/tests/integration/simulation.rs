@@ -154,3 +154,47 @@ fn oscillation_shape_rate_is_its_derivative_and_bad_periods_name_the_key() {
         assert!(e.contains(key), "{text}: {e}");
     }
 }
+
+/// The run summary reads the end of the run: x_b from the final state, x̄_b and the errors
+/// from the trace's last row, the largest |energy residual| over every row; N is 0 for the
+/// reference variant and the cap in tolerance mode; a Newton run names its steps.
+#[test]
+fn run_summary_reports_the_end_of_the_run_and_the_iteration_rules() {
+    use flexbase::controller::Estimator;
+    use flexbase::sim::RunSummary;
+    let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+    spec.simulation.duration = Some(0.3);
+    let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+    let (controller, settings) = (s.controller.settings().clone(), s.settings.clone());
+    let mut sim =
+        Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+    sim.run(|_, _| {}).unwrap();
+    let summary = RunSummary::new("short", &controller, &settings, sim.trace(), sim.q());
+    let trace = sim.trace();
+    assert_eq!(summary.controller, "proposed");
+    assert_eq!((summary.iterations, summary.tolerance), (3, None));
+    assert_eq!((summary.estimator, summary.newton_steps), ("fixed_point", None));
+    assert_eq!(summary.steady_state.x_b, vec![sim.q()[0]]);
+    assert_eq!(
+        summary.steady_state.x_b_estimate,
+        vec![trace.last("base_estimate_base_tilt").unwrap()]
+    );
+    assert_eq!(summary.steady_state.e_t, trace.last("e_t"));
+    assert_eq!(summary.energy_residual_max, trace.max_abs("energy_residual"));
+    assert_eq!(
+        (summary.settings.integrator, summary.settings.control.as_str()),
+        ("rk4", "continuous")
+    );
+    let reference = ControllerSettings { variant: Variant::Reference, ..controller.clone() };
+    let r = RunSummary::new("r", &reference, &settings, trace, sim.q());
+    assert_eq!((r.controller, r.iterations), ("reference", 0));
+    let tolerance = ControllerSettings {
+        iterations: Iterations::Tolerance { tolerance: 1e-9, max_iterations: 40 },
+        ..controller.clone()
+    };
+    let t = RunSummary::new("t", &tolerance, &settings, trace, sim.q());
+    assert_eq!((t.iterations, t.tolerance), (40, Some(1e-9)));
+    let newton = ControllerSettings { estimator: Estimator::Newton { steps: 2 }, ..controller };
+    let n = RunSummary::new("n", &newton, &settings, trace, sim.q());
+    assert_eq!((n.estimator, n.newton_steps), ("newton", Some(2)));
+}
