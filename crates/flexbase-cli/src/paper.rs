@@ -212,13 +212,17 @@ fn summary_markdown(runs: &[&Run], claims: &[Claim]) -> String {
             "| {} | {} | {} | {:.3e} | {:.3e} | {} | {} | {:.1e} | {:.0} |\n",
             r.name,
             r.variant.name(),
-            if r.tolerance.is_some() { "conv.".to_string() } else { r.iterations.to_string() },
+            if r.summary.tolerance.is_some() {
+                "conv.".to_string()
+            } else {
+                r.summary.iterations.to_string()
+            },
             r.e_t(),
             r.e_r(),
             fmt_vec(&xb),
             fmt_vec(&est),
             r.energy_residual_max(),
-            r.duration / r.wall_time.max(1e-12)
+            r.real_time_factor()
         ));
     }
     s.push_str(

@@ -17,11 +17,7 @@ pub struct Run {
     pub name: String,
     /// The variant.
     pub variant: Variant,
-    /// Estimate iterations (N; the cap in tolerance mode; 0 for reference and ideal).
-    pub iterations: usize,
-    /// Whether the controller ran in tolerance mode.
-    pub tolerance: Option<f64>,
-    /// The summary (steady state, energy residual, settings).
+    /// The summary: iterations, tolerance, steady state, energy residual, settings.
     pub summary: RunSummary,
     /// The trace.
     pub trace: Trace,
@@ -31,8 +27,6 @@ pub struct Run {
     pub q_dot_final: nalgebra::DVector<f64>,
     /// Wall time (s).
     pub wall_time: f64,
-    /// Simulated duration (s).
-    pub duration: f64,
 }
 
 /// Simulates `scenario` (whose initial state is resolved) under the name `name`.
@@ -42,7 +36,6 @@ pub fn simulate(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Run, Failure> {
     let controller = scenario.controller.settings().clone();
-    let (iterations, tolerance) = iterations_of(&scenario);
     let settings = scenario.settings.clone();
     let start = Instant::now();
     let mut sim =
@@ -55,21 +48,12 @@ pub fn simulate(
     Ok(Run {
         name: name.to_string(),
         variant: controller.variant,
-        iterations,
-        tolerance,
         summary,
         trace: sim.into_trace(),
         q_final,
         q_dot_final,
         wall_time,
-        duration: settings.duration,
     })
-}
-
-/// The `iterations` and `tolerance` of a run summary: N (the cap in tolerance mode; 0 for
-/// the reference and ideal variants) and the tolerance in tolerance mode.
-pub fn iterations_of(scenario: &Scenario) -> (usize, Option<f64>) {
-    flexbase::sim::summary::reported_iterations(scenario.controller.settings())
 }
 
 impl Run {
@@ -92,13 +76,18 @@ impl Run {
         self.summary.energy_residual_max.unwrap_or(f64::NAN)
     }
 
+    /// Simulated time over wall time.
+    pub fn real_time_factor(&self) -> f64 {
+        self.summary.settings.duration / self.wall_time.max(1e-12)
+    }
+
     /// The `runs[]` object of `summary.json`: the summary plus `wall_time_s` and
     /// `real_time_factor`.
     pub fn to_json(&self) -> Value {
         let mut v = serde_json::to_value(&self.summary).unwrap_or(Value::Null);
         if let Some(o) = v.as_object_mut() {
             o.insert("wall_time_s".into(), json!(self.wall_time));
-            o.insert("real_time_factor".into(), json!(self.duration / self.wall_time.max(1e-12)));
+            o.insert("real_time_factor".into(), json!(self.real_time_factor()));
         }
         v
     }

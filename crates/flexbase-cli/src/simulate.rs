@@ -51,7 +51,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
         run.e_t(),
         run.e_r(),
         run.energy_residual_max(),
-        run.duration / run.wall_time.max(1e-12),
+        run.real_time_factor(),
         args.out.display()
     );
     Ok(())

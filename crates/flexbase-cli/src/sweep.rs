@@ -227,7 +227,8 @@ fn build_points(sweep: &Sweep, dir: Option<&std::path::Path>) -> Result<Vec<Poin
 fn run_point(scenario_name: &str, point: Point) -> Outcome {
     let Point { index, parameters, scenario } = point;
     let controller = scenario.controller.settings().variant.name();
-    let (iterations, tolerance) = run_report::iterations_of(&scenario);
+    let (iterations, tolerance) =
+        flexbase::sim::summary::reported_iterations(scenario.controller.settings());
     let m = scenario.plant.base_dof();
     let name = format!("{scenario_name}[{index}]");
     match run_report::simulate(&name, scenario, |_, _| {}) {

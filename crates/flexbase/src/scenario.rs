@@ -881,9 +881,8 @@ fn build_nullspace(
     }
     let ns =
         NullSpacePotential { stiffness, damping, posture: DVector::from_column_slice(posture) };
-    if let Some((setting, reason)) = ns.problem(n) {
-        let key = setting.rsplit(' ').next().unwrap_or(setting);
-        return Err(invalid(&format!("{path}.{key}"), reason));
+    if let Some((field, reason)) = ns.problem(n) {
+        return Err(invalid(&format!("{path}.{field}"), reason));
     }
     Ok(ns)
 }

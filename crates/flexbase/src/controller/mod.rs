@@ -233,9 +233,9 @@ pub enum ControllerConfigError {
         value: f64,
     },
     /// The null-space potential's gains or posture are unusable.
-    #[error("{setting} {reason}")]
+    #[error("nullspace {setting} {reason}")]
     InvalidNullSpace {
-        /// `nullspace stiffness`, `nullspace damping` or `nullspace posture`.
+        /// `stiffness`, `damping` or `posture`.
         setting: &'static str,
         /// What is wrong, with the value.
         reason: String,

@@ -44,12 +44,13 @@ impl NullSpacePotential {
         }
     }
 
-    /// Why these gains are not usable for an arm of `n` joints, or `None`.
+    /// Why these gains are not usable for an arm of `n` joints, or `None`: the field
+    /// (`stiffness`, `damping` or `posture`) and what is wrong with it.
     pub(crate) fn problem(&self, n: usize) -> Option<(&'static str, String)> {
         let sizes = [
-            ("nullspace stiffness", self.stiffness.nrows(), self.stiffness.ncols()),
-            ("nullspace damping", self.damping.nrows(), self.damping.ncols()),
-            ("nullspace posture", self.posture.len(), n),
+            ("stiffness", self.stiffness.nrows(), self.stiffness.ncols()),
+            ("damping", self.damping.nrows(), self.damping.ncols()),
+            ("posture", self.posture.len(), n),
         ];
         for (what, rows, cols) in sizes {
             if rows != n || cols != n {
@@ -60,10 +61,10 @@ impl NullSpacePotential {
             }
         }
         if let Some(v) = self.posture.iter().find(|v| !v.is_finite()) {
-            return Some(("nullspace posture", format!("must be finite, got {v}")));
+            return Some(("posture", format!("must be finite, got {v}")));
         }
         if !super::is_spd(&self.stiffness) {
-            return Some(("nullspace stiffness", "must be symmetric positive definite".into()));
+            return Some(("stiffness", "must be symmetric positive definite".into()));
         }
         if !is_psd(&self.damping) {
             return Some(("nullspace damping", "must be symmetric positive semi-definite".into()));
