@@ -8,7 +8,7 @@
 //! callgrind_annotate /tmp/cg.out | head   # total Ir / 1000 = instructions per call
 //! ```
 //!
-//! Usage: `control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant> <iterations>
+//! Usage: `control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant|closed_loop> <iterations>
 //! [ESTIMATOR]`; the control step uses N = 3 (N = 5 on bench_6p7 and panda_6dof, with the pose task), or
 //! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps).
 //! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
@@ -23,11 +23,18 @@ use std::process::ExitCode;
 
 use control_setups::{control_setup_with, ControlSetup, PlantRk4};
 use flexbase::controller::Estimator;
+use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
+use flexbase::sim::Simulation;
 use flexbase::Model;
 
 #[inline(never)]
 fn call_control(s: &mut ControlSetup) {
     black_box(s.controller.step(&s.theta, &s.theta_dot, &s.target, None).unwrap());
+}
+
+#[inline(never)]
+fn call_sim_step(sim: &mut Simulation) {
+    sim.step().unwrap();
 }
 
 #[inline(never)]
@@ -84,6 +91,26 @@ fn main() -> ExitCode {
             for _ in 0..iterations {
                 call_plant(&mut p, &model);
             }
+        }
+        "closed_loop" => {
+            // The paper's simulation 1 as `benches/control.rs` runs it: RK4 at 1 ms, N = 3
+            // sampled at 1 kHz, no energy audit (the model argument must be `paper`).
+            if args[1] != "paper" {
+                eprintln!("closed_loop runs the paper's simulation 1: use the model `paper`");
+                return ExitCode::from(2);
+            }
+            let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+            spec.simulation.duration = Some(iterations as f64 * 1e-3);
+            spec.simulation.control = Some("sampled".into());
+            spec.simulation.energy_audit = Some(false);
+            let s = spec.build(model).unwrap();
+            let mut sim =
+                Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0)
+                    .unwrap();
+            for _ in 0..iterations {
+                call_sim_step(&mut sim);
+            }
+            black_box(sim.q()[0]);
         }
         other => {
             eprintln!("unknown call `{other}`");
