@@ -56,8 +56,28 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
 /// that need them, so a kinematics-only caller does not pay for them.
 #[track_caller]
 pub(crate) fn joint_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
-    let nv = model.dof();
-    assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
+    joint_kinematics_prefix(model, data, q, model.dof());
+}
+
+/// [`joint_kinematics`] for the first `count` joints only (their parents come first, so
+/// this is the placement of the sub-chain they form; the later joints keep what they had).
+/// The controller's estimate passes use it for the base joints alone.
+#[track_caller]
+pub(crate) fn joint_kinematics_prefix(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    count: usize,
+) {
+    assert_eq!(
+        q.len(),
+        model.dof(),
+        "q has {} entries, the model has {} DoF",
+        q.len(),
+        model.dof()
+    );
+    assert!(count <= model.dof(), "{count} joints of {}", model.dof());
+    let nv = count;
     let hints = model.hints();
     // Slices of one known length let the compiler drop most bounds checks in the loop.
     let q = &q.as_slice()[..nv];
@@ -70,17 +90,20 @@ pub(crate) fn joint_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>)
     let sincos = &mut data.joint_sin_cos[..nv];
     for i in 0..nv {
         let joint = &joints[i];
-        let (parent_r, parent_p) = match joint.parent {
-            Some(p) => (rotations[p], positions[p]),
-            None => (Matrix3::identity(), Vector3::zeros()),
+        // Placement of the joint frame before its own motion (a root joint's is its
+        // placement in the world: no product with the identity).
+        let (r0, p0) = match joint.parent {
+            Some(p) => {
+                let (parent_r, parent_p) = (rotations[p], positions[p]);
+                let r0 = if pure_translation[i] {
+                    parent_r
+                } else {
+                    parent_r * joint.placement.rotation.matrix()
+                };
+                (r0, parent_p + parent_r * joint.placement.translation.vector)
+            }
+            None => (*joint.placement.rotation.matrix(), joint.placement.translation.vector),
         };
-        // Placement of the joint frame before its own motion.
-        let r0 = if pure_translation[i] {
-            parent_r
-        } else {
-            parent_r * joint.placement.rotation.matrix()
-        };
-        let p0 = parent_p + parent_r * joint.placement.translation.vector;
         let axis_world = match aligned_axis[i] {
             Some((k, sign)) => r0.column(k) * sign,
             None => r0 * joint.axis.into_inner(),

@@ -11,7 +11,12 @@
 //! [`Estimator`] selects this iteration (the default) or Newton's method on the same
 //! fixed point ([`super::newton`]); both share the diagnostics below.
 
-use super::{Controller, ControllerConfigError};
+use nalgebra::{Matrix3, Vector3};
+
+use super::{Controller, ControllerConfigError, TaskPotential};
+use crate::jacobian::frame_jacobian_columns;
+use crate::kinematics::joint_kinematics_prefix;
+use crate::model::{JointKind, Model};
 
 /// How many iterations the estimator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -200,7 +205,110 @@ pub struct EstimatorDiagnostics {
     pub newton_fallback: Option<NewtonFallback>,
 }
 
+/// What an estimate pass at a new base deflection reuses from the first pass of the same
+/// cycle (the same θ).
+///
+/// When the base joints form a chain from the root whose last body carries the whole arm
+/// and the task frame, changing x_b moves that body and everything on it as one rigid
+/// body, by `ΔT = T_b(x) T_b(x_ref)⁻¹` with `T_b` the world placement of the last base
+/// body. A pass then needs only the base chain's kinematics: the task frame is moved by
+/// ΔT, and the carried mass's world first moment by `ΔR h + M Δp`, instead of placing
+/// every arm joint again. On the paper's model that is about a fifth of a pass; the result
+/// equals the direct evaluation to rounding (the tests compare both to 1e-12).
+#[derive(Clone, Debug)]
+pub(crate) struct MovedBase {
+    /// The model has that structure (and at least one base joint).
+    applies: bool,
+    /// The last base body (joint index m − 1).
+    body: usize,
+    /// World rotation and position (m) of the last base body at x_ref.
+    rotation: Matrix3<f64>,
+    position: Vector3<f64>,
+    /// World rotation and position (m) of the task frame at x_ref.
+    tool_rotation: Matrix3<f64>,
+    tool_position: Vector3<f64>,
+    /// Mass (kg) and world first moment `Σ mᵢcᵢ` (kg·m) at x_ref of the last base body
+    /// and everything it carries.
+    mass: f64,
+    moment: Vector3<f64>,
+}
+
+impl MovedBase {
+    pub(crate) fn new(model: &Model, frame: usize) -> Self {
+        let (m, nv) = (model.base_dof(), model.dof());
+        let joints = model.joints();
+        let chain = m >= 1
+            && joints[0].parent.is_none()
+            && (1..m).all(|i| joints[i].parent == Some(i - 1))
+            && model.supports(m - 1, nv - 1);
+        let carried = model.frames().get(frame).and_then(|f| f.parent).is_some_and(|b| b + 1 >= m);
+        Self {
+            applies: chain && carried,
+            body: m.saturating_sub(1),
+            rotation: Matrix3::identity(),
+            position: Vector3::zeros(),
+            tool_rotation: Matrix3::identity(),
+            tool_position: Vector3::zeros(),
+            mass: 0.0,
+            moment: Vector3::zeros(),
+        }
+    }
+}
+
 impl Controller {
+    /// Records, after a pass that placed every joint and computed the gravity torques at
+    /// the current `self.x`, what [`Controller::evaluate_moved_base`] reuses.
+    fn capture_moved_base(&mut self) {
+        let (mv, d, f) = (&mut self.moved, &self.data, self.task.frame());
+        let b = mv.body;
+        mv.rotation = d.joint_rotations[b];
+        mv.position = d.joint_positions[b];
+        mv.tool_rotation = d.frame_rotations[f];
+        mv.tool_position = d.frame_positions[f];
+        mv.mass = d.subtree_masses[b];
+        mv.moment = d.subtree_moments[b];
+    }
+
+    /// An intermediate estimate pass at `self.x` by the rigid-arm shortcut
+    /// ([`MovedBase`]; needs [`Controller::capture_moved_base`] at the same θ): leaves
+    /// `K_b T(x) = (∂V_c/∂x_b)ᵀ − g_b` in `self.x_new`. Places only the base joints; the
+    /// arm joints' placements in `self.data` are left stale (a full pass redoes them).
+    fn evaluate_moved_base(&mut self, target: &[f64]) {
+        let m = self.model.base_dof();
+        self.q.rows_mut(0, m).copy_from(&self.x);
+        joint_kinematics_prefix(&self.model, &mut self.data, &self.q, m);
+        let (mv, d) = (&self.moved, &mut self.data);
+        let b = mv.body;
+        let delta_r = d.joint_rotations[b] * mv.rotation.transpose();
+        let delta_p = d.joint_positions[b] - delta_r * mv.position;
+        let f = self.task.frame();
+        d.frame_rotations[f] = delta_r * mv.tool_rotation;
+        d.frame_positions[f] = delta_r * mv.tool_position + delta_p;
+        // g_b down the chain: the carried mass, then each lighter base body's own.
+        let g = self.model.gravity();
+        let (joints, bodies) = (self.model.joints(), self.model.bodies());
+        let mut mass = mv.mass;
+        let mut moment = delta_r * mv.moment + delta_p * mv.mass;
+        for i in (0..m).rev() {
+            let (r, p, a) = (d.joint_rotations[i], d.joint_positions[i], d.joint_axes[i]);
+            if i < b {
+                mass += bodies[i].mass;
+                moment += (p + r * bodies[i].center_of_mass) * bodies[i].mass;
+            }
+            d.gravity_torques[i] = match joints[i].kind {
+                JointKind::Revolute => -g.dot(&a.cross(&(moment - p * mass))),
+                JointKind::Prismatic => -mass * g.dot(&a),
+            };
+        }
+        frame_jacobian_columns(&self.model, d, f, m);
+        self.task.evaluate_columns(&self.data, target, &mut self.eval, m);
+        self.full_evaluation = false;
+        for i in 0..m {
+            self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
+        }
+        self.solve_base_stiffness();
+    }
+
     /// The map `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))` of (8) at base deflection
     /// `x` (m, rad), arm angles `theta` and `target`, written to `out`. Its fixed point is
     /// the quasi-static estimate. Allocation-free.
@@ -296,7 +404,15 @@ impl Controller {
             }
             // In fixed-N mode the last pass is known in advance and is the law's full
             // evaluation; other passes compute only what T needs.
-            self.evaluate_at_x(target, final_pass && fixed && k == cap);
+            let full = final_pass && fixed && k == cap;
+            if k >= 1 && !full && self.moved.applies {
+                self.evaluate_moved_base(target);
+            } else {
+                self.evaluate_at_x(target, full);
+                if k == 0 && self.moved.applies {
+                    self.capture_moved_base();
+                }
+            }
             let step = self.k_distance(&self.x_new, &self.x);
             if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
                 self.x.fill(0.0);

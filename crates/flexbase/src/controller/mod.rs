@@ -304,6 +304,10 @@ pub struct Controller {
     settings: ControllerSettings,
     /// Lower Cholesky factor of K_b.
     stiffness_factor: DMatrix<f64>,
+    /// K_b⁻¹ (column-major m×m), from the factor: a pass's solve is one product.
+    stiffness_inverse: Vec<f64>,
+    /// Scratch of length m.
+    scratch_m: Vec<f64>,
     q: DVector<f64>,
     x: DVector<f64>,
     x_new: DVector<f64>,
@@ -328,6 +332,8 @@ pub struct Controller {
     scratch_n2: Vec<f64>,
     /// Whether the last evaluation was a full one (all columns).
     full_evaluation: bool,
+    /// The rigid-arm shortcut of the estimate passes ([`base_estimate::MovedBase`]).
+    moved: base_estimate::MovedBase,
     /// The previous output torque, for the rate limit (valid when `has_last_tau`).
     last_tau: DVector<f64>,
     has_last_tau: bool,
@@ -444,9 +450,18 @@ impl Controller {
             .map_err(|_| ControllerConfigError::NotPositiveDefinite { what: "base stiffness" })?;
         let n = model.arm_dof();
         let data = Data::new(&model);
+        let mut stiffness_inverse = vec![0.0; m * m];
+        for j in 0..m {
+            let mut e = DVector::zeros(m);
+            e[j] = 1.0;
+            crate::dynamics::forward::cholesky_solve_in_place(&stiffness_factor, &mut e);
+            stiffness_inverse[j * m..(j + 1) * m].copy_from_slice(e.as_slice());
+        }
         Ok(Self {
             data,
             stiffness_factor,
+            stiffness_inverse,
+            scratch_m: vec![0.0; m],
             q: DVector::zeros(nv),
             x: DVector::zeros(m),
             x_new: DVector::zeros(m),
@@ -463,6 +478,7 @@ impl Controller {
             scratch_n: vec![0.0; n],
             scratch_n2: vec![0.0; n],
             full_evaluation: false,
+            moved: base_estimate::MovedBase::new(&model, task.frame()),
             last_tau: DVector::zeros(n),
             has_last_tau: false,
             output: ControlOutput {
@@ -539,7 +555,22 @@ impl Controller {
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
         self.evaluate_base_forces_at_x(target, full);
-        crate::dynamics::forward::cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
+        self.solve_base_stiffness();
+    }
+
+    /// `self.x_new ← K_b⁻¹ self.x_new`.
+    fn solve_base_stiffness(&mut self) {
+        let m = self.scratch_m.len();
+        let (inverse, b) = (&self.stiffness_inverse[..m * m], &mut self.scratch_m[..m]);
+        b.copy_from_slice(&self.x_new.as_slice()[..m]);
+        let x = &mut self.x_new.as_mut_slice()[..m];
+        for i in 0..m {
+            let mut s = 0.0;
+            for j in 0..m {
+                s += inverse[j * m + i] * b[j];
+            }
+            x[i] = s;
+        }
     }
 
     /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =

@@ -22,7 +22,7 @@ use crate::data::Data;
 use crate::dynamics::aba::aba_after_kinematics;
 use crate::dynamics::forward::DynamicsError;
 use crate::jacobian::frame_jacobian;
-use crate::kinematics::{forward_kinematics, joint_kinematics};
+use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
 use crate::model::Model;
 pub use signal::{Shape, Signal};
 pub use summary::RunSummary;
@@ -361,7 +361,12 @@ impl Simulation {
             self.base_true[i] = q[i];
         }
         let tl = self.inputs.target.len();
-        self.inputs.target.eval(t, &mut self.target[..tl], &mut self.target_rate[..tl]);
+        let at_state = matches!(which, Which::State);
+        // The target enters the law, the audit and (at the state) the recorded error; a
+        // sampled run's intermediate stages need none of them.
+        if control || audit || at_state {
+            self.inputs.target.eval(t, &mut self.target[..tl], &mut self.target_rate[..tl]);
+        }
         self.inputs.wrench.eval(t, &mut self.wrench[..6], &mut self.wrench_rate[..6]);
         if control {
             let out = self
@@ -370,15 +375,23 @@ impl Simulation {
                 .map_err(|source| SimulationError::Control { time: t, source })?;
             self.held_tau.copy_from(&out.tau);
         }
-        // One forward-kinematics pass serves the wrench Jacobian, the storage function, the
-        // recorded tool error (at the state) and the dynamics; an intermediate stage with
-        // neither a wrench nor the audit needs only the joint placements.
+        // One kinematics pass serves the wrench Jacobian, the storage function, the
+        // recorded tool error (at the state) and the dynamics. The audit places every
+        // frame; otherwise only the wrench frame (with a wrench) and, at the state, the
+        // task frame are placed; an intermediate stage with neither needs only the joints.
         // External joint torques τ_ext = Jᵀ F.
         let wrench_on = self.wrench[..6].iter().any(|w| *w != 0.0);
-        if wrench_on || audit || matches!(which, Which::State) {
+        if audit {
             forward_kinematics(&self.plant, &mut self.plant_data, q);
         } else {
             joint_kinematics(&self.plant, &mut self.plant_data, q);
+            if wrench_on {
+                update_frame_placement(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
+            }
+            if at_state {
+                let frame = self.controller.task().frame();
+                update_frame_placement(&self.plant, &mut self.plant_data, frame);
+            }
         }
         if wrench_on {
             let jac = frame_jacobian(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);

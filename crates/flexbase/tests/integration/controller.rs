@@ -430,3 +430,101 @@ fn spatial_pose_gradient_matches_finite_differences_of_the_potential() {
         }
     }
 }
+
+#[test]
+fn estimate_passes_by_the_rigid_arm_shortcut_equal_the_direct_map() {
+    // The estimate's passes after the first move the arm and task frame with the last
+    // base body instead of placing every joint again (`MovedBase`). Its N-step estimate and
+    // the torques must equal N applications of the direct map `fixed_point_map` to
+    // rounding: on the planar paper model, the Panda on its 6-DoF base with a pose task,
+    // and a random branching tree on a 3-DoF base with a position task, at random states.
+    use crate::common::{panda_mobile_6dof, random_tree_13};
+    use flexbase::controller::{PositionTask, SpatialPoseTask};
+    use nalgebra::Matrix3;
+    let mut rng = Rng::new(77);
+    let pose_task = |model: &Model| {
+        Task::Pose(SpatialPoseTask {
+            frame: model.tool_frame().unwrap(),
+            translational_stiffness: Matrix3::new(
+                900.0, 50.0, 0.0, 50.0, 700.0, 0.0, 0.0, 0.0, 800.0,
+            ),
+            rotational_stiffness: Matrix3::from_diagonal_element(60.0),
+            damping: DMatrix::identity(6, 6) * 20.0,
+        })
+    };
+    let position_task = |model: &Model| {
+        Task::Position(PositionTask {
+            frame: model.tool_frame().unwrap(),
+            stiffness: DMatrix::from_diagonal_element(3, 3, 500.0),
+            damping: DMatrix::identity(3, 3) * 10.0,
+        })
+    };
+    let paper = builtin::paper_model();
+    let panda = panda_mobile_6dof();
+    // Stiffened so that the iteration contracts (its random K_b is too soft for its masses).
+    let tree = random_tree_13();
+    let tree = tree
+        .with_base(tree.base_stiffness() * 1e3, tree.base_damping().clone())
+        .unwrap();
+    let cases: Vec<(Model, Task)> = vec![
+        (paper.clone(), Task::Planar(builtin::paper_task(&paper))),
+        (panda.clone(), pose_task(&panda)),
+        (tree.clone(), position_task(&tree)),
+    ];
+    for (model, task) in cases {
+        let (m, n) = (model.base_dof(), model.arm_dof());
+        for iterations in [1, 3, 5] {
+            let settings = ControllerSettings {
+                iterations: Iterations::Fixed(iterations),
+                ..Default::default()
+            };
+            let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
+            for _ in 0..3 {
+                let theta = DVector::from_iterator(
+                    n,
+                    (0..n)
+                        .map(|i| if model.name() == "paper_planar" { theta0()[i] } else { 0.3 })
+                        .map(|v| v + rng.uniform(-0.3, 0.3)),
+                );
+                let mut q = DVector::zeros(m + n);
+                q.rows_mut(m, n).copy_from(&theta);
+                let mut data = Data::new(&model);
+                forward_kinematics(&model, &mut data, &q);
+                let mut target = vec![0.0; task.target_len()];
+                task.target_at(&data, &mut target);
+                // Away from the target, so the task force pulls on the base too.
+                for (i, t) in target.iter_mut().take(3).enumerate() {
+                    *t += 0.05 * (i as f64 + 1.0);
+                }
+                let theta_dot = rng.vector(n, -0.5, 0.5);
+                let out = c.step(&theta, &theta_dot, &target, None).unwrap().clone();
+                let (mut x, mut next) = (DVector::zeros(m), DVector::zeros(m));
+                for _ in 0..iterations {
+                    c.fixed_point_map(&x, &theta, &target, &mut next);
+                    x.copy_from(&next);
+                }
+                let scale = x.amax().max(1e-6);
+                let err = (&out.base_estimate - &x).amax();
+                assert!(
+                    err <= 1e-12 * scale,
+                    "{} N = {iterations}: shortcut x̄ {} vs direct {} (|Δ| = {err:e})",
+                    model.name(),
+                    out.base_estimate,
+                    x
+                );
+                // The law at x̄ by a fresh reference-free evaluation: the ideal variant.
+                let ideal_settings =
+                    ControllerSettings { variant: Variant::Ideal, ..Default::default() };
+                let mut ideal =
+                    Controller::new(model.clone(), task.clone(), ideal_settings).unwrap();
+                let direct = ideal.step(&theta, &theta_dot, &target, Some(&x)).unwrap();
+                let tau_err = (&out.tau - &direct.tau).amax();
+                assert!(
+                    tau_err <= 1e-10 * direct.tau.amax().max(1.0),
+                    "{} N = {iterations}: τ differs by {tau_err:e}",
+                    model.name()
+                );
+            }
+        }
+    }
+}
