@@ -231,6 +231,12 @@ pub(crate) struct MovedBase {
     /// and everything it carries.
     mass: f64,
     moment: Vector3<f64>,
+    /// The arm columns of the task frame's Jacobian at x_ref (6 per arm DoF, linear rows
+    /// first, world axes): they turn with ΔR.
+    arm_jacobian: Vec<f64>,
+    /// Per arm joint, `v` with `g_j = −gᵀv` at x_ref (`a × (h − pM)` over its subtree for
+    /// revolute joints, `M a` for prismatic; kg·m², kg·m): at x, `g_j = −(ΔRᵀg)ᵀv`.
+    arm_gravity: Vec<Vector3<f64>>,
 }
 
 impl MovedBase {
@@ -251,13 +257,16 @@ impl MovedBase {
             tool_position: Vector3::zeros(),
             mass: 0.0,
             moment: Vector3::zeros(),
+            arm_jacobian: vec![0.0; 6 * (nv - m)],
+            arm_gravity: vec![Vector3::zeros(); nv - m],
         }
     }
 }
 
 impl Controller {
-    /// Records, after a pass that placed every joint and computed the gravity torques at
-    /// the current `self.x`, what [`Controller::evaluate_moved_base`] reuses.
+    /// Records, after a direct pass that placed every joint, computed the gravity torques
+    /// and every column of the frame Jacobian at the current `self.x`, what
+    /// [`Controller::evaluate_moved_base`] reuses.
     fn capture_moved_base(&mut self) {
         let (mv, d, f) = (&mut self.moved, &self.data, self.task.frame());
         let b = mv.body;
@@ -267,13 +276,26 @@ impl Controller {
         mv.tool_position = d.frame_positions[f];
         mv.mass = d.subtree_masses[b];
         mv.moment = d.subtree_moments[b];
+        let (m, nv) = (self.model.base_dof(), self.model.dof());
+        for (j, v) in (m..nv).zip(mv.arm_gravity.iter_mut()) {
+            let (mass, a) = (d.subtree_masses[j], d.joint_axes[j]);
+            *v = match self.model.joints()[j].kind {
+                JointKind::Revolute => {
+                    a.cross(&(d.subtree_moments[j] - d.joint_positions[j] * mass))
+                }
+                JointKind::Prismatic => a * mass,
+            };
+        }
+        mv.arm_jacobian.copy_from_slice(&d.jacobian.as_slice()[6 * m..6 * nv]);
     }
 
-    /// An intermediate estimate pass at `self.x` by the rigid-arm shortcut
-    /// ([`MovedBase`]; needs [`Controller::capture_moved_base`] at the same θ): leaves
-    /// `K_b T(x) = (∂V_c/∂x_b)ᵀ − g_b` in `self.x_new`. Places only the base joints; the
-    /// arm joints' placements in `self.data` are left stale (a full pass redoes them).
-    fn evaluate_moved_base(&mut self, target: &[f64]) {
+    /// An estimate pass at `self.x` by the rigid-arm shortcut ([`MovedBase`]; needs
+    /// [`Controller::capture_moved_base`] at the same θ): leaves `T(x)` in `self.x_new`.
+    /// With `full` it is the law's evaluation too: the arm columns of the Jacobian, the
+    /// arm's gravity torques and the gravity potential. Places only the base joints: the
+    /// arm joints' placements and the bodies' first moments in `self.data` are left stale
+    /// (the next cycle's first pass places everything again).
+    fn evaluate_moved_base(&mut self, target: &[f64], full: bool) {
         let m = self.model.base_dof();
         self.q.rows_mut(0, m).copy_from(&self.x);
         joint_kinematics_prefix(&self.model, &mut self.data, &self.q, m);
@@ -301,8 +323,24 @@ impl Controller {
             };
         }
         frame_jacobian_columns(&self.model, d, f, m);
-        self.task.evaluate_columns(&self.data, target, &mut self.eval, m);
-        self.full_evaluation = false;
+        let nv = self.model.dof();
+        if full {
+            // The arm's columns and gravity torques turn with ΔR; V_g = −gᵀΣmc.
+            let columns = d.jacobian.as_mut_slice()[6 * m..6 * nv].chunks_exact_mut(6);
+            for (col, reference) in columns.zip(mv.arm_jacobian.chunks_exact(6)) {
+                let lin = delta_r * Vector3::new(reference[0], reference[1], reference[2]);
+                let ang = delta_r * Vector3::new(reference[3], reference[4], reference[5]);
+                col.copy_from_slice(&[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]);
+            }
+            let g_ref = delta_r.transpose() * g;
+            for (t, v) in d.gravity_torques.as_mut_slice()[m..nv].iter_mut().zip(&mv.arm_gravity) {
+                *t = -g_ref.dot(v);
+            }
+            self.gravity_potential = -g.dot(&moment);
+        }
+        let columns = if full { nv } else { m };
+        self.task.evaluate_columns(&self.data, target, &mut self.eval, columns);
+        self.full_evaluation = full;
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
@@ -405,13 +443,15 @@ impl Controller {
             // In fixed-N mode the last pass is known in advance and is the law's full
             // evaluation; other passes compute only what T needs.
             let full = final_pass && fixed && k == cap;
-            if k >= 1 && !full && self.moved.applies {
-                self.evaluate_moved_base(target);
+            if k >= 1 && self.moved.applies {
+                self.evaluate_moved_base(target, full);
+            } else if self.moved.applies {
+                // The first pass: direct, with every Jacobian column for the shortcut.
+                self.evaluate_direct(target, full, true);
+                self.solve_base_stiffness();
+                self.capture_moved_base();
             } else {
                 self.evaluate_at_x(target, full);
-                if k == 0 && self.moved.applies {
-                    self.capture_moved_base();
-                }
             }
             let step = self.k_distance(&self.x_new, &self.x);
             if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {

@@ -332,6 +332,8 @@ pub struct Controller {
     scratch_n2: Vec<f64>,
     /// Whether the last evaluation was a full one (all columns).
     full_evaluation: bool,
+    /// The gravity potential V_g(x, θ) (J) of the last full evaluation.
+    gravity_potential: f64,
     /// The rigid-arm shortcut of the estimate passes ([`base_estimate::MovedBase`]).
     moved: base_estimate::MovedBase,
     /// The previous output torque, for the rate limit (valid when `has_last_tau`).
@@ -478,6 +480,7 @@ impl Controller {
             scratch_n: vec![0.0; n],
             scratch_n2: vec![0.0; n],
             full_evaluation: false,
+            gravity_potential: 0.0,
             moved: base_estimate::MovedBase::new(&model, task.frame()),
             last_tau: DVector::zeros(n),
             has_last_tau: false,
@@ -576,16 +579,32 @@ impl Controller {
     /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
     /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
     fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
+        self.evaluate_direct(target, full, full);
+    }
+
+    /// The direct evaluation behind [`Controller::evaluate_base_forces_at_x`]; with
+    /// `all_jacobian_columns` the frame Jacobian gets every column even when `full` is
+    /// false (the first pass of an estimate by the rigid-arm shortcut).
+    pub(super) fn evaluate_direct(
+        &mut self,
+        target: &[f64],
+        full: bool,
+        all_jacobian_columns: bool,
+    ) {
         let m = self.model.base_dof();
         let columns = if full { self.model.dof() } else { m };
         self.q.rows_mut(0, m).copy_from(&self.x);
         joint_kinematics(&self.model, &mut self.data, &self.q);
         let frame = self.task.frame();
         update_frame_placement(&self.model, &mut self.data, frame);
-        frame_jacobian_columns(&self.model, &mut self.data, frame, columns);
+        let jacobian_columns = if all_jacobian_columns { self.model.dof() } else { columns };
+        frame_jacobian_columns(&self.model, &mut self.data, frame, jacobian_columns);
         gravity_torques(&self.model, &mut self.data);
         self.task.evaluate_columns(&self.data, target, &mut self.eval, columns);
         self.full_evaluation = full;
+        if full {
+            self.gravity_potential = potential_energy(&self.model, &mut self.data);
+        }
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
@@ -777,32 +796,36 @@ impl Controller {
                 vk += 0.5 * self.x[i] * k[(i, j)] * self.x[j];
             }
         }
-        o.potential_v0 = vk + potential_energy(&self.model, &mut self.data) - self.eval.potential;
-        // Task velocity J_m θ̇, then the task force D_d J_m θ̇, then −J_mᵀ times it.
-        let jac = &self.eval.jacobian;
+        o.potential_v0 = vk + self.gravity_potential - self.eval.potential;
+        // Task velocity J_m θ̇, then the task force D_d J_m θ̇, then −J_mᵀ times it; on raw
+        // column-major slices (nalgebra's checked indexing costs as much as the products).
+        let jac = &self.eval.jacobian.as_slice()[..r * (m + n)];
+        let arm = &jac[r * m..];
+        let rates = &theta_dot.as_slice()[..n];
+        let velocity = &mut self.task_velocity.as_mut_slice()[..r];
+        velocity.fill(0.0);
+        for (col, td) in arm.chunks_exact(r).zip(rates) {
+            for (v, j) in velocity.iter_mut().zip(col) {
+                *v += j * td;
+            }
+        }
+        let dd = &self.task.damping().as_slice()[..r * r];
         let mut force = [0.0; 6];
-        for i in 0..r {
-            let mut s = 0.0;
-            for c in 0..n {
-                s += jac[(i, m + c)] * theta_dot[c];
-            }
-            self.task_velocity[i] = s;
-        }
-        let dd = self.task.damping();
-        for i in 0..r {
-            for j in 0..r {
-                force[i] += dd[(i, j)] * self.task_velocity[j];
+        for (col, v) in dd.chunks_exact(r).zip(velocity.iter()) {
+            for (f, d) in force.iter_mut().zip(col) {
+                *f += d * v;
             }
         }
-        for c in 0..n {
-            let col = jac.column(m + c);
+        let gravity = &self.data.gravity_torques.as_slice()[m..m + n];
+        let gradient = &self.eval.gradient.as_slice()[m..m + n];
+        for (c, col) in arm.chunks_exact(r).enumerate() {
             let mut s = 0.0;
-            for i in 0..r {
-                s += col[i] * force[i];
+            for (j, f) in col.iter().zip(&force) {
+                s += j * f;
             }
             o.tau_damping[c] = -s;
-            o.tau_gravity[c] = self.data.gravity_torques[m + c];
-            o.tau_stiffness[c] = -self.eval.gradient[m + c];
+            o.tau_gravity[c] = gravity[c];
+            o.tau_stiffness[c] = -gradient[c];
         }
         if let Some(ns) = &self.settings.nullspace {
             // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
@@ -821,13 +844,15 @@ impl Controller {
             o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
         }
         // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
-        for i in 0..r {
-            for j in 0..r {
+        let jjt = &mut self.jjt.as_mut_slice()[..r * r];
+        for j in 0..r {
+            for i in j..r {
                 let mut s = 0.0;
-                for c in 0..n {
-                    s += jac[(i, m + c)] * jac[(j, m + c)];
+                for col in arm.chunks_exact(r) {
+                    s += col[i] * col[j];
                 }
-                self.jjt[(i, j)] = s;
+                jjt[j * r + i] = s;
+                jjt[i * r + j] = s;
             }
         }
         let scale = (0..r).map(|i| self.jjt[(i, i)]).fold(0.0, f64::max).max(1e-300);

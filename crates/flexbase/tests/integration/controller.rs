@@ -463,9 +463,7 @@ fn estimate_passes_by_the_rigid_arm_shortcut_equal_the_direct_map() {
     let panda = panda_mobile_6dof();
     // Stiffened so that the iteration contracts (its random K_b is too soft for its masses).
     let tree = random_tree_13();
-    let tree = tree
-        .with_base(tree.base_stiffness() * 1e3, tree.base_damping().clone())
-        .unwrap();
+    let tree = tree.with_base(tree.base_stiffness() * 1e3, tree.base_damping().clone()).unwrap();
     let cases: Vec<(Model, Task)> = vec![
         (paper.clone(), Task::Planar(builtin::paper_task(&paper))),
         (panda.clone(), pose_task(&panda)),
