@@ -353,13 +353,9 @@ impl Simulation {
             Which::State => (&self.q, &self.q_dot),
             Which::Stage => (&self.stage_q, &self.stage_v),
         };
-        for i in 0..n {
-            self.theta[i] = q[m + i];
-            self.theta_dot[i] = v[m + i];
-        }
-        for i in 0..m {
-            self.base_true[i] = q[i];
-        }
+        self.theta.as_mut_slice().copy_from_slice(&q.as_slice()[m..m + n]);
+        self.theta_dot.as_mut_slice().copy_from_slice(&v.as_slice()[m..m + n]);
+        self.base_true.as_mut_slice().copy_from_slice(&q.as_slice()[..m]);
         let tl = self.inputs.target.len();
         let at_state = matches!(which, Which::State);
         // The target enters the law, the audit and (at the state) the recorded error; a
@@ -405,17 +401,22 @@ impl Simulation {
         } else {
             self.tau_ext.fill(0.0);
         }
-        let kb = self.plant.base_stiffness();
-        let db = self.plant.base_damping();
+        // τ = [−K_b x_b − D_b ẋ_b ; τ_held] + τ_ext, on raw column-major slices.
+        let kb = &self.plant.base_stiffness().as_slice()[..m * m];
+        let db = &self.plant.base_damping().as_slice()[..m * m];
+        let (qs, vs) = (&q.as_slice()[..m + n], &v.as_slice()[..m + n]);
+        let tau_ext = &self.tau_ext.as_slice()[..m + n];
+        let tau = &mut self.tau_full.as_mut_slice()[..m + n];
         for i in 0..m {
             let mut s = 0.0;
             for j in 0..m {
-                s += kb[(i, j)] * q[j] + db[(i, j)] * v[j];
+                s += kb[j * m + i] * qs[j] + db[j * m + i] * vs[j];
             }
-            self.tau_full[i] = -s + self.tau_ext[i];
+            tau[i] = -s + tau_ext[i];
         }
-        for i in 0..n {
-            self.tau_full[m + i] = self.held_tau[i] + self.tau_ext[m + i];
+        for ((t, held), ext) in tau[m..].iter_mut().zip(self.held_tau.as_slice()).zip(&tau_ext[m..])
+        {
+            *t = held + ext;
         }
         let mut sample = FieldSample::default();
         if audit {
@@ -486,9 +487,16 @@ impl Simulation {
                 let coefficients = [0.5, 0.5, 1.0];
                 for stage in 1..4 {
                     let c = coefficients[stage - 1];
+                    let (kq, kv) = (
+                        &self.k_q[stage - 1].as_slice()[..nv],
+                        &self.k_v[stage - 1].as_slice()[..nv],
+                    );
+                    let (q, v) = (&self.q.as_slice()[..nv], &self.q_dot.as_slice()[..nv]);
+                    let stage_q = &mut self.stage_q.as_mut_slice()[..nv];
+                    let stage_v = &mut self.stage_v.as_mut_slice()[..nv];
                     for i in 0..nv {
-                        self.stage_q[i] = self.q[i] + c * h * self.k_q[stage - 1][i];
-                        self.stage_v[i] = self.q_dot[i] + c * h * self.k_v[stage - 1][i];
+                        stage_q[i] = q[i] + c * h * kq[i];
+                        stage_v[i] = v[i] + c * h * kv[i];
                     }
                     let audit = self.settings.energy_audit;
                     let s = self.field(t + c * h, Which::Stage, continuous, audit)?;
@@ -496,17 +504,25 @@ impl Simulation {
                     self.k_v[stage].copy_from(&self.plant_data.ddq);
                     self.k_e[stage] = powers_array(&s.powers);
                 }
-                for i in 0..nv {
-                    self.q[i] += h / 6.0
-                        * (self.k_q[0][i]
-                            + 2.0 * self.k_q[1][i]
-                            + 2.0 * self.k_q[2][i]
-                            + self.k_q[3][i]);
-                    self.q_dot[i] += h / 6.0
-                        * (self.k_v[0][i]
-                            + 2.0 * self.k_v[1][i]
-                            + 2.0 * self.k_v[2][i]
-                            + self.k_v[3][i]);
+                let [k0, k1, k2, k3] = &self.k_q;
+                let (k0, k1, k2, k3) = (
+                    &k0.as_slice()[..nv],
+                    &k1.as_slice()[..nv],
+                    &k2.as_slice()[..nv],
+                    &k3.as_slice()[..nv],
+                );
+                for (i, q) in self.q.as_mut_slice()[..nv].iter_mut().enumerate() {
+                    *q += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
+                }
+                let [k0, k1, k2, k3] = &self.k_v;
+                let (k0, k1, k2, k3) = (
+                    &k0.as_slice()[..nv],
+                    &k1.as_slice()[..nv],
+                    &k2.as_slice()[..nv],
+                    &k3.as_slice()[..nv],
+                );
+                for (i, v) in self.q_dot.as_mut_slice()[..nv].iter_mut().enumerate() {
+                    *v += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
                 }
                 for j in 0..5 {
                     self.energy[j] += h / 6.0

@@ -146,26 +146,26 @@ impl Trace {
         };
         let cols = &mut self.columns;
         put(cols, row.time);
-        for v in row.q.iter() {
+        for v in row.q.as_slice() {
             put(cols, *v);
         }
-        for v in row.q_dot.iter() {
+        for v in row.q_dot.as_slice() {
             put(cols, *v);
         }
-        for v in row.output.tau.iter() {
+        for v in row.output.tau.as_slice() {
             put(cols, *v);
         }
-        for v in row.output.base_estimate.iter() {
+        for v in row.output.base_estimate.as_slice() {
             put(cols, *v);
         }
         for v in &row.target[..self.target_len] {
             put(cols, *v);
         }
         let e = row.true_error;
-        for v in e.iter() {
+        for v in e.as_slice() {
             put(cols, *v);
         }
-        for v in row.output.task_error.iter() {
+        for v in row.output.task_error.as_slice() {
             put(cols, *v);
         }
         let (e_t, e_r) = if self.planar {
