@@ -228,6 +228,130 @@ pub(crate) struct KernelHints {
     pub(crate) bodies: Vec<BodyHint>,
     /// Per frame: how its placement differs from its body frame.
     pub(crate) frames: Vec<FrameHint>,
+    /// The plane of motion, if the model is planar (see [`PlaneHint`]).
+    pub(crate) plane: Option<PlaneHint>,
+}
+
+/// Tolerance of the planarity test of [`PlaneHint::detect`]: the sine of the angle between
+/// a revolute axis and the normal, and the cosine of the angle between a prismatic axis
+/// and the normal, must not exceed it. Neglecting out-of-plane motion of that size changes
+/// the accelerations by about this much relative, far below what the model data resolve.
+pub(crate) const PLANAR_TOLERANCE: f64 = 1e-12;
+
+/// A planar model: every revolute joint turns about ±`normal` (world) in every
+/// configuration and every prismatic joint slides perpendicular to it, so the bodies move
+/// in planes ⊥ `normal` and the articulated-body algorithm can run on 3-D planar vectors
+/// ([`crate::dynamics::planar_aba`]).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct PlaneHint {
+    /// Unit normal of the plane of motion, world axes; exactly a coordinate axis
+    /// (`+e_k`) when the joint axes are within [`PLANAR_TOLERANCE`] of one.
+    pub(crate) normal: Vector3<f64>,
+    /// In-plane unit vectors `(e1, e2)`, world axes, with `e1 × e2 = normal`.
+    pub(crate) in_plane: [Vector3<f64>; 2],
+    /// `Some(k)` if `normal` is the coordinate axis `e_k` (then `e1 = e_{k+1}`,
+    /// `e2 = e_{k+2}`, indices mod 3).
+    pub(crate) aligned: Option<usize>,
+    /// Per joint, what the planar recursion reads of the joint and its body, in one
+    /// compact record.
+    pub(crate) joints: Vec<PlanarJoint>,
+}
+
+/// One joint and its body as the planar articulated-body algorithm reads them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct PlanarJoint {
+    /// The parent joint, as [`Joint::parent`].
+    pub(crate) parent: Option<usize>,
+    /// Revolute (else prismatic).
+    pub(crate) revolute: bool,
+    /// The sign σ of a revolute world axis, `axis = σ · normal` (1 for prismatic joints).
+    pub(crate) axis_sign: f64,
+    /// Body mass (kg).
+    pub(crate) mass: f64,
+    /// Body centre of mass in the joint frame (m).
+    pub(crate) center_of_mass: Vector3<f64>,
+    /// `nᵀ I_c n`: the body's rotational inertia about its centre of mass about the normal
+    /// (kg·m²). Constant, because the body turns only about the normal.
+    pub(crate) normal_inertia: f64,
+}
+
+impl PlaneHint {
+    /// The plane of `joints`, or `None` if they do not keep the bodies in parallel planes.
+    ///
+    /// The rule, exact for every configuration: pull the normal `n` back into each joint
+    /// frame at q = 0 through the placement rotations, `νᵢ = R₀ᵢᵀ n`. A revolute joint
+    /// turns about its axis `aᵢ`; if `aᵢ = ±νᵢ` it leaves `νᵢ` fixed, so by induction from
+    /// the root `Rᵢ(q) νᵢ = n` for every q, whatever the fixed placement rotations are. A
+    /// prismatic joint must have `aᵢ ⊥ νᵢ`. `n` is the first revolute joint's world axis
+    /// at q = 0; a model without revolute joints is not given a plane.
+    fn detect(joints: &[Joint], bodies: &[Inertia]) -> Option<Self> {
+        let mut rotations: Vec<Matrix3<f64>> = Vec::with_capacity(joints.len());
+        for j in joints {
+            let parent = j.parent.map_or_else(Matrix3::identity, |p| rotations[p]);
+            rotations.push(parent * j.placement.rotation.matrix());
+        }
+        let first = joints.iter().position(|j| j.kind == JointKind::Revolute)?;
+        let mut normal = rotations[first] * joints[first].axis.into_inner();
+        let aligned =
+            (0..3).find(|&k| (0..3).all(|m| m == k || normal[m].abs() <= PLANAR_TOLERANCE));
+        let in_plane = match aligned {
+            Some(k) => {
+                normal = Vector3::ith(k, 1.0);
+                [Vector3::ith((k + 1) % 3, 1.0), Vector3::ith((k + 2) % 3, 1.0)]
+            }
+            None => {
+                normal.normalize_mut();
+                let k = normal.iamin();
+                let e1 = normal.cross(&Vector3::ith(k, 1.0)).normalize();
+                [e1, normal.cross(&e1)]
+            }
+        };
+        let mut planar = Vec::with_capacity(joints.len());
+        for (i, j) in joints.iter().enumerate() {
+            let nu = rotations[i].transpose() * normal;
+            let a = j.axis.into_inner();
+            let axis_sign = match j.kind {
+                JointKind::Revolute => {
+                    if a.cross(&nu).norm() > PLANAR_TOLERANCE {
+                        return None;
+                    }
+                    if a.dot(&nu) < 0.0 {
+                        -1.0
+                    } else {
+                        1.0
+                    }
+                }
+                JointKind::Prismatic => {
+                    if a.dot(&nu).abs() > PLANAR_TOLERANCE {
+                        return None;
+                    }
+                    1.0
+                }
+            };
+            // The upper triangle is authoritative, as in the general path.
+            let r = &bodies[i].rotational;
+            let sym = Matrix3::new(
+                r[(0, 0)],
+                r[(0, 1)],
+                r[(0, 2)],
+                r[(0, 1)],
+                r[(1, 1)],
+                r[(1, 2)],
+                r[(0, 2)],
+                r[(1, 2)],
+                r[(2, 2)],
+            );
+            planar.push(PlanarJoint {
+                parent: j.parent,
+                revolute: j.kind == JointKind::Revolute,
+                axis_sign,
+                mass: bodies[i].mass,
+                center_of_mass: bodies[i].center_of_mass,
+                normal_inertia: nu.dot(&(sym * nu)),
+            });
+        }
+        Some(Self { normal, in_plane, aligned, joints: planar })
+    }
 }
 
 /// The shape of a body's inertia, for [`KernelHints`].
@@ -294,6 +418,7 @@ impl KernelHints {
             joint_aligned_axis: joints.iter().map(|j| aligned(&j.axis.into_inner())).collect(),
             bodies: bodies.iter().map(body).collect(),
             frames: frames.iter().map(frame).collect(),
+            plane: PlaneHint::detect(joints, bodies),
         }
     }
 }
@@ -355,6 +480,19 @@ impl Model {
     #[inline]
     pub(crate) fn hints(&self) -> &KernelHints {
         &self.hints
+    }
+    /// The unit normal (world axes) of the plane the bodies move in, if the model is
+    /// planar: every revolute joint turns about ± this axis and every prismatic joint
+    /// slides perpendicular to it, in every configuration (checked once when the model is
+    /// built, to a tolerance of 1e-12). [`crate::aba`] then runs a planar articulated-body
+    /// algorithm. The sign is arbitrary (a coordinate axis is returned as `+e_k`).
+    ///
+    /// ```
+    /// let model = flexbase::builtin::paper_model();
+    /// assert_eq!(model.plane_normal(), Some(nalgebra::Vector3::z()));
+    /// ```
+    pub fn plane_normal(&self) -> Option<Vector3<f64>> {
+        self.hints.plane.as_ref().map(|p| p.normal)
     }
     /// Whether joint `i` moves the body carried by joint `k` (i is `k` or an ancestor).
     #[inline]

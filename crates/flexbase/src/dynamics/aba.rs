@@ -21,11 +21,19 @@
 //! products and updates go four lanes wide, about 18 % fewer instructions. Vectorisation
 //! only widens independent lanes and reorders no sum, so the result is bit-identical to
 //! the baseline build's (a unit test checks it).
+//!
+//! A planar model ([`Model::plane_normal`]) is dispatched to the planar recursion of
+//! [`crate::dynamics::planar_aba`] instead: the same algorithm on 3-D planar vectors,
+//! exact for such models and about a third of the instructions. `aba_general` (hidden)
+//! keeps the 6-D path callable for tests.
 
 use nalgebra::{DVector, Matrix3, Matrix6, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::dynamics::forward::DynamicsError;
+#[cfg(target_arch = "x86_64")]
+use crate::dynamics::planar_aba::planar_recursion_avx2;
+use crate::dynamics::planar_aba::{planar_recursion, PlanarAbaWork};
 use crate::kinematics::{ensure_dynamics_quantities, joint_kinematics};
 use crate::model::{BodyHint, JointKind, Model};
 use crate::spatial::{Motion, SpatialInertia};
@@ -35,7 +43,9 @@ use crate::spatial::{Motion, SpatialInertia};
 /// [`crate::forward_dynamics`] to round-off, without forming M. Runs the joint placements
 /// of [`crate::forward_kinematics`] itself (not the named frames). Result in `data.ddq`;
 /// `data.velocities` and `data.accelerations` hold the bodies' spatial velocities and
-/// accelerations (gravity included as a base acceleration) on return.
+/// accelerations (gravity included as a base acceleration) on return. A planar model
+/// ([`Model::plane_normal`]) runs the planar recursion of [`crate::dynamics::planar_aba`],
+/// with the same results to round-off (its work buffers are `data.aba.planar`).
 ///
 /// ```
 /// use flexbase::{aba, builtin, forward_dynamics, Data};
@@ -86,6 +96,53 @@ pub fn aba_after_kinematics<'d>(
     let nv = model.dof();
     assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
     assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    if let Some(plane) = &model.hints().plane {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                unsafe { planar_recursion_avx2(model, plane, data, v, tau)? };
+                return Ok(&data.ddq);
+            }
+        }
+        planar_recursion(model, plane, data, v, tau)?;
+        return Ok(&data.ddq);
+    }
+    general(model, data, v, tau)
+}
+
+/// [`aba`] by the world-frame 6-D recursion even for a planar model (the reference the
+/// planar path is tested against).
+///
+/// # Errors
+/// As [`aba`].
+///
+/// # Panics
+/// If a vector's length is not `model.dof()` (a caller bug).
+#[doc(hidden)]
+#[track_caller]
+pub fn aba_general<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
+    joint_kinematics(model, data, q);
+    let nv = model.dof();
+    assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
+    assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    general(model, data, v, tau)
+}
+
+/// The world-frame 6-D path, after the shapes are checked.
+fn general<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
     ensure_dynamics_quantities(model, data);
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
@@ -286,6 +343,8 @@ pub struct AbaWork {
     /// Whether `Iᴬᵢ` and `pᴬᵢ` hold a value yet in this call (a massive body, or a
     /// massless one after its first child).
     pub filled: Vec<bool>,
+    /// Buffers of the planar path, used instead of the above for a planar model.
+    pub planar: PlanarAbaWork,
 }
 
 impl AbaWork {
@@ -300,6 +359,7 @@ impl AbaWork {
             u_scalar: vec![0.0; nv],
             c_zero: vec![true; nv],
             filled: vec![false; nv],
+            planar: PlanarAbaWork::new(nv),
         }
     }
 }

@@ -5,4 +5,5 @@ pub mod aba;
 pub mod crba;
 pub mod energy;
 pub mod forward;
+pub mod planar_aba;
 pub mod rnea;

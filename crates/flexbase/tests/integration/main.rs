@@ -9,6 +9,7 @@ mod identities;
 mod newton;
 mod nullspace;
 mod panda;
+mod planar;
 mod properties;
 mod simulation;
 mod sweep;
