@@ -119,6 +119,11 @@ fn check_kernels(model: &Model) {
     assert_allocation_free(&format!("{name}: forward_dynamics"), || {
         black_box(forward_dynamics(model, d, black_box(&q), &v, &tau).unwrap());
     });
+    // The articulated-body algorithm: the planar path on the paper model, the 6-D one on
+    // the random tree.
+    assert_allocation_free(&format!("{name}: aba"), || {
+        black_box(flexbase::aba(model, d, black_box(&q), &v, &tau).unwrap());
+    });
     // A different state through the same warmed-up Data must not allocate either.
     let q2: DVector<f64> = random_q(&mut rng, model);
     let n_alloc = count_allocations(|| {

@@ -352,3 +352,44 @@ fn recursion<P: PlaneAxes>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::joint_kinematics;
+
+    /// The AVX2 build gives bit-identical accelerations to the baseline build (no fused
+    /// multiply-add, no reordered sums), so results do not depend on the CPU.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    fn avx2_and_baseline_builds_agree_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let model = crate::builtin::paper_model();
+        let plane = model.hints().plane.clone().expect("the paper model is planar");
+        let n = model.dof();
+        let mut data = Data::new(&model);
+        let mut state = 0x2545_F491_4F6C_DD1D_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let q = DVector::from_fn(n, |_, _| 3.0 * next());
+            let v = DVector::from_fn(n, |_, _| 2.0 * next());
+            let tau = DVector::from_fn(n, |_, _| 50.0 * next());
+            joint_kinematics(&model, &mut data, &q);
+            planar_recursion(&model, &plane, &mut data, &v, &tau).unwrap();
+            let baseline = data.ddq.clone();
+            // SAFETY: AVX2 is present (checked above).
+            unsafe { planar_recursion_avx2(&model, &plane, &mut data, &v, &tau).unwrap() };
+            for i in 0..n {
+                assert_eq!(baseline[i].to_bits(), data.ddq[i].to_bits(), "q̈[{i}]");
+            }
+        }
+    }
+}
