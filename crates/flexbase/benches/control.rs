@@ -23,15 +23,24 @@
 //! | control step, paper model, N = 3 | 13,426 | | |
 //! | control step, bench_6p7, Newton 2 steps | 39,629 | ≤ N = 3 (36,339) | |
 //! | control step, paper model, Newton 2 steps | 13,129 | ≤ N = 3 (13,426) | |
-//! | plant RK4 step, bench_1p3 | 16,605 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 47,201 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
-//! | plant RK4 step, panda_6dof | 50,138 | | |
+//! | plant RK4 step, bench_1p3 (planar ABA) | 9,233 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 47,202 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | plant RK4 step, panda_6dof | 50,782 | | |
+//! | plant RK4 step, paper model (planar ABA) | 9,335 | | |
+//! | closed-loop step, paper simulation 1 (`closed_loop`) | 27,395 | | |
 //!
 //! Both control steps and both plant steps meet their targets. The plant's forward dynamics
 //! is the world-frame articulated-body algorithm (`flexbase::aba`), whose three passes run
 //! in an AVX2 build when the CPU has one (runtime detection, bit-identical results; MuJoCo's
 //! wheel is an AVX build too); with the baseline x86-64 build the plant steps count 19,292
-//! and 55,558. History: with RNEA + CRBA + Cholesky they were 25,179 and 101,325; before
+//! and 55,558 (before the planar path). The paper model and bench_1p3 are planar
+//! (`Model::plane_normal`), so `aba` dispatches them to the planar recursion
+//! (`dynamics/planar_aba.rs`, 3-D planar vectors, also AVX2-built): an ABA after
+//! kinematics went from 2,680 to 1,016 instructions on the paper model, its plant step from
+//! 15,923 to 9,335, bench_1p3's from 16,489 to 9,233 and the paper's closed-loop step from
+//! 33,906 to 27,395 (measured before and after on the same tree; what remains of a plant
+//! step is mostly the four joint-kinematics passes, ~920 each). The 6-D models'
+//! rows moved by about +1 % with code layout alone (unchanged source). History: with RNEA + CRBA + Cholesky they were 25,179 and 101,325; before
 //! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
 //! control steps were 21,102 (1+3) and 122,229 (6+7).
 //! Newton meets its cost target on the paper model (and bench_1p3) but not on bench_6p7
