@@ -253,7 +253,7 @@ impl TaskPotential for PlanarPoseTask {
         let r = data.frame_rotations[self.frame] * self.tool_axis;
         out[0] = self.axis_u.dot(&p);
         out[1] = self.axis_w.dot(&p);
-        out[2] = self.axis_w.dot(&r).atan2(self.axis_u.dot(&r));
+        out[2] = crate::math::atan2(self.axis_w.dot(&r), self.axis_u.dot(&r));
     }
     fn evaluate_columns(
         &self,
@@ -268,7 +268,7 @@ impl TaskPotential for PlanarPoseTask {
         // The relative rotation angle from the target direction to (a, b), in (−π, π]:
         // the same as atan2(sin(φ − φ₀), cos(φ − φ₀)) without a sin/cos per pass.
         let tau = std::f64::consts::TAU;
-        let d = b.atan2(a) - target[2];
+        let d = crate::math::atan2(b, a) - target[2];
         let mut angle = d - tau * (d / tau).round();
         if angle <= -std::f64::consts::PI {
             angle += tau;
