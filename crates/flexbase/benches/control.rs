@@ -20,9 +20,9 @@
 //! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,176 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
 //! | control step, bench_6p7, pose task, N = 5 | 49,663 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
 //! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,067 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 13,426 | | |
+//! | control step, paper model, N = 3 | 13,045 | | |
 //! | control step, bench_6p7, Newton 2 steps | 39,629 | ≤ N = 3 (36,339) | |
-//! | control step, paper model, Newton 2 steps | 13,129 | ≤ N = 3 (13,426) | |
+//! | control step, paper model, Newton 2 steps | 12,706 | ≤ N = 3 (13,045) | |
 //! | plant RK4 step, bench_1p3 | 16,605 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 47,201 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //! | plant RK4 step, panda_6dof | 50,138 | | |
@@ -38,6 +38,9 @@
 //! (+9 %, see below; +7 % after the Cholesky kernels moved to raw slices: Newton 2 39,195
 //! against N = 3 36,546 on bench_6p7, paper Newton 2 12,933). Counts move by about ±1 %
 //! between builds with code layout alone (the same source measured 13,189 and 13,176).
+//! The two paper-model rows were re-measured after the planar pose task's angle moved from
+//! glibc's `atan2` (about 140 instructions) to `math::atan2` (about 60): 13,275 → 13,045 and
+//! 12,879 → 12,706, measured back to back; the estimator table below predates that.
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
 //!
