@@ -46,7 +46,7 @@ pub mod spatial;
 pub mod sweep;
 
 pub use data::{Data, Jacobian};
-pub use dynamics::aba::{aba, aba_after_kinematics};
+pub use dynamics::aba::{aba, aba_accelerations, aba_after_kinematics};
 pub use dynamics::crba::mass_matrix;
 pub use dynamics::energy::kinetic_energy;
 pub use dynamics::forward::{forward_dynamics, forward_dynamics_after_kinematics, DynamicsError};

@@ -6,7 +6,7 @@
 //! order is the joint order. The first [`Model::base_dof`] DoF are the elastic base
 //! `x_b`; the remaining [`Model::arm_dof`] are the actuated arm joints `θ`.
 
-use nalgebra::{DMatrix, Isometry3, IsometryMatrix3, Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{DMatrix, Isometry3, IsometryMatrix3, Matrix3, Rotation3, Unit, Vector2, Vector3};
 
 use crate::error::ModelError;
 
@@ -273,6 +273,17 @@ pub(crate) struct PlanarJoint {
     /// `nᵀ I_c n`: the body's rotational inertia about its centre of mass about the normal
     /// (kg·m²). Constant, because the body turns only about the normal.
     pub(crate) normal_inertia: f64,
+    /// In-plane coordinates `(e1, e2)` (m) of the joint's placement translation, turned
+    /// into world axes at q = 0: `Eᵀ R_parent(0) t`. At any q the parent has turned by
+    /// its angle φ_parent about the normal, so the joint sits at
+    /// `p_parent + Rot(φ_parent) · translation` in the plane.
+    pub(crate) translation: Vector2<f64>,
+    /// A prismatic joint's axis in the plane at q = 0, `Eᵀ R₀(0) a` (unit); zero for
+    /// revolute joints.
+    pub(crate) slide: Vector2<f64>,
+    /// The body's centre of mass relative to its joint in the plane at q = 0,
+    /// `Eᵀ R(0) c` (m).
+    pub(crate) center_of_mass_in_plane: Vector2<f64>,
 }
 
 impl PlaneHint {
@@ -341,6 +352,8 @@ impl PlaneHint {
                 r[(1, 2)],
                 r[(2, 2)],
             );
+            let project = |w: Vector3<f64>| Vector2::new(in_plane[0].dot(&w), in_plane[1].dot(&w));
+            let parent_rotation = j.parent.map_or_else(Matrix3::identity, |p| rotations[p]);
             planar.push(PlanarJoint {
                 parent: j.parent,
                 revolute: j.kind == JointKind::Revolute,
@@ -348,6 +361,12 @@ impl PlaneHint {
                 mass: bodies[i].mass,
                 center_of_mass: bodies[i].center_of_mass,
                 normal_inertia: nu.dot(&(sym * nu)),
+                translation: project(parent_rotation * j.placement.translation.vector),
+                slide: match j.kind {
+                    JointKind::Revolute => Vector2::zeros(),
+                    JointKind::Prismatic => project(rotations[i] * a),
+                },
+                center_of_mass_in_plane: project(rotations[i] * bodies[i].center_of_mass),
             });
         }
         Some(Self { normal, in_plane, aligned, joints: planar })

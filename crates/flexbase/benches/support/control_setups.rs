@@ -8,7 +8,7 @@
 use flexbase::controller::{
     Controller, ControllerSettings, Estimator, Iterations, PlanarPoseTask, SpatialPoseTask, Task,
 };
-use flexbase::{aba, Data, Model};
+use flexbase::{aba_accelerations, Data, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// A controller and one state to step it at.
@@ -124,7 +124,7 @@ impl PlantRk4 {
                 tau[i] -= kb[j * m + i] * qj + db[j * m + i] * vj;
             }
         }
-        let a = aba(model, &mut self.data, &self.stage_q, &self.stage_v, &self.tau)
+        let a = aba_accelerations(model, &mut self.data, &self.stage_q, &self.stage_v, &self.tau)
             .expect("positive articulated inertias");
         self.kv[k].as_mut_slice()[..n].copy_from_slice(&a.as_slice()[..n]);
         self.kq[k].as_mut_slice()[..n].copy_from_slice(v);

@@ -102,14 +102,55 @@ pub fn aba_after_kinematics<'d>(
         {
             if std::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2, checked just above.
-                unsafe { planar_recursion_avx2(model, plane, data, v, tau)? };
+                unsafe { planar_recursion_avx2(model, plane, data, None, v, tau)? };
                 return Ok(&data.ddq);
             }
         }
-        planar_recursion(model, plane, data, v, tau)?;
+        planar_recursion(model, plane, data, None, v, tau)?;
         return Ok(&data.ddq);
     }
     general(model, data, v, tau)
+}
+
+/// [`aba`] when only the accelerations are wanted: `data.ddq` (and `data.velocities`,
+/// `data.accelerations`) as [`aba`] leaves them, but for a planar model
+/// ([`Model::plane_normal`]) the joint placements are computed in the plane from `q`
+/// alone — one `sin_cos` per revolute joint and 2-D offsets, no 3×3 products — and
+/// **the 3-D placements in `data` (`joint_rotations`, `joint_positions`, `joint_axes`)
+/// are not updated**. Other models run [`aba`]. The simulator's intermediate RK4 stages
+/// use it; results equal [`aba`]'s to round-off.
+///
+/// # Errors
+/// As [`aba`].
+///
+/// # Panics
+/// If a vector's length is not `model.dof()` (a caller bug).
+#[track_caller]
+pub fn aba_accelerations<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
+    let Some(plane) = &model.hints().plane else {
+        return aba(model, data, q, v, tau);
+    };
+    let nv = model.dof();
+    assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
+    assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
+    assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { planar_recursion_avx2(model, plane, data, Some(q), v, tau)? };
+            return Ok(&data.ddq);
+        }
+    }
+    planar_recursion(model, plane, data, Some(q), v, tau)?;
+    Ok(&data.ddq)
 }
 
 /// [`aba`] by the world-frame 6-D recursion even for a planar model (the reference the

@@ -44,6 +44,17 @@ pub struct PlanarAbaWork {
 /// The planar ABA quantities of one joint and the body it carries.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PlanarJointWork {
+    /// The joint origin in the plane (m, world axes e1, e2).
+    pub position: Vector2<f64>,
+    /// The body's centre of mass in the plane (m, world axes e1, e2).
+    pub center_of_mass: Vector2<f64>,
+    /// A prismatic joint's axis in the plane (unit, world axes e1, e2); zero if revolute.
+    pub slide: Vector2<f64>,
+    /// `(cos φ, sin φ)` of the body's angle φ (rad) about n from its q = 0 orientation
+    /// (placements computed in the plane only).
+    pub turn: Vector2<f64>,
+    /// That angle φ (rad).
+    pub angle: f64,
     /// Planar motion subspace `Sᵢ` of the joint, world origin.
     pub subspace: Vector3<f64>,
     /// Planar velocity `vᵢ` of the body (rad/s, m/s at the world origin).
@@ -120,29 +131,110 @@ pub(crate) fn planar_recursion(
     model: &Model,
     plane: &PlaneHint,
     data: &mut Data,
+    q: Option<&DVector<f64>>,
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<(), DynamicsError> {
-    dispatch(model, plane, data, v, tau)
+    dispatch(model, plane, data, q, v, tau)
 }
 
-/// The recursion for the plane's axes.
+/// The recursion for the plane's axes, on the placements of the last joint kinematics
+/// (`from_angles` false) or on placements computed in the plane from `q` (true).
 #[inline(always)]
 fn dispatch(
     model: &Model,
     plane: &PlaneHint,
     data: &mut Data,
+    q: Option<&DVector<f64>>,
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<(), DynamicsError> {
     match plane.aligned {
-        Some(0) => recursion(model, plane, AxisPlane::<1, 2, 0>, data, v, tau),
-        Some(1) => recursion(model, plane, AxisPlane::<2, 0, 1>, data, v, tau),
-        Some(_) => recursion(model, plane, AxisPlane::<0, 1, 2>, data, v, tau),
+        Some(0) => placed_recursion(model, plane, AxisPlane::<1, 2, 0>, data, q, v, tau),
+        Some(1) => placed_recursion(model, plane, AxisPlane::<2, 0, 1>, data, q, v, tau),
+        Some(_) => placed_recursion(model, plane, AxisPlane::<0, 1, 2>, data, q, v, tau),
         None => {
             let [e1, e2] = plane.in_plane;
-            recursion(model, plane, TiltedPlane { e1, e2, n: plane.normal }, data, v, tau)
+            let axes = TiltedPlane { e1, e2, n: plane.normal };
+            placed_recursion(model, plane, axes, data, q, v, tau)
         }
+    }
+}
+
+#[inline(always)]
+fn placed_recursion<P: PlaneAxes>(
+    model: &Model,
+    plane: &PlaneHint,
+    axes: P,
+    data: &mut Data,
+    q: Option<&DVector<f64>>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<(), DynamicsError> {
+    match q {
+        Some(q) => place_in_plane(plane, data, q),
+        None => project_placements(model, plane, axes, data),
+    }
+    recursion(model, plane, axes, data, v, tau)
+}
+
+/// The joint origins, centres of mass and prismatic axes of the last joint kinematics,
+/// projected onto the plane.
+#[inline(always)]
+fn project_placements<P: PlaneAxes>(model: &Model, plane: &PlaneHint, axes: P, data: &mut Data) {
+    let nv = model.dof();
+    let joints = &plane.joints[..nv];
+    let rotations = &data.joint_rotations[..nv];
+    let positions = &data.joint_positions[..nv];
+    let joint_axes = &data.joint_axes[..nv];
+    let work = &mut data.aba.planar.joints[..nv];
+    for i in 0..nv {
+        let w = &mut work[i];
+        w.position = axes.project(&positions[i]);
+        w.center_of_mass =
+            axes.project_placed(&rotations[i], &positions[i], &joints[i].center_of_mass);
+        w.slide = if joints[i].revolute { Vector2::zeros() } else { axes.project(&joint_axes[i]) };
+    }
+}
+
+/// The same placements computed in the plane from `q` alone: each body's angle about n
+/// is its parent's plus `σ q` (revolute), and the q = 0 offsets of [`PlaneHint`] turn
+/// with the parent's (joint origin, prismatic axis) or the body's angle (centre of mass).
+/// One `sin_cos` per revolute joint and no 3×3 products.
+#[inline(always)]
+fn place_in_plane(plane: &PlaneHint, data: &mut Data, q: &DVector<f64>) {
+    let nv = plane.joints.len();
+    let joints = &plane.joints[..nv];
+    let q = &q.as_slice()[..nv];
+    let work = &mut data.aba.planar.joints[..nv];
+    let rotate = |t: Vector2<f64>, v: &Vector2<f64>| {
+        Vector2::new(t.x * v.x - t.y * v.y, t.y * v.x + t.x * v.y)
+    };
+    // The angle of each body is kept in `turn` as (cos, sin); the sum of the angles is
+    // carried alongside in `angles` for the next sin_cos (no angle-addition formulas, so
+    // no drift).
+    for i in 0..nv {
+        let joint = &joints[i];
+        let (parent_turn, parent_position, parent_angle) = match joint.parent {
+            Some(p) => (work[p].turn, work[p].position, work[p].angle),
+            None => (Vector2::new(1.0, 0.0), Vector2::zeros(), 0.0),
+        };
+        let mut position = parent_position + rotate(parent_turn, &joint.translation);
+        let (turn, angle, slide) = if joint.revolute {
+            let angle = parent_angle + joint.axis_sign * q[i];
+            let (s, c) = crate::math::sin_cos(angle);
+            (Vector2::new(c, s), angle, Vector2::zeros())
+        } else {
+            let slide = rotate(parent_turn, &joint.slide);
+            position += slide * q[i];
+            (parent_turn, parent_angle, slide)
+        };
+        let w = &mut work[i];
+        w.turn = turn;
+        w.angle = angle;
+        w.position = position;
+        w.slide = slide;
+        w.center_of_mass = position + rotate(turn, &joint.center_of_mass_in_plane);
     }
 }
 
@@ -158,10 +250,11 @@ pub(crate) unsafe fn planar_recursion_avx2(
     model: &Model,
     plane: &PlaneHint,
     data: &mut Data,
+    q: Option<&DVector<f64>>,
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<(), DynamicsError> {
-    dispatch(model, plane, data, v, tau)
+    dispatch(model, plane, data, q, v, tau)
 }
 
 /// Coordinates in the plane: projection of world vectors onto `(e1, e2)` and back.
@@ -236,9 +329,6 @@ fn recursion<P: PlaneAxes>(
     let joints = &plane.joints[..nv];
     let v = &v.as_slice()[..nv];
     let tau = &tau.as_slice()[..nv];
-    let rotations = &data.joint_rotations[..nv];
-    let positions = &data.joint_positions[..nv];
-    let joint_axes = &data.joint_axes[..nv];
     let work = &mut data.aba.planar.joints[..nv];
 
     // Pass 1, outwards: subspaces, velocities, velocity-product accelerations, body
@@ -247,11 +337,11 @@ fn recursion<P: PlaneAxes>(
         let joint = &joints[i];
         let s = if joint.revolute {
             // S = σ (1, p × n) with p × n = (p₂, −p₁) in the plane.
-            let p = axes.project(&positions[i]);
+            let p = work[i].position;
             let sign = joint.axis_sign;
             Vector3::new(sign, sign * p.y, -sign * p.x)
         } else {
-            let a = axes.project(&joint_axes[i]);
+            let a = work[i].slide;
             Vector3::new(0.0, a.x, a.y)
         };
         let vj = s * v[i];
@@ -265,7 +355,7 @@ fn recursion<P: PlaneAxes>(
             None => (vj, Vector2::zeros()),
         };
         let m = joint.mass;
-        let com = axes.project_placed(&rotations[i], &positions[i], &joint.center_of_mass);
+        let com = work[i].center_of_mass;
         let h = com * m;
         let inertia = Symmetric3 {
             ww: joint.normal_inertia + h.dot(&com),
@@ -383,12 +473,22 @@ mod tests {
             let v = DVector::from_fn(n, |_, _| 2.0 * next());
             let tau = DVector::from_fn(n, |_, _| 50.0 * next());
             joint_kinematics(&model, &mut data, &q);
-            planar_recursion(&model, &plane, &mut data, &v, &tau).unwrap();
+            planar_recursion(&model, &plane, &mut data, None, &v, &tau).unwrap();
             let baseline = data.ddq.clone();
             // SAFETY: AVX2 is present (checked above).
-            unsafe { planar_recursion_avx2(&model, &plane, &mut data, &v, &tau).unwrap() };
+            unsafe { planar_recursion_avx2(&model, &plane, &mut data, None, &v, &tau).unwrap() };
             for i in 0..n {
                 assert_eq!(baseline[i].to_bits(), data.ddq[i].to_bits(), "q̈[{i}]");
+            }
+            // The same with the placements computed in the plane.
+            planar_recursion(&model, &plane, &mut data, Some(&q), &v, &tau).unwrap();
+            let baseline = data.ddq.clone();
+            // SAFETY: AVX2 is present (checked above).
+            unsafe {
+                planar_recursion_avx2(&model, &plane, &mut data, Some(&q), &v, &tau).unwrap()
+            };
+            for i in 0..n {
+                assert_eq!(baseline[i].to_bits(), data.ddq[i].to_bits(), "in-plane q̈[{i}]");
             }
         }
     }

@@ -19,7 +19,7 @@ use nalgebra::DVector;
 use crate::controller::energy::{storage_function_after_kinematics, PowerTerms};
 use crate::controller::{ControlError, Controller, TaskPotential};
 use crate::data::Data;
-use crate::dynamics::aba::aba_after_kinematics;
+use crate::dynamics::aba::{aba_accelerations, aba_after_kinematics};
 use crate::dynamics::forward::DynamicsError;
 use crate::jacobian::frame_jacobian;
 use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
@@ -377,9 +377,12 @@ impl Simulation {
         // task frame are placed; an intermediate stage with neither needs only the joints.
         // External joint torques τ_ext = Jᵀ F.
         let wrench_on = self.wrench[..6].iter().any(|w| *w != 0.0);
+        // A stage that needs only q̈ leaves the placements to the dynamics, which for a
+        // planar model computes them in the plane (`aba_accelerations`).
+        let accelerations_only = !(audit || wrench_on || at_state);
         if audit {
             forward_kinematics(&self.plant, &mut self.plant_data, q);
-        } else {
+        } else if !accelerations_only {
             joint_kinematics(&self.plant, &mut self.plant_data, q);
             if wrench_on {
                 update_frame_placement(&self.plant, &mut self.plant_data, self.inputs.wrench_frame);
@@ -437,8 +440,12 @@ impl Simulation {
                 &mut self.rate_scratch,
             );
         }
-        aba_after_kinematics(&self.plant, &mut self.plant_data, v, &self.tau_full)
-            .map_err(|source| SimulationError::Dynamics { time: t, source })?;
+        if accelerations_only {
+            aba_accelerations(&self.plant, &mut self.plant_data, q, v, &self.tau_full)
+        } else {
+            aba_after_kinematics(&self.plant, &mut self.plant_data, v, &self.tau_full)
+        }
+        .map_err(|source| SimulationError::Dynamics { time: t, source })?;
         Ok(sample)
     }
 

@@ -6,8 +6,8 @@
 
 use flexbase::dynamics::aba::aba_general;
 use flexbase::{
-    aba, rnea, Data, DynamicsError, FrameSpec, Inertia, JointKind, JointLimits, JointSpec,
-    JointType, LinkSpec, Model, ModelSpec,
+    aba, aba_accelerations, rnea, Data, DynamicsError, FrameSpec, Inertia, JointKind, JointLimits,
+    JointSpec, JointType, LinkSpec, Model, ModelSpec,
 };
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -41,6 +41,12 @@ fn check_planar(model: &Model, seed: u64) -> f64 {
         let b = aba_general(model, &mut general, &q, &v, &tau).unwrap().clone();
         let err = rel_err(&a, &b);
         assert!(err <= TOL, "{}: |q̈_planar − q̈_general| = {err:e}", model.name());
+        worst = worst.max(err);
+        // With the placements computed in the plane from q alone (the simulator's
+        // intermediate stages), from a Data whose 3-D placements are stale.
+        let c = aba_accelerations(model, &mut general, &q, &v, &tau).unwrap().clone();
+        let err = rel_err(&c, &b);
+        assert!(err <= TOL, "{}: |q̈_in_plane − q̈_general| = {err:e}", model.name());
         worst = worst.max(err);
         // The 6-D body velocities and accelerations the general path leaves.
         for i in 0..n {
