@@ -163,6 +163,8 @@ pub struct Simulation {
     wrench: [f64; 8],
     wrench_rate: [f64; 8],
     held_tau: DVector<f64>,
+    /// The wrench signal is zero at all times.
+    wrench_is_zero: bool,
     next_sample: usize,
     steps_done: usize,
     /// The last stage-1 evaluation (at the current state): storage and powers.
@@ -257,6 +259,8 @@ impl Simulation {
         let rows = steps / s.record_every + 1;
         let trace = Trace::new(&plant, controller.task(), rows);
         let z = || DVector::zeros(nv);
+        let wrench = &inputs.wrench;
+        let wrench_is_zero = wrench.offset.iter().chain(&wrench.amplitude).all(|w| *w == 0.0);
         let mut sim = Self {
             plant_data: Data::new(&plant),
             inputs,
@@ -279,6 +283,7 @@ impl Simulation {
             wrench: [0.0; 8],
             wrench_rate: [0.0; 8],
             held_tau: DVector::zeros(n),
+            wrench_is_zero,
             next_sample: 0,
             steps_done: 0,
             last_storage: 0.0,
@@ -363,7 +368,11 @@ impl Simulation {
         if control || audit || at_state {
             self.inputs.target.eval(t, &mut self.target[..tl], &mut self.target_rate[..tl]);
         }
-        self.inputs.wrench.eval(t, &mut self.wrench[..6], &mut self.wrench_rate[..6]);
+        // A wrench signal that is zero at all times (offset and amplitude) stays the zeros
+        // the buffers start with.
+        if !self.wrench_is_zero {
+            self.inputs.wrench.eval(t, &mut self.wrench[..6], &mut self.wrench_rate[..6]);
+        }
         if control {
             let out = self
                 .controller
