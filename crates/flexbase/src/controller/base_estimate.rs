@@ -14,7 +14,6 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::{Controller, ControllerConfigError, TaskPotential};
-use crate::jacobian::frame_jacobian_columns;
 use crate::kinematics::joint_kinematics_prefix;
 use crate::model::{JointKind, Model};
 
@@ -322,7 +321,19 @@ impl Controller {
                 JointKind::Prismatic => -mass * g.dot(&a),
             };
         }
-        frame_jacobian_columns(&self.model, d, f, m);
+        // The base columns: every base joint carries the task frame (the chain ends in the
+        // body that carries it), so each column is the joint's own, with no walk.
+        let origin = d.frame_positions[f];
+        let base_columns = d.jacobian.as_mut_slice()[..6 * m].chunks_exact_mut(6);
+        for (i, col) in base_columns.enumerate() {
+            let a = d.joint_axes[i];
+            let lin = match joints[i].kind {
+                JointKind::Revolute => a.cross(&(origin - d.joint_positions[i])),
+                JointKind::Prismatic => a,
+            };
+            let ang = if joints[i].kind == JointKind::Revolute { a } else { Vector3::zeros() };
+            col.copy_from_slice(&[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]);
+        }
         let nv = self.model.dof();
         if full {
             // The arm's columns and gravity torques turn with ΔR; V_g = −gᵀΣmc.

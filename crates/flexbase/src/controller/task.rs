@@ -124,23 +124,19 @@ pub struct PlanarPoseTask {
     pub damping: DMatrix<f64>,
 }
 
-fn quadratic(k: &DMatrix<f64>, e: &DVector<f64>) -> f64 {
-    let mut s = 0.0;
-    for i in 0..e.len() {
-        for j in 0..e.len() {
-            s += e[i] * k[(i, j)] * e[j];
-        }
-    }
-    0.5 * s
-}
-
 /// For `V_c = ½ eᵀKe`: the potential (only on a full evaluation, `columns` = all DoF) and
 /// the gradient `JᵀKe` over the first `columns` DoF.
 fn quadratic_potential_and_gradient(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
+    let ke = gradient_from(k, eval, columns);
     if columns == eval.gradient.len() {
-        eval.potential = quadratic(k, &eval.error);
+        // ½ eᵀ(Ke) with the Ke the gradient used.
+        let e = eval.error.as_slice();
+        let mut s = 0.0;
+        for (ei, kei) in e.iter().zip(&ke) {
+            s += ei * kei;
+        }
+        eval.potential = 0.5 * s;
     }
-    gradient_from(k, eval, columns);
 }
 
 /// `∂V_c/∂f₀ · ḟ₀ = −ḟ₀ᵀ K e` for `V_c = ½ eᵀKe`, `e = f − f₀`.
@@ -216,7 +212,7 @@ fn check_hessian_size(out: &DMatrix<f64>, dof: usize) {
 
 /// `gradient = Jᵀ K e` for the first `columns` DoF, without allocation. On raw
 /// column-major slices: nalgebra's checked `(i, j)` indexing doubles the cost here.
-fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
+fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) -> [f64; 6] {
     let r = eval.error.len();
     let (k, e) = (&k.as_slice()[..r * r], &eval.error.as_slice()[..r]);
     let mut ke = [0.0; 6];
@@ -236,6 +232,7 @@ fn gradient_from(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
         }
         gradient[c] = s;
     }
+    ke
 }
 
 impl TaskPotential for PlanarPoseTask {
