@@ -15,41 +15,54 @@
 //!
 //! ## Instructions per call (callgrind, `examples/control_calls.rs`, release profile)
 //!
+//! `cargo build --release -p flexbase --example control_calls`, then
+//! `valgrind --tool=callgrind --toggle-collect='control_calls::call_*'
+//! target/release/examples/control_calls <model> <control|plant|closed_loop> 1000 [fixed:N|newton:S]`;
+//! total Ir / 1000. Measured 2026-12-14 on the final tree of the session:
+//!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 (3 light + 1 full pass) | 13,176 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 49,663 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 52,067 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 13,045 | | |
-//! | control step, bench_6p7, Newton 2 steps | 39,629 | ≤ N = 3 (36,339) | |
-//! | control step, paper model, Newton 2 steps | 13,129 | ≤ N = 3 (13,426) | |
-//! | plant RK4 step, bench_1p3 (planar ABA) | 9,233 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 47,202 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
-//! | plant RK4 step, panda_6dof | 50,782 | | |
-//! | plant RK4 step, paper model (planar ABA) | 9,335 | | |
-//! | closed-loop step, paper simulation 1 (`closed_loop`) | 27,395 | | |
+//! | control step, bench_1p3, planar task, N = 3 | 10,011 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 35,259 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 35,650 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 10,000 | | |
+//! | control step, bench_6p7, N = 3 | 26,635 | | |
+//! | control step, bench_6p7, Newton 2 steps | 35,808 | ≤ N = 3 (26,635): **missed** | |
+//! | control step, paper model, Newton 2 steps | 11,835 | ≤ N = 3 (10,000): **missed** | |
+//! | plant RK4 step, bench_1p3 (planar) | 7,055 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 46,729 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | plant RK4 step, panda_6dof | 50,443 | | |
+//! | plant RK4 step, paper model (planar) | 7,009 | | |
+//! | closed-loop step, paper simulation 1 (`closed_loop`) | 20,116 | ≈ 17,000 for 300× here | |
 //!
-//! Both control steps and both plant steps meet their targets. The plant's forward dynamics
-//! is the world-frame articulated-body algorithm (`flexbase::aba`), whose three passes run
-//! in an AVX2 build when the CPU has one (runtime detection, bit-identical results; MuJoCo's
-//! wheel is an AVX build too); with the baseline x86-64 build the plant steps count 19,292
-//! and 55,558 (before the planar path). The paper model and bench_1p3 are planar
-//! (`Model::plane_normal`), so `aba` dispatches them to the planar recursion
-//! (`dynamics/planar_aba.rs`, 3-D planar vectors, also AVX2-built): an ABA after
-//! kinematics went from 2,680 to 1,016 instructions on the paper model, its plant step from
-//! 15,923 to 9,335, bench_1p3's from 16,489 to 9,233 and the paper's closed-loop step from
-//! 33,906 to 27,395 (measured before and after on the same tree; what remains of a plant
-//! step is mostly the four joint-kinematics passes, ~920 each). The 6-D models'
-//! rows moved by about +1 % with code layout alone (unchanged source). History: with RNEA + CRBA + Cholesky they were 25,179 and 101,325; before
-//! the light estimate passes, cached joint sin/cos and the closed-form quaternion the
-//! control steps were 21,102 (1+3) and 122,229 (6+7).
-//! Newton meets its cost target on the paper model (and bench_1p3) but not on bench_6p7
-//! (+9 %, see below; +7 % after the Cholesky kernels moved to raw slices: Newton 2 39,195
-//! against N = 3 36,546 on bench_6p7, paper Newton 2 12,933). Counts move by about ±1 %
-//! between builds with code layout alone (the same source measured 13,189 and 13,176).
-//! The two paper-model rows were re-measured after the planar pose task's angle moved from
-//! glibc's `atan2` (about 140 instructions) to `math::atan2` (about 60): 13,275 → 13,045 and
-//! 12,879 → 12,706, measured back to back; the estimator table below predates that.
+//! The control-step and plant-step targets are met. Where the instructions went this
+//! session (paper closed-loop step 33,906 → 20,116, same commands before and after):
+//!
+//! - **The estimate's passes after the first** (`controller/base_estimate.rs`,
+//!   `MovedBase`): when the base joints form a chain from the root whose last body carries
+//!   the arm and the task frame, a new x_b moves all of that rigidly by
+//!   `ΔT = T_b(x) T_b(x_ref)⁻¹`. Those passes place only the base joints, move the task
+//!   frame and the carried first moment by ΔT and write the base Jacobian columns
+//!   directly; the final pass also turns the arm's Jacobian columns and gravity vectors by
+//!   ΔR. Tested against the direct map to 1e-12 (paper, Panda on 6 DoF, a random tree on 3).
+//!   Paper N = 3 13,426 → 10,000; bench_6p7 N = 5 49,663 → 35,259; Panda 52,067 → 35,650.
+//! - **The planar ABA** (`dynamics/planar_aba.rs`): planar models (`Model::plane_normal`;
+//!   the paper model and bench_1p3) run the recursion on 3-D planar vectors (AVX2 build as
+//!   the 6-D one, bit-identical to the baseline build): an ABA after kinematics 2,680 →
+//!   ~1,000 on the paper model.
+//! - **`aba_accelerations`**: the simulator's intermediate RK4 stages (no wrench, no audit)
+//!   and the plant bench compute a planar model's placements in the plane from q (one
+//!   sin_cos per revolute joint and 2-D offsets) instead of the 3-D joint kinematics.
+//! - **A table-driven `atan2`** (`math.rs`, within 1 ulp of std, ~62 instructions) for the
+//!   planar task; K_b⁻¹ applied as one product; `finish`, the field and RK4 updates on raw
+//!   slices; a sampled run's intermediate stages skip the target signal and a zero wrench
+//!   signal is not evaluated; without the audit only the needed frames are placed.
+//!
+//! With the baseline x86-64 build (no AVX2) the 6-D plant steps count 19,292 and 55,558
+//! (before the planar path). History: with RNEA + CRBA + Cholesky the plant steps were
+//! 25,179 and 101,325; before the light estimate passes, cached joint sin/cos and the
+//! closed-form quaternion the control steps were 21,102 (1+3) and 122,229 (6+7). Counts
+//! move by about ±1 % between builds with code layout alone.
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
 //!
@@ -59,50 +72,52 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 8,354 | 4.8e-2 | 8,228 | 7.5e-3 | 23,015 |
-//! | fixed point N = 2 | 1.9e-2 | 10,890 | 2.3e-3 | 10,702 | 2.3e-4 | 29,677 |
-//! | fixed point N = 3 | 2.7e-3 | 13,426 | 1.1e-4 | 13,176 | 8.7e-6 | 36,339 |
-//! | fixed point N = 4 | 3.8e-4 | 15,962 | 5.2e-6 | 15,650 | 3.4e-7 | 43,001 |
-//! | fixed point N = 5 | 5.3e-5 | 18,498 | 2.5e-7 | 18,124 | 1.3e-8 | 49,663 |
-//! | fixed point N = 6 | 7.4e-6 | 21,034 | 1.2e-8 | 20,598 | 5.1e-10 | 56,321 |
-//! | fixed point N = 7 | 1.0e-6 | 23,570 | 5.7e-10 | 23,068 | 2.0e-11 | 62,979 |
-//! | fixed point N = 8 | 1.4e-7 | 26,106 | 2.7e-11 | 25,538 | 7.7e-13 | 69,631 |
-//! | Newton, 1 step | 2.8e-7 | 9,634 | 8.2e-5 | 9,508 | 1.5e-5 | 28,559 |
-//! | Newton, 2 steps | 2.1e-15 | 13,129 | 5.7e-13 | 12,941 | 1.4e-14 | 39,629 |
-//! | Newton, 3 steps | 0.0e0 | 16,624 | 2.7e-16 | 16,374 | 8.8e-17 | 50,645 |
+//! | fixed point N = 1 | 1.4e-1 | 6,986 | 4.8e-2 | 6,995 | 7.5e-3 | 18,023 |
+//! | fixed point N = 2 | 1.9e-2 | 8,493 | 2.3e-3 | 8,493 | 2.3e-4 | 22,328 |
+//! | fixed point N = 3 | 2.7e-3 | 10,000 | 1.1e-4 | 10,011 | 8.7e-6 | 26,635 |
+//! | fixed point N = 4 | 3.8e-4 | 11,507 | 5.2e-6 | 11,519 | 3.4e-7 | 30,950 |
+//! | fixed point N = 5 | 5.3e-5 | 13,014 | 2.5e-7 | 13,027 | 1.3e-8 | 35,259 |
+//! | fixed point N = 6 | 7.4e-6 | 14,521 | 1.2e-8 | 14,525 | 5.1e-10 | 39,564 |
+//! | fixed point N = 7 | 1.0e-6 | 16,028 | 5.7e-10 | 16,029 | 2.0e-11 | 43,869 |
+//! | fixed point N = 8 | 1.4e-7 | 17,535 | 2.7e-11 | 17,537 | 7.7e-13 | 48,167 |
+//! | Newton, 1 step | 2.8e-7 | 8,573 | 8.2e-5 | 8,581 | 1.5e-5 | 25,120 |
+//! | Newton, 2 steps | 1.9e-15 | 11,835 | 5.7e-13 | 11,847 | 1.4e-14 | 35,816 |
+//! | Newton, 3 steps | 1.5e-16 | 15,097 | 1.4e-16 | 15,113 | 8.7e-17 | 46,512 |
 //!
-//! Two Newton steps beat the paper's N = 3 in cost on the two 1-DoF bases and miss it by
-//! 9 % on the 6-DoF base (the 6×6 Hessian assembly, ~3,000 instructions per step, and
-//! the shared `cholesky_in_place` factor + solve, ~1,900), for 10⁸ times less error.
+//! With the rigid-arm shortcut a fixed-point iteration after the first costs ~1,500
+//! (paper) and ~4,300 (bench_6p7) instructions; Newton's passes do not use it yet (they
+//! place every joint and assemble the Hessians), so two Newton steps now cost more than
+//! the paper's N = 3 on every set-up (+18 % on the paper model, +34 % on bench_6p7, about
+//! the fixed point's N = 5 there), for 10⁸ times less error.
 //!
-//! Criterion medians of the same run (2026-12-13, the 2-core machine shared with parallel
-//! builds, load ≈ 3: ±30 % between runs, compare within a run): control_step bench_1p3
-//! N=3 2.06 µs, bench_6p7 N=5 6.96 µs, paper N=3 2.10 µs, bench_6p7 N=3 6.02 µs,
-//! bench_6p7 newton 1 4.37 µs, bench_6p7 newton 2 6.26 µs, paper newton 2 2.15 µs.
-//!
-//! ## Criterion medians (2026-12-14 00:09 UTC, the other core idle, load ≈ 1; this
-//! shared VM still swings ±40 % between sessions, so compare within one run)
+//! ## Criterion medians (2026-12-14 02:44 UTC, the other core idle, load ≈ 1; this
+//! shared VM swings ±25 % within a session and more between sessions: the same build
+//! measured the closed loop at 4.08, 4.30 and 4.71 ms within one hour)
 //!
 //! `cargo bench -p flexbase --bench control -- "paper_closed_loop|control_step|plant_rk4"`
 //!
 //! | bench | median |
 //! |---|---:|
-//! | control_step bench_1p3 N=3 | 2.40 µs |
-//! | control_step bench_6p7 N=5 | 9.12 µs |
-//! | control_step panda_6dof N=5 | 9.22 µs (target ≤ 10 µs) |
-//! | control_step paper N=3 | 2.45 µs |
-//! | plant_rk4_step bench_1p3 | 2.92 µs (MuJoCo: about 7 µs) |
-//! | plant_rk4_step bench_6p7 | 7.55 µs (MuJoCo: about 12 µs) |
-//! | paper_closed_loop_1s, sampled 1 kHz | 5.77 ms (173× real time; target ≥ 300×) |
-//! | paper_closed_loop_1s, sampled 1 kHz, audit | 13.3 ms (75× real time) |
+//! | control_step bench_1p3 N=3 | 2.13 µs |
+//! | control_step bench_6p7 N=5 | 6.77 µs |
+//! | control_step panda_6dof N=5 | 6.87 µs (target ≤ 10 µs) |
+//! | control_step paper N=3 | 2.12 µs |
+//! | control_step bench_6p7 N=3 / newton 1 / newton 2 | 5.19 / 4.99 / 6.97 µs |
+//! | control_step paper newton 2 | 2.42 µs |
+//! | plant_rk4_step bench_1p3 | 1.70 µs (MuJoCo: about 7 µs) |
+//! | plant_rk4_step bench_6p7 | 9.40 µs (MuJoCo: about 12 µs) |
+//! | paper_closed_loop_1s, sampled 1 kHz | 4.30 ms (233× real time; target ≥ 300×) |
+//! | paper_closed_loop_1s, sampled 1 kHz, audit | 12.5 ms (80× real time) |
 //!
-//! The closed loop misses its target. Per 1 ms step it costs about 34,000 instructions
-//! (callgrind over `flexbase simulate` of a 1 s sampled paper_sim1): the N = 3 control step
-//! 11,900, four ABA evaluations 10,700 (2,700 each on the 4-body paper model, whose planar
-//! structure the general 6-D recursion does not exploit), joint placements 2,000, the
-//! stage bookkeeping and signals about 6,000, the trace row 1,300. At this machine's
-//! ~6 instructions/ns that is ~5.8 µs; 300× needs 3.3 µs. Earlier: 13.0 ms (77×) with
-//! RNEA + CRBA + Cholesky under load.
+//! **The closed loop still misses its target** (173× at the start of the session). Per
+//! 1 ms step, 20,116 instructions: the N = 3 control step 10,000; the plant's four dynamics
+//! evaluations about 5,300 (three in-plane `aba_accelerations` and one ABA after the
+//! state's 3-D kinematics, which the trace's tool error needs); the state's kinematics
+//! ~800; the trace row ~1,000 (the tool error at the true state, then 40 column pushes);
+//! signals, stage bookkeeping and the RK4 updates the rest. This machine ran 4.7–5.2
+//! instructions/ns today, so 300× (3.33 µs per step) needs about 17,000. Next candidates:
+//! a planar path for the controller's direct pass (its 3-D kinematics, gravity and Jacobian
+//! are ~2,200 of the 10,000), and the shortcut for Newton's passes.
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]

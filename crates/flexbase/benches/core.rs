@@ -23,7 +23,7 @@
 //! | FK + gravity torques                         |    1,757 |    2,631 |    4,610 |    7,995 |
 //! | RNEA (incl. joint kinematics)                |    3,392 |    3,927 |    9,668 |   12,290 |
 //! | CRBA (incl. joint kinematics)                |    2,621 |    3,284 |    9,174 |   15,861 |
-//! | forward dynamics by ABA (`aba`) vs ABA       |  1,955 ᵖ |    8,841 |   10,278 |   30,578 |
+//! | forward dynamics by ABA (`aba`) vs ABA       |  1,986 ᵖ |    8,841 |   10,155 |   30,578 |
 //! | forward dynamics by RNEA+CRBA+LLᵀ            |    5,531 |          |   22,557 |          |
 //! | estimate iteration (FK + Jacobian + gravity) |    2,052 |    6,725 |    5,298 |   19,768 |
 //!
@@ -34,7 +34,9 @@
 //! baseline x86-64 build counts 4,466 and 12,353. ᵖ bench_1p3 is planar, so `aba` runs the
 //! planar recursion (`dynamics/planar_aba.rs`, 3-D planar vectors, AVX2-built likewise):
 //! 1,955 against 3,769 for the 6-D path on the same tree (paper model: 1,976 against
-//! 3,623); bench_6p7 is not planar (10,278, was 10,160: code layout). Forward kinematics
+//! 3,623); bench_6p7 is not planar (10,278, was 10,160: code layout). Re-measured on
+//! 2026-12-14 at the end of the third session: 1,986 (bench_1p3), 1,926 (paper), 10,155
+//! (bench_6p7). Forward kinematics
 //! places joints and frames only; the bodies' world inertias and motion subspaces are
 //! derived on demand by the kernels that need them (gravity: first moments; RNEA, CRBA,
 //! kinetic energy: everything), and RNEA/CRBA skip the named frames, as Pinocchio's do.
