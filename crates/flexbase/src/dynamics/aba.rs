@@ -96,20 +96,33 @@ pub fn aba_after_kinematics<'d>(
     let nv = model.dof();
     assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
     assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
-    if let Some(plane) = &model.hints().plane {
-        #[cfg(target_arch = "x86_64")]
-        #[allow(unsafe_code)]
-        {
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                unsafe { planar_recursion_avx2(model, plane, data, None, v, tau)? };
-                return Ok(&data.ddq);
-            }
-        }
-        planar_recursion(model, plane, data, None, v, tau)?;
-        return Ok(&data.ddq);
+    match &model.hints().plane {
+        Some(plane) => planar(model, plane, data, None, v, tau),
+        None => general(model, data, v, tau),
     }
-    general(model, data, v, tau)
+}
+
+/// The planar recursion, in its AVX2 build when the CPU has one; placements from the last
+/// joint kinematics (`q` none) or computed in the plane from `q`.
+fn planar<'d>(
+    model: &Model,
+    plane: &crate::model::PlaneHint,
+    data: &'d mut Data,
+    q: Option<&DVector<f64>>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+) -> Result<&'d DVector<f64>, DynamicsError> {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { planar_recursion_avx2(model, plane, data, q, v, tau)? };
+            return Ok(&data.ddq);
+        }
+    }
+    planar_recursion(model, plane, data, q, v, tau)?;
+    Ok(&data.ddq)
 }
 
 /// [`aba`] when only the accelerations are wanted: `data.ddq` (and `data.velocities`,
@@ -140,17 +153,7 @@ pub fn aba_accelerations<'d>(
     assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
     assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
     assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            unsafe { planar_recursion_avx2(model, plane, data, Some(q), v, tau)? };
-            return Ok(&data.ddq);
-        }
-    }
-    planar_recursion(model, plane, data, Some(q), v, tau)?;
-    Ok(&data.ddq)
+    planar(model, plane, data, Some(q), v, tau)
 }
 
 /// [`aba`] by the world-frame 6-D recursion even for a planar model (the reference the
