@@ -22,21 +22,21 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 | 10,011 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 35,259 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 35,650 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 10,000 | | |
-//! | control step, bench_6p7, N = 3 | 26,635 | | |
-//! | control step, bench_6p7, Newton 2 steps | 35,808 | ≤ N = 3 (26,635): **missed** | |
-//! | control step, paper model, Newton 2 steps | 11,835 | ≤ N = 3 (10,000): **missed** | |
-//! | plant RK4 step, bench_1p3 (planar) | 7,055 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 46,729 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
-//! | plant RK4 step, panda_6dof | 50,443 | | |
-//! | plant RK4 step, paper model (planar) | 7,009 | | |
-//! | closed-loop step, paper simulation 1 (`closed_loop`) | 20,116 | ≈ 17,000 for 300× here | |
+//! | control step, bench_1p3, planar task, N = 3 | 10,085 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 35,596 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 35,985 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 10,078 | | |
+//! | control step, bench_6p7, N = 3 | 26,840 | | |
+//! | control step, bench_6p7, Newton 2 steps | 33,118 | ≤ N = 3 (26,840): **missed** | |
+//! | control step, paper model, Newton 2 steps | 10,853 | ≤ N = 3 (10,078): **missed** | |
+//! | plant RK4 step, bench_1p3 (planar) | 7,127 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 46,541 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | plant RK4 step, panda_6dof | 49,751 | | |
+//! | plant RK4 step, paper model (planar) | 7,081 | | |
+//! | closed-loop step, paper simulation 1 (`closed_loop`) | 20,258 | ≈ 17,000 for 300× here | |
 //!
 //! The control-step and plant-step targets are met. Where the instructions went this
-//! session (paper closed-loop step 33,906 → 20,116, same commands before and after):
+//! session (paper closed-loop step 33,906 → 20,258, same commands before and after):
 //!
 //! - **The estimate's passes after the first** (`controller/base_estimate.rs`,
 //!   `MovedBase`): when the base joints form a chain from the root whose last body carries
@@ -45,7 +45,9 @@
 //!   frame and the carried first moment by ΔT and write the base Jacobian columns
 //!   directly; the final pass also turns the arm's Jacobian columns and gravity vectors by
 //!   ΔR. Tested against the direct map to 1e-12 (paper, Panda on 6 DoF, a random tree on 3).
-//!   Paper N = 3 13,426 → 10,000; bench_6p7 N = 5 49,663 → 35,259; Panda 52,067 → 35,650.
+//!   Paper N = 3 13,426 → 10,078; bench_6p7 N = 5 49,663 → 35,596; Panda 52,067 → 35,985.
+//!   Newton's passes after its first take it too (the shortcut pass then also writes the
+//!   base subtree moments its Hessian reads): Newton 2 on bench_6p7 35,808 → 33,118.
 //! - **The planar ABA** (`dynamics/planar_aba.rs`): planar models (`Model::plane_normal`;
 //!   the paper model and bench_1p3) run the recursion on 3-D planar vectors (AVX2 build as
 //!   the 6-D one, bit-identical to the baseline build): an ABA after kinematics 2,680 →
@@ -72,23 +74,23 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 6,986 | 4.8e-2 | 6,995 | 7.5e-3 | 18,023 |
-//! | fixed point N = 2 | 1.9e-2 | 8,493 | 2.3e-3 | 8,493 | 2.3e-4 | 22,328 |
-//! | fixed point N = 3 | 2.7e-3 | 10,000 | 1.1e-4 | 10,011 | 8.7e-6 | 26,635 |
-//! | fixed point N = 4 | 3.8e-4 | 11,507 | 5.2e-6 | 11,519 | 3.4e-7 | 30,950 |
-//! | fixed point N = 5 | 5.3e-5 | 13,014 | 2.5e-7 | 13,027 | 1.3e-8 | 35,259 |
-//! | fixed point N = 6 | 7.4e-6 | 14,521 | 1.2e-8 | 14,525 | 5.1e-10 | 39,564 |
-//! | fixed point N = 7 | 1.0e-6 | 16,028 | 5.7e-10 | 16,029 | 2.0e-11 | 43,869 |
-//! | fixed point N = 8 | 1.4e-7 | 17,535 | 2.7e-11 | 17,537 | 7.7e-13 | 48,167 |
-//! | Newton, 1 step | 2.8e-7 | 8,573 | 8.2e-5 | 8,581 | 1.5e-5 | 25,120 |
-//! | Newton, 2 steps | 1.9e-15 | 11,835 | 5.7e-13 | 11,847 | 1.4e-14 | 35,816 |
-//! | Newton, 3 steps | 1.5e-16 | 15,097 | 1.4e-16 | 15,113 | 8.7e-17 | 46,512 |
+//! | fixed point N = 1 | 1.4e-1 | 7,006 | 4.8e-2 | 7,005 | 7.5e-3 | 18,084 |
+//! | fixed point N = 2 | 1.9e-2 | 8,542 | 2.3e-3 | 8,542 | 2.3e-4 | 22,462 |
+//! | fixed point N = 3 | 2.7e-3 | 10,078 | 1.1e-4 | 10,079 | 8.7e-6 | 26,840 |
+//! | fixed point N = 4 | 3.8e-4 | 11,614 | 5.2e-6 | 11,616 | 3.4e-7 | 31,218 |
+//! | fixed point N = 5 | 5.3e-5 | 13,150 | 2.5e-7 | 13,153 | 1.3e-8 | 35,596 |
+//! | fixed point N = 6 | 7.4e-6 | 14,686 | 1.2e-8 | 14,690 | 5.1e-10 | 39,970 |
+//! | fixed point N = 7 | 1.0e-6 | 16,222 | 5.7e-10 | 16,223 | 2.0e-11 | 44,334 |
+//! | fixed point N = 8 | 1.4e-7 | 17,758 | 2.7e-11 | 17,756 | 7.7e-13 | 48,702 |
+//! | Newton, 1 step | 2.8e-7 | 8,349 | 8.2e-5 | 8,354 | 1.5e-5 | 24,187 |
+//! | Newton, 2 steps | 1.3e-15 | 10,853 | 5.7e-13 | 10,853 | 1.4e-14 | 33,118 |
+//! | Newton, 3 steps | 2.7e-15 | 13,357 | 4.1e-16 | 13,364 | 5.1e-16 | 42,013 |
 //!
-//! With the rigid-arm shortcut a fixed-point iteration after the first costs ~1,500
-//! (paper) and ~4,300 (bench_6p7) instructions; Newton's passes do not use it yet (they
-//! place every joint and assemble the Hessians), so two Newton steps now cost more than
-//! the paper's N = 3 on every set-up (+18 % on the paper model, +34 % on bench_6p7, about
-//! the fixed point's N = 5 there), for 10⁸ times less error.
+//! With the rigid-arm shortcut a fixed-point iteration after the first costs ~1,540
+//! (paper) and ~4,380 (bench_6p7) instructions and a Newton step ~2,500 and ~8,900 (the
+//! Hessian assembly and factor on top), so two Newton steps cost more than the paper's
+//! N = 3 (+8 % on the paper model, +23 % on bench_6p7, less than the fixed point's N = 5
+//! there), for 10⁸ times less error.
 //!
 //! ## Criterion medians (2026-12-14 02:44 UTC, the other core idle, load ≈ 1; this
 //! shared VM swings ±25 % within a session and more between sessions: the same build
@@ -110,14 +112,14 @@
 //! | paper_closed_loop_1s, sampled 1 kHz, audit | 12.5 ms (80× real time) |
 //!
 //! **The closed loop still misses its target** (173× at the start of the session). Per
-//! 1 ms step, 20,116 instructions: the N = 3 control step 10,000; the plant's four dynamics
+//! 1 ms step, 20,258 instructions: the N = 3 control step 10,078; the plant's four dynamics
 //! evaluations about 5,300 (three in-plane `aba_accelerations` and one ABA after the
 //! state's 3-D kinematics, which the trace's tool error needs); the state's kinematics
 //! ~800; the trace row ~1,000 (the tool error at the true state, then 40 column pushes);
 //! signals, stage bookkeeping and the RK4 updates the rest. This machine ran 4.7–5.2
 //! instructions/ns today, so 300× (3.33 µs per step) needs about 17,000. Next candidates:
 //! a planar path for the controller's direct pass (its 3-D kinematics, gravity and Jacobian
-//! are ~2,200 of the 10,000), and the shortcut for Newton's passes.
+//! are ~2,200 of the 10,000).
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]

@@ -214,7 +214,8 @@ pub struct EstimatorDiagnostics {
 /// ΔT, and the carried mass's world first moment by `ΔR h + M Δp`, instead of placing
 /// every arm joint again. On the paper's model a pass drops from about 2,400 to 1,500
 /// instructions (bench_6p7: about 6,600 to 4,300); the result equals the direct
-/// evaluation to rounding (the tests compare both to 1e-12). Newton's passes do not use it.
+/// evaluation to rounding (the tests compare both to 1e-12). Newton's passes after its
+/// first use it too ([`Controller::base_forces_pass`]).
 #[derive(Clone, Debug)]
 pub(crate) struct MovedBase {
     /// The model has that structure (and at least one base joint).
@@ -296,6 +297,14 @@ impl Controller {
     /// arm joints' placements and the bodies' first moments in `self.data` are left stale
     /// (the next cycle's first pass places everything again).
     fn evaluate_moved_base(&mut self, target: &[f64], full: bool) {
+        self.evaluate_moved_base_forces(target, full, false);
+        self.solve_base_stiffness();
+    }
+
+    /// [`Controller::evaluate_moved_base`] without the final solve: leaves `K_b T(x)` in
+    /// `self.x_new`; with `subtrees` also the base joints' subtree masses and first moments
+    /// in `self.data` (what [`crate::gravity::gravity_hessian`] reads, for Newton's passes).
+    fn evaluate_moved_base_forces(&mut self, target: &[f64], full: bool, subtrees: bool) {
         let m = self.model.base_dof();
         self.q.rows_mut(0, m).copy_from(&self.x);
         joint_kinematics_prefix(&self.model, &mut self.data, &self.q, m);
@@ -321,6 +330,10 @@ impl Controller {
                 JointKind::Revolute => -g.dot(&a.cross(&(moment - p * mass))),
                 JointKind::Prismatic => -mass * g.dot(&a),
             };
+            if subtrees {
+                d.subtree_masses[i] = mass;
+                d.subtree_moments[i] = moment;
+            }
         }
         // The base columns: every base joint carries the task frame (the chain ends in the
         // body that carries it), so each column is the joint's own, with no walk.
@@ -356,7 +369,20 @@ impl Controller {
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
-        self.solve_base_stiffness();
+    }
+
+    /// A pass that leaves `K_b T(x)` in `self.x_new` (no solve) with what Newton's Hessian
+    /// reads: the first of a cycle direct (and captured for the shortcut), the later ones
+    /// by the shortcut when the model allows it.
+    pub(super) fn base_forces_pass(&mut self, target: &[f64], full: bool, first: bool) {
+        if !self.moved.applies {
+            self.evaluate_base_forces_at_x(target, full);
+        } else if first {
+            self.evaluate_direct(target, full, true);
+            self.capture_moved_base();
+        } else {
+            self.evaluate_moved_base_forces(target, full, true);
+        }
     }
 
     /// The map `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))` of (8) at base deflection

@@ -214,8 +214,9 @@ impl Controller {
             return d;
         }
         // x⁽⁰⁾: residual and factored Hessian. The passes before the last need only the
-        // base forces K_b T(x) (no solve with K_b); the last is the law's full one.
-        self.evaluate_base_forces_at_x(target, false);
+        // base forces K_b T(x) (no solve with K_b); the last is the law's full one. After
+        // the first, passes take the rigid-arm shortcut when the model allows it.
+        self.base_forces_pass(target, false, true);
         let Some((mut res, mut floor)) = self.residual_from_base_forces() else {
             return self.newton_fallback(
                 target,
@@ -253,7 +254,7 @@ impl Controller {
                     self.x[i] = self.newton_start[i] + t * self.newton_step[i];
                 }
                 // The last step's pass is the law's (full) one, as in fixed-N mode.
-                self.evaluate_base_forces_at_x(target, last && final_pass);
+                self.base_forces_pass(target, last && final_pass, false);
                 // A non-finite trial (a step into a singular configuration) is shortened
                 // like one that does not descend.
                 let trial = self.residual_from_base_forces();
