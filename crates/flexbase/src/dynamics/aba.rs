@@ -93,9 +93,7 @@ pub fn aba_after_kinematics<'d>(
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
-    let nv = model.dof();
-    assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
-    assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    check_lengths(model, &[("v", v), ("tau", tau)]);
     match &model.hints().plane {
         Some(plane) => planar(model, plane, data, None, v, tau),
         None => general(model, data, v, tau),
@@ -149,10 +147,7 @@ pub fn aba_accelerations<'d>(
     let Some(plane) = &model.hints().plane else {
         return aba(model, data, q, v, tau);
     };
-    let nv = model.dof();
-    assert_eq!(q.len(), nv, "q has {} entries, the model has {nv} DoF", q.len());
-    assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
-    assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    check_lengths(model, &[("q", q), ("v", v), ("tau", tau)]);
     planar(model, plane, data, Some(q), v, tau)
 }
 
@@ -174,10 +169,17 @@ pub fn aba_general<'d>(
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
     joint_kinematics(model, data, q);
-    let nv = model.dof();
-    assert_eq!(v.len(), nv, "v has {} entries, the model has {nv} DoF", v.len());
-    assert_eq!(tau.len(), nv, "tau has {} entries, the model has {nv} DoF", tau.len());
+    check_lengths(model, &[("v", v), ("tau", tau)]);
     general(model, data, v, tau)
+}
+
+/// Panics (at the caller) unless every named vector has `model.dof()` entries.
+#[track_caller]
+fn check_lengths(model: &Model, vectors: &[(&str, &DVector<f64>)]) {
+    let nv = model.dof();
+    for (name, x) in vectors {
+        assert_eq!(x.len(), nv, "{name} has {} entries, the model has {nv} DoF", x.len());
+    }
 }
 
 /// The world-frame 6-D path, after the shapes are checked.
