@@ -481,7 +481,10 @@ impl Controller {
             // In fixed-N mode the last pass is known in advance and is the law's full
             // evaluation; other passes compute only what T needs.
             let full = final_pass && fixed && k == cap;
-            if k >= 1 && self.moved.applies {
+            if self.planar.applies {
+                self.evaluate_planar_forces(target, full);
+                self.solve_base_stiffness();
+            } else if k >= 1 && self.moved.applies {
                 self.evaluate_moved_base(target, full);
             } else if self.moved.applies {
                 // The first pass: direct, with every Jacobian column for the shortcut.

@@ -38,6 +38,7 @@ pub mod base_estimate;
 pub mod energy;
 pub mod newton;
 pub mod nullspace;
+mod planar;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
@@ -336,6 +337,8 @@ pub struct Controller {
     gravity_potential: f64,
     /// The rigid-arm shortcut of the estimate passes ([`base_estimate::MovedBase`]).
     moved: base_estimate::MovedBase,
+    /// The in-plane evaluation of a planar model and task ([`planar::PlanarPath`]).
+    planar: planar::PlanarPath,
     /// The previous output torque, for the rate limit (valid when `has_last_tau`).
     last_tau: DVector<f64>,
     has_last_tau: bool,
@@ -482,6 +485,7 @@ impl Controller {
             full_evaluation: false,
             gravity_potential: 0.0,
             moved: base_estimate::MovedBase::new(&model, task.frame()),
+            planar: planar::PlanarPath::new(&model, &task),
             last_tau: DVector::zeros(n),
             has_last_tau: false,
             output: ControlOutput {
@@ -557,7 +561,11 @@ impl Controller {
     /// (the base columns of the Jacobian and gradient, no rotational inertias): an
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
-        self.evaluate_base_forces_at_x(target, full);
+        if self.planar.applies {
+            self.evaluate_planar_forces(target, full);
+        } else {
+            self.evaluate_base_forces_at_x(target, full);
+        }
         self.solve_base_stiffness();
     }
 

@@ -202,7 +202,7 @@ fn project_placements<P: PlaneAxes>(model: &Model, plane: &PlaneHint, axes: P, d
 /// with the parent's (joint origin, prismatic axis) or the body's angle (centre of mass).
 /// One `sin_cos` per revolute joint and no 3×3 products.
 #[inline(always)]
-fn place_in_plane(plane: &PlaneHint, data: &mut Data, q: &DVector<f64>) {
+pub(crate) fn place_in_plane(plane: &PlaneHint, data: &mut Data, q: &DVector<f64>) {
     let nv = plane.joints.len();
     let joints = &plane.joints[..nv];
     let q = &q.as_slice()[..nv];

@@ -4,12 +4,17 @@
 //! full inertias with products and centre-of-mass offsets along the normal, gravity out of
 //! the plane, normals along z, y and tilted).
 
+use flexbase::controller::{
+    Controller, ControllerSettings, Iterations, PlanarPoseTask, Task, TaskEvaluation,
+    TaskPotential, Variant,
+};
 use flexbase::dynamics::aba::aba_general;
 use flexbase::{
-    aba, aba_accelerations, rnea, Data, DynamicsError, FrameSpec, Inertia, JointKind, JointLimits,
-    JointSpec, JointType, LinkSpec, Model, ModelSpec,
+    aba, aba_accelerations, forward_kinematics, frame_jacobian, gravity_torques, potential_energy,
+    rnea, BaseSpec, Data, DynamicsError, FrameSpec, Inertia, JointKind, JointLimits, JointSpec,
+    JointType, LinkSpec, Model, ModelSpec,
 };
-use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::common::{
     bench_models, is_branching, panda_mobile_3dof, panda_mobile_6dof, random_chain, random_q,
@@ -290,5 +295,220 @@ fn planar_spec(rng: &mut Rng, name: &str, shape: Shape, root: UnitQuaternion<f64
         gravity: Vector3::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), -9.81),
         base: None,
         tool_frame: Some("tool".into()),
+    }
+}
+
+/// The 3-D evaluation the controller's in-plane path must equal, from the library's
+/// public kinematics, Jacobian, gravity and task functions: `K_b T(x) = (∂V_c/∂x_b)ᵀ − g_b`
+/// at `q = (x, θ)`, with the Data and task evaluation left at that configuration.
+struct Reference {
+    data: Data,
+    eval: TaskEvaluation,
+}
+
+impl Reference {
+    fn new(model: &Model, task: &Task) -> Self {
+        Self { data: Data::new(model), eval: TaskEvaluation::new(task.dim(), model.dof()) }
+    }
+    /// `T(x)` (m, rad) at base deflection `x` and arm angles `theta`.
+    fn map(
+        &mut self,
+        model: &Model,
+        task: &Task,
+        x: &DVector<f64>,
+        theta: &DVector<f64>,
+        target: &[f64],
+    ) -> DVector<f64> {
+        let m = model.base_dof();
+        let q = DVector::from_iterator(m + theta.len(), x.iter().chain(theta.iter()).copied());
+        forward_kinematics(model, &mut self.data, &q);
+        frame_jacobian(model, &mut self.data, task.frame());
+        gravity_torques(model, &mut self.data);
+        task.evaluate(&self.data, target, &mut self.eval);
+        let forces = self.eval.gradient.rows(0, m) - self.data.gravity_torques.rows(0, m);
+        model.base_stiffness().clone().cholesky().unwrap().solve(&forces)
+    }
+}
+
+/// A random planar model (`planar_spec`) with its first `m` DoF an elastic base, a random
+/// task-frame placement, and a planar task whose axes span the model's plane (turned
+/// in it by a random angle, `w = ±n × u`) with a tool axis that may leave the plane.
+fn planar_controller_case(
+    seed: u64,
+    shape: Shape,
+    root: UnitQuaternion<f64>,
+    m: usize,
+) -> (Model, Task) {
+    let mut rng = Rng::new(seed);
+    let mut spec = planar_spec(&mut rng, "planar_controller", shape, root);
+    spec.frames[0].placement = rng.placement(0.3);
+    let names: Vec<String> = spec
+        .joints
+        .iter()
+        .filter(|j| j.joint_type != JointType::Fixed)
+        .take(m)
+        .map(|j| j.name.clone())
+        .collect();
+    let stiffness = rng.spd(m, 2e4, 1e4);
+    spec.base =
+        Some(BaseSpec { joints: names, stiffness, damping: DMatrix::identity(m, m) * 50.0 });
+    let model = spec.build().unwrap();
+    let n = model.plane_normal().expect("planar");
+    let e1 = n
+        .cross(&Vector3::x())
+        .try_normalize(1e-6)
+        .unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
+    let turn =
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(n), rng.uniform(-3.0, 3.0));
+    let u = turn * e1;
+    let w = n.cross(&u) * if seed % 2 == 0 { 1.0 } else { -1.0 };
+    let frame = model.tool_frame().unwrap();
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &DVector::zeros(model.dof()));
+    // A tool axis whose world direction at q = 0 has at least half its length in the plane.
+    let tool_axis = loop {
+        let a = rng.unit_vector();
+        let r = data.frame_rotations[frame] * a;
+        if (r - n * n.dot(&r)).norm() > 0.5 {
+            break a;
+        }
+    };
+    let task = Task::Planar(PlanarPoseTask {
+        frame,
+        axis_u: u,
+        axis_w: w,
+        tool_axis,
+        stiffness: DMatrix::from_row_slice(
+            3,
+            3,
+            &[300.0, 40.0, 5.0, 40.0, 200.0, -3.0, 5.0, -3.0, 30.0],
+        ),
+        damping: DMatrix::from_row_slice(3, 3, &[20.0, 2.0, 0.0, 2.0, 15.0, 1.0, 0.0, 1.0, 4.0]),
+    });
+    (model, task)
+}
+
+/// The controller evaluates a planar model with a planar task in its plane in the plane
+/// (`controller/planar.rs`): the map T, the N-step estimate and the law's torques, error and
+/// potential must equal the 3-D evaluation to round-off, on the shipped planar models and
+/// on random planar chains and trees (tilted planes, prismatic joints, fixed rotations,
+/// 1- and 2-DoF bases, task axes of either handedness, tool axes out of the plane).
+#[test]
+fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
+    let tilt = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.2));
+    let about_y = UnitQuaternion::from_scaled_axis(Vector3::x() * -std::f64::consts::FRAC_PI_2);
+    let paper = flexbase::builtin::paper_model();
+    let b13 = bench_models::bench_1p3();
+    let b13_task = Task::Planar(PlanarPoseTask {
+        frame: b13.tool_frame().unwrap(),
+        axis_u: Vector3::z(),
+        axis_w: Vector3::x(),
+        tool_axis: Vector3::x(),
+        stiffness: DMatrix::from_diagonal(&DVector::from_vec(vec![400.0, 400.0, 40.0])),
+        damping: DMatrix::identity(3, 3) * 10.0,
+    });
+    let mut cases =
+        vec![(Task::Planar(flexbase::builtin::paper_task(&paper)), paper), (b13_task, b13)];
+    for (k, (shape, root, m)) in [
+        (Shape::chain(5), UnitQuaternion::identity(), 1),
+        (Shape::chain(6), tilt, 2),
+        (Shape::tree(8), tilt, 1),
+        (Shape::tree(7), about_y, 2),
+        (Shape::chain(4), about_y, 1),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let (model, task) = planar_controller_case(40 + k as u64, shape, root, m);
+        cases.push((task, model));
+    }
+    let mut rng = Rng::new(2024);
+    for (task, model) in cases {
+        let (m, n) = (model.base_dof(), model.arm_dof());
+        let name = model.name().to_string();
+        let mut reference = Reference::new(&model, &task);
+        for iterations in [1, 3, 5] {
+            for variant in [Variant::Proposed, Variant::Reference, Variant::Ideal] {
+                let settings = ControllerSettings {
+                    variant,
+                    iterations: Iterations::Fixed(iterations),
+                    ..Default::default()
+                };
+                let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
+                for _ in 0..3 {
+                    let q = random_q(&mut rng, &model);
+                    let theta = q.rows(m, n).into_owned();
+                    let mut data = Data::new(&model);
+                    forward_kinematics(&model, &mut data, &q);
+                    let mut target = vec![0.0; 3];
+                    task.target_at(&data, &mut target);
+                    for t in target.iter_mut() {
+                        *t += rng.uniform(-0.1, 0.1);
+                    }
+                    let theta_dot = rng.vector(n, -0.5, 0.5);
+                    // The map at a random x.
+                    let x = rng.vector(m, -0.01, 0.01);
+                    let mut out = DVector::zeros(m);
+                    c.fixed_point_map(&x, &theta, &target, &mut out);
+                    let expected = reference.map(&model, &task, &x, &theta, &target);
+                    let err = (&out - &expected).amax();
+                    assert!(
+                        err <= 1e-12 * expected.amax().max(1e-6),
+                        "{name}: T(x) differs by {err:e}"
+                    );
+                    // The estimate the variant uses, then the law there.
+                    let truth = rng.vector(m, -0.01, 0.01);
+                    let mut x = DVector::zeros(m);
+                    match variant {
+                        Variant::Proposed => {
+                            for _ in 0..iterations {
+                                x = reference.map(&model, &task, &x, &theta, &target);
+                            }
+                        }
+                        Variant::Ideal => x.copy_from(&truth),
+                        Variant::Reference => {}
+                    }
+                    let got = c.step(&theta, &theta_dot, &target, Some(&truth)).unwrap().clone();
+                    let err = (&got.base_estimate - &x).amax();
+                    assert!(
+                        err <= 1e-12 * x.amax().max(1e-6),
+                        "{name} {variant:?} N = {iterations}: x̄ differs by {err:e}"
+                    );
+                    let next = reference.map(&model, &task, &x, &theta, &target);
+                    let (data, eval) = (&mut reference.data, &reference.eval);
+                    let jm = eval.jacobian.columns(m, n);
+                    let expected_tau = data.gravity_torques.rows(m, n)
+                        - eval.gradient.rows(m, n)
+                        - jm.transpose() * (task.damping() * (jm * &theta_dot));
+                    let scale = expected_tau.amax().max(1.0);
+                    let err = (&got.tau - &expected_tau).amax();
+                    assert!(
+                        err <= 1e-11 * scale,
+                        "{name} {variant:?} N = {iterations}: τ differs by {err:e}"
+                    );
+                    let err = (&got.task_error - &eval.error).amax();
+                    assert!(err <= 1e-12, "{name} {variant:?}: task error differs by {err:e}");
+                    let err = (&got.base_next - &next).amax();
+                    assert!(
+                        err <= 1e-12 * next.amax().max(1e-6),
+                        "{name} {variant:?}: T(x̄) differs by {err:e}"
+                    );
+                    let v0 = 0.5 * (x.transpose() * model.base_stiffness() * &x)[0]
+                        + potential_energy(&model, data)
+                        - eval.potential;
+                    let err = (got.potential_v0 - v0).abs();
+                    assert!(
+                        err <= 1e-11 * v0.abs().max(1.0),
+                        "{name} {variant:?}: V_0 {} vs {v0} ({err:e})",
+                        got.potential_v0
+                    );
+                    let err = (got.task_potential - eval.potential).abs();
+                    assert!(
+                        err <= 1e-12 * eval.potential.max(1.0),
+                        "{name}: V_c differs by {err:e}"
+                    );
+                }
+            }
+        }
     }
 }
