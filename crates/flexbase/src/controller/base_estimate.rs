@@ -482,7 +482,11 @@ impl Controller {
             // evaluation; other passes compute only what T needs.
             let full = final_pass && fixed && k == cap;
             if self.planar.applies {
-                self.evaluate_planar_forces(target, full);
+                if k >= 1 && self.planar.moved_applies {
+                    self.evaluate_planar_moved(target, full);
+                } else {
+                    self.evaluate_planar_forces(target, full, self.planar.moved_applies);
+                }
                 self.solve_base_stiffness();
             } else if k >= 1 && self.moved.applies {
                 self.evaluate_moved_base(target, full);

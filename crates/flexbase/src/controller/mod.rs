@@ -562,7 +562,7 @@ impl Controller {
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
         if self.planar.applies {
-            self.evaluate_planar_forces(target, full);
+            self.evaluate_planar_forces(target, full, false);
         } else {
             self.evaluate_base_forces_at_x(target, full);
         }

@@ -20,15 +20,20 @@
 //!   `Rot(φ_b) r₀`, with the same `atan2` and wrapping as [`PlanarPoseTask`];
 //! - `V_g = −gᵀΣmᵢcᵢ`, whose out-of-plane part is a constant.
 //!
-//! No 3-D joint kinematics, no 3×3 products: a pass on the paper's model costs about a
-//! quarter of the 3-D one. The results equal the 3-D evaluation to round-off (the tests
+//! No 3-D joint kinematics, no 3×3 products. When the base joints form a chain from the
+//! root whose last body carries the arm and the task frame, the passes after a cycle's
+//! first take the rigid-arm shortcut of [`super::base_estimate::MovedBase`] in the plane:
+//! they place only the base joints and turn the carried quantities by the base body's
+//! change of angle. On the paper's model an estimate pass costs about 1,200 instructions
+//! directly and 300 by the shortcut, against 2,400 and 1,450 in 3-D. The results equal the 3-D evaluation to round-off (the tests
 //! compare both on random planar chains and trees to 1e-12). The estimate and the law
 //! take this path; Newton's passes, whose Hessian reads the 3-D placements, do not.
 
 use nalgebra::{DVector, Vector2, Vector3};
 
-use crate::controller::task::{quadratic_potential_and_gradient, PlanarPoseTask, Task};
+use crate::controller::task::{PlanarPoseTask, Task, TaskEvaluation};
 use crate::data::Data;
+use crate::dynamics::planar_aba::place_in_plane_prefix;
 use crate::kinematics::forward_kinematics;
 use crate::model::Model;
 
@@ -41,6 +46,9 @@ const IN_PLANE_TOLERANCE: f64 = crate::model::PLANAR_TOLERANCE;
 pub(crate) struct PlanarPath {
     /// The model is planar and the task is planar in its plane (else the rest is unused).
     pub(crate) applies: bool,
+    /// The passes after a cycle's first may take the rigid-arm shortcut: the base joints
+    /// form a chain from the root whose last body carries the arm and the task frame.
+    pub(crate) moved_applies: bool,
     /// The body (joint index) that carries the task frame.
     body: usize,
     /// The task frame's origin relative to its body's origin, in the plane at q = 0 (m).
@@ -63,14 +71,39 @@ pub(crate) struct PlanarPath {
     gravity: Vector2<f64>,
     /// The constant part of `V_g`: `−(gᵀn) Σ mᵢ nᵀcᵢ` (J).
     potential_offset: f64,
+    /// What the shortcut passes reuse from the cycle's first pass (at `x_ref`).
+    reference: MovedReference,
+}
+
+/// The first pass's quantities that the shortcut turns with the last base body (all in
+/// plane coordinates).
+#[derive(Clone, Debug, Default)]
+struct MovedReference {
+    /// `(cos φ, sin φ)`, angle φ (rad) and origin (m) of the last base body.
+    turn: Vector2<f64>,
+    angle: f64,
+    position: Vector2<f64>,
+    /// The task frame's origin (m), its reference axis, and the task angle `atan2` (rad).
+    tool: Vector2<f64>,
+    axis: Vector2<f64>,
+    tool_angle: f64,
+    /// First moment (kg·m) of the last base body's subtree.
+    moment: Vector2<f64>,
+    /// Per arm joint: the linear velocity of the task frame's origin per unit joint rate
+    /// (m/rad, 1), and the task angle's (±σ or 0).
+    arm_columns: Vec<(Vector2<f64>, f64)>,
+    /// Per arm joint: `h − M p` (revolute, kg·m) or `M s` (prismatic, kg), with which
+    /// `g_j = −σ (h − M p) × g` or `−gᵀ(M s)`; at x they turn with the base body.
+    arm_gravity: Vec<Vector2<f64>>,
 }
 
 impl PlanarPath {
     /// The path for `model` and `task` (set-up; allocates).
     pub(crate) fn new(model: &Model, task: &Task) -> Self {
-        let nv = model.dof();
+        let (m, nv) = (model.base_dof(), model.dof());
         let mut path = Self {
             applies: false,
+            moved_applies: false,
             body: 0,
             offset: Vector2::zeros(),
             axis: Vector2::zeros(),
@@ -81,6 +114,11 @@ impl PlanarPath {
             moments: vec![Vector2::zeros(); nv],
             gravity: Vector2::zeros(),
             potential_offset: 0.0,
+            reference: MovedReference {
+                arm_columns: vec![(Vector2::zeros(), 0.0); nv - m],
+                arm_gravity: vec![Vector2::zeros(); nv - m],
+                ..Default::default()
+            },
         };
         let (Some(plane), Task::Planar(planar)) = (model.hints().plane.as_ref(), task) else {
             return path;
@@ -121,6 +159,11 @@ impl PlanarPath {
                 path.subtree_masses[p] += path.subtree_masses[i];
             }
         }
+        path.moved_applies = m >= 1
+            && joints[0].parent.is_none()
+            && (1..m).all(|i| joints[i].parent == Some(i - 1))
+            && model.supports(m - 1, nv - 1)
+            && body + 1 >= m;
         path.applies = true;
         path
     }
@@ -132,20 +175,76 @@ fn rotate(turn: Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(turn.x * v.x - turn.y * v.y, turn.y * v.x + turn.x * v.y)
 }
 
+/// `a × b = a₁b₂ − a₂b₁`.
+#[inline(always)]
+fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+/// The task error `(uᵀp − x₀, wᵀp − y₀, angle − φ₀ wrapped into (−π, π])` of a task
+/// frame at `tool` with task angle `angle` (as [`PlanarPoseTask`] computes it).
+#[inline(always)]
+fn write_error(
+    task: &[Vector2<f64>; 2],
+    tool: &Vector2<f64>,
+    angle: f64,
+    target: &[f64],
+    error: &mut [f64],
+) {
+    let tau = std::f64::consts::TAU;
+    let d = angle - target[2];
+    let mut wrapped = d - tau * (d / tau).round();
+    if wrapped <= -std::f64::consts::PI {
+        wrapped += tau;
+    }
+    error[0] = task[0].dot(tool) - target[0];
+    error[1] = task[1].dot(tool) - target[1];
+    error[2] = wrapped;
+}
+
+/// One task Jacobian column (rows u, w, angle) of a plane velocity `lin` and angle rate.
+#[inline(always)]
+fn write_column(task: &[Vector2<f64>; 2], lin: &Vector2<f64>, ang: f64, col: &mut [f64]) {
+    col[0] = task[0].dot(lin);
+    col[1] = task[1].dot(lin);
+    col[2] = ang;
+}
+
+/// For `V_c = ½ eᵀKe` with r = 3: the gradient `JᵀKe` over the first `columns` DoF and,
+/// with `full`, the potential (from the same Ke).
+#[inline(always)]
+fn planar_gradient(k: &[f64], eval: &mut TaskEvaluation, columns: usize, full: bool) {
+    let (k, e) = (&k[..9], &eval.error.as_slice()[..3]);
+    let ke = [
+        k[0] * e[0] + k[3] * e[1] + k[6] * e[2],
+        k[1] * e[0] + k[4] * e[1] + k[7] * e[2],
+        k[2] * e[0] + k[5] * e[1] + k[8] * e[2],
+    ];
+    let jac = &eval.jacobian.as_slice()[..3 * columns];
+    let gradient = &mut eval.gradient.as_mut_slice()[..columns];
+    for (g, col) in gradient.iter_mut().zip(jac.chunks_exact(3)) {
+        *g = col[0] * ke[0] + col[1] * ke[1] + col[2] * ke[2];
+    }
+    if full {
+        eval.potential = 0.5 * (e[0] * ke[0] + e[1] * ke[1] + e[2] * ke[2]);
+    }
+}
+
 impl super::Controller {
     /// An estimate pass (or with `full` the law's evaluation) at `self.x` in the plane
     /// ([`PlanarPath`]; needs `self.planar.applies`): leaves `K_b T(x)` in `self.x_new`,
     /// the task evaluation in `self.eval` (Jacobian and gradient columns of the base, or
     /// of every DoF with `full`), the gravity torques of the same DoF in
     /// `self.data.gravity_torques` and, with `full`, `V_g` in `self.gravity_potential`.
-    /// The 3-D placements in `self.data` are left as they were.
-    pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool) {
+    /// The 3-D placements in `self.data` are left as they were. With `capture` (needs
+    /// `moved_applies`) it also records what [`Controller::evaluate_planar_moved`] reuses.
+    pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool, capture: bool) {
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
         let Some(plane) = self.model.hints().plane.as_ref() else {
             unreachable!("the planar path applies only to a planar model");
         };
-        crate::dynamics::planar_aba::place_in_plane(plane, &mut self.data, &self.q);
+        place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
         let Task::Planar(task) = &self.task else {
             unreachable!("the planar path applies only to a planar task");
         };
@@ -174,31 +273,20 @@ impl super::Controller {
         for (i, t) in torques.iter_mut().enumerate() {
             let w = &work[i];
             *t = if joints[i].revolute {
-                let v = moments[i] - w.position * masses[i];
-                -joints[i].axis_sign * (v.x * g.y - v.y * g.x)
+                -joints[i].axis_sign * cross(&(moments[i] - w.position * masses[i]), &g)
             } else {
                 -masses[i] * g.dot(&w.slide)
             };
         }
-        // The task frame, its error (as PlanarPoseTask::evaluate_columns) and Jacobian.
+        // The task frame, its angle (as PlanarPoseTask::evaluate_columns) and Jacobian.
         let carrier = &work[path.body];
         let tool = carrier.position + rotate(carrier.turn, &path.offset);
         let r = rotate(carrier.turn, &path.axis);
         let [tu, tw] = path.task;
-        let (a, b) = (tu.dot(&r), tw.dot(&r));
-        let tau = std::f64::consts::TAU;
-        let d = crate::math::atan2(b, a) - target[2];
-        let mut angle = d - tau * (d / tau).round();
-        if angle <= -std::f64::consts::PI {
-            angle += tau;
-        }
-        let eval = &mut self.eval;
-        let error = eval.error.as_mut_slice();
-        error[0] = tu.dot(&tool) - target[0];
-        error[1] = tw.dot(&tool) - target[1];
-        error[2] = angle;
-        let jacobian = &mut eval.jacobian.as_mut_slice()[..3 * columns];
-        for (c, col) in jacobian.chunks_exact_mut(3).enumerate() {
+        let tool_angle = crate::math::atan2(tw.dot(&r), tu.dot(&r));
+        let jacobian = &mut self.eval.jacobian.as_mut_slice()[..3 * nv];
+        let wanted = if capture { nv } else { columns };
+        for c in 0..wanted {
             let (lin, ang) = if !path.supports[c] {
                 (Vector2::zeros(), 0.0)
             } else if joints[c].revolute {
@@ -208,14 +296,112 @@ impl super::Controller {
             } else {
                 (work[c].slide, 0.0)
             };
-            col[0] = tu.dot(&lin);
-            col[1] = tw.dot(&lin);
-            col[2] = ang;
+            if c < columns {
+                write_column(&path.task, &lin, ang, &mut jacobian[3 * c..3 * c + 3]);
+            }
+            if capture && c >= m {
+                path.reference.arm_columns[c - m] = (lin, ang);
+            }
         }
-        quadratic_potential_and_gradient(&task.stiffness, eval, columns);
+        if capture {
+            let b = m - 1;
+            let mv = &mut path.reference;
+            (mv.turn, mv.angle, mv.position) = (work[b].turn, work[b].angle, work[b].position);
+            (mv.tool, mv.axis, mv.tool_angle) = (tool, r, tool_angle);
+            mv.moment = moments[b];
+            for (j, v) in (m..nv).zip(mv.arm_gravity.iter_mut()) {
+                *v = if joints[j].revolute {
+                    moments[j] - work[j].position * masses[j]
+                } else {
+                    work[j].slide * masses[j]
+                };
+            }
+        }
+        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         if full {
             self.gravity_potential = -g.dot(&total) + path.potential_offset;
         }
+        self.full_evaluation = full;
+        for i in 0..m {
+            self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
+        }
+    }
+
+    /// [`Controller::evaluate_planar_forces`] by the rigid-arm shortcut in the plane (needs
+    /// `moved_applies` and a capturing pass at the same θ): places only the base joints; the
+    /// last base body turns by `Δ = φ_b(x) − φ_b(x_ref)` about its new origin, and the task
+    /// frame, the carried first moment, the arm's Jacobian columns and gravity vectors
+    /// with it.
+    pub(super) fn evaluate_planar_moved(&mut self, target: &[f64], full: bool) {
+        let (m, nv) = (self.model.base_dof(), self.model.dof());
+        self.q.rows_mut(0, m).copy_from(&self.x);
+        let Some(plane) = self.model.hints().plane.as_ref() else {
+            unreachable!("the planar path applies only to a planar model");
+        };
+        place_in_plane_prefix(plane, &mut self.data, &self.q, m);
+        let Task::Planar(task) = &self.task else {
+            unreachable!("the planar path applies only to a planar task");
+        };
+        let path = &self.planar;
+        let mv = &path.reference;
+        let joints = &plane.joints[..nv];
+        let work = &self.data.aba.planar.joints[..m];
+        let b = m - 1;
+        // Δ as (cos, sin): the new turn times the conjugate of the reference one.
+        let (t, t0) = (work[b].turn, mv.turn);
+        let delta = Vector2::new(t.x * t0.x + t.y * t0.y, t.y * t0.x - t.x * t0.y);
+        let shift = work[b].position - rotate(delta, &mv.position);
+        let tool = rotate(delta, &mv.tool) + shift;
+        let tool_angle = mv.tool_angle + path.turn_sign * (work[b].angle - mv.angle);
+        // g_b down the chain: the carried mass, then each lighter base body's own.
+        let g = path.gravity;
+        let mut mass = path.subtree_masses[b];
+        let mut moment = rotate(delta, &mv.moment) + shift * mass;
+        let torques = self.data.gravity_torques.as_mut_slice();
+        let jacobian = self.eval.jacobian.as_mut_slice();
+        for i in (0..m).rev() {
+            let w = &work[i];
+            if i < b {
+                mass += joints[i].mass;
+                moment += w.center_of_mass * joints[i].mass;
+            }
+            // Every base joint carries the task frame (the chain ends in its carrier).
+            let (lin, ang) = if joints[i].revolute {
+                let s = joints[i].axis_sign;
+                torques[i] = -s * cross(&(moment - w.position * mass), &g);
+                let d = tool - w.position;
+                (Vector2::new(-d.y, d.x) * s, path.turn_sign * s)
+            } else {
+                torques[i] = -mass * g.dot(&w.slide);
+                (w.slide, 0.0)
+            };
+            write_column(&path.task, &lin, ang, &mut jacobian[3 * i..3 * i + 3]);
+        }
+        if full {
+            // The arm's columns and gravity torques turn with Δ (gravity turned back by it).
+            let back = Vector2::new(delta.x, -delta.y);
+            let g_back = rotate(back, &g);
+            for j in m..nv {
+                let (lin, ang) = mv.arm_columns[j - m];
+                write_column(
+                    &path.task,
+                    &rotate(delta, &lin),
+                    ang,
+                    &mut jacobian[3 * j..3 * j + 3],
+                );
+                let v = &mv.arm_gravity[j - m];
+                torques[j] = if joints[j].revolute {
+                    -joints[j].axis_sign * cross(v, &g_back)
+                } else {
+                    -g_back.dot(v)
+                };
+            }
+            self.gravity_potential = -g.dot(&moment) + path.potential_offset;
+        }
+        let columns = if full { nv } else { m };
+        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         self.full_evaluation = full;
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];

@@ -126,11 +126,7 @@ pub struct PlanarPoseTask {
 
 /// For `V_c = ½ eᵀKe`: the potential (only on a full evaluation, `columns` = all DoF) and
 /// the gradient `JᵀKe` over the first `columns` DoF.
-pub(crate) fn quadratic_potential_and_gradient(
-    k: &DMatrix<f64>,
-    eval: &mut TaskEvaluation,
-    columns: usize,
-) {
+fn quadratic_potential_and_gradient(k: &DMatrix<f64>, eval: &mut TaskEvaluation, columns: usize) {
     let ke = gradient_from(k, eval, columns);
     if columns == eval.gradient.len() {
         // ½ eᵀ(Ke) with the Ke the gradient used.

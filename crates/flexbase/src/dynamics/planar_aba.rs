@@ -202,8 +202,20 @@ fn project_placements<P: PlaneAxes>(model: &Model, plane: &PlaneHint, axes: P, d
 /// with the parent's (joint origin, prismatic axis) or the body's angle (centre of mass).
 /// One `sin_cos` per revolute joint and no 3×3 products.
 #[inline(always)]
-pub(crate) fn place_in_plane(plane: &PlaneHint, data: &mut Data, q: &DVector<f64>) {
-    let nv = plane.joints.len();
+fn place_in_plane(plane: &PlaneHint, data: &mut Data, q: &DVector<f64>) {
+    place_in_plane_prefix(plane, data, q, plane.joints.len());
+}
+
+/// [`place_in_plane`] for the first `count` joints only (parents come first, so their
+/// placements need nothing else); the others are left as they were.
+#[inline(always)]
+pub(crate) fn place_in_plane_prefix(
+    plane: &PlaneHint,
+    data: &mut Data,
+    q: &DVector<f64>,
+    count: usize,
+) {
+    let nv = count;
     let joints = &plane.joints[..nv];
     let q = &q.as_slice()[..nv];
     let work = &mut data.aba.planar.joints[..nv];

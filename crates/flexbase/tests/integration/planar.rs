@@ -392,7 +392,8 @@ fn planar_controller_case(
 /// (`controller/planar.rs`): the map T, the N-step estimate and the law's torques, error and
 /// potential must equal the 3-D evaluation to round-off, on the shipped planar models and
 /// on random planar chains and trees (tilted planes, prismatic joints, fixed rotations,
-/// 1- and 2-DoF bases, task axes of either handedness, tool axes out of the plane).
+/// 1- to 3-DoF bases, one with a prismatic joint, task axes of either handedness, tool
+/// axes out of the plane). Chains take the rigid-arm shortcut after the first pass.
 #[test]
 fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
     let tilt = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.2));
@@ -415,6 +416,8 @@ fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
         (Shape::tree(8), tilt, 1),
         (Shape::tree(7), about_y, 2),
         (Shape::chain(4), about_y, 1),
+        // The third movable joint is prismatic: a base with a sliding joint.
+        (Shape::chain(7), tilt, 3),
     ]
     .into_iter()
     .enumerate()
