@@ -38,7 +38,7 @@ pub mod base_estimate;
 pub mod energy;
 pub mod newton;
 pub mod nullspace;
-mod planar;
+pub(crate) mod planar;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};

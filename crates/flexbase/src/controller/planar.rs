@@ -169,6 +169,19 @@ impl PlanarPath {
     }
 }
 
+impl PlanarPath {
+    /// The task error (m, m, rad) at the in-plane placements in `data.aba.planar` (those
+    /// [`crate::aba_accelerations`] leaves for this path's model), as
+    /// [`PlanarPoseTask`] computes it from the 3-D placements. Needs `applies`.
+    pub(crate) fn task_error(&self, data: &Data, target: &[f64], error: &mut [f64]) {
+        let carrier = &data.aba.planar.joints[self.body];
+        let tool = carrier.position + rotate(carrier.turn, &self.offset);
+        let r = rotate(carrier.turn, &self.axis);
+        let angle = crate::math::atan2(self.task[1].dot(&r), self.task[0].dot(&r));
+        write_error(&self.task, &tool, angle, target, error);
+    }
+}
+
 /// `(cos φ, sin φ)` turning `v` by φ.
 #[inline(always)]
 fn rotate(turn: Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {

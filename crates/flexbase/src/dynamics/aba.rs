@@ -123,13 +123,14 @@ fn planar<'d>(
     Ok(&data.ddq)
 }
 
-/// [`aba`] when only the accelerations are wanted: `data.ddq` (and `data.velocities`,
-/// `data.accelerations`) as [`aba`] leaves them, but for a planar model
-/// ([`Model::plane_normal`]) the joint placements are computed in the plane from `q`
-/// alone — one `sin_cos` per revolute joint and 2-D offsets, no 3×3 products — and
-/// **the 3-D placements in `data` (`joint_rotations`, `joint_positions`, `joint_axes`)
-/// are not updated**. Other models run [`aba`]. The simulator's intermediate RK4 stages
-/// use it; results equal [`aba`]'s to round-off.
+/// [`aba`] when only the accelerations are wanted: `data.ddq` as [`aba`] leaves it, but
+/// for a planar model ([`Model::plane_normal`]) the joint placements are computed in the
+/// plane from `q` alone — one `sin_cos` per revolute joint and 2-D offsets, no 3×3
+/// products — and **neither the 3-D placements in `data` (`joint_rotations`,
+/// `joint_positions`, `joint_axes`) nor the 6-D body velocities and accelerations
+/// (`data.velocities`, `data.accelerations`) are updated**. Other models run [`aba`],
+/// which updates them all. The simulator's intermediate RK4 stages use it; results equal
+/// [`aba`]'s to round-off.
 ///
 /// # Errors
 /// As [`aba`].

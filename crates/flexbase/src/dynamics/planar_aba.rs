@@ -175,7 +175,8 @@ fn placed_recursion<P: PlaneAxes>(
         Some(q) => place_in_plane(plane, data, q),
         None => project_placements(model, plane, axes, data),
     }
-    recursion(model, plane, axes, data, v, tau)
+    // Only the accelerations are wanted when the placements come from q alone.
+    recursion(model, plane, axes, data, v, tau, q.is_none())
 }
 
 /// The joint origins, centres of mass and prismatic axes of the last joint kinematics,
@@ -327,7 +328,8 @@ impl PlaneAxes for TiltedPlane {
     }
 }
 
-/// The three passes in the plane `axes`.
+/// The three passes in the plane `axes`; with `lift` the 6-D body velocities and
+/// accelerations too.
 #[inline(always)]
 fn recursion<P: PlaneAxes>(
     model: &Model,
@@ -336,6 +338,7 @@ fn recursion<P: PlaneAxes>(
     data: &mut Data,
     v: &DVector<f64>,
     tau: &DVector<f64>,
+    lift: bool,
 ) -> Result<(), DynamicsError> {
     let nv = model.dof();
     let joints = &plane.joints[..nv];
@@ -449,8 +452,10 @@ fn recursion<P: PlaneAxes>(
         ddq[i] = qdd;
         let a = a + w.subspace * qdd;
         w.acceleration = a;
-        velocities[i] = axes.lift(&w.velocity, 0.0);
-        accelerations[i] = axes.lift(&a, g_normal);
+        if lift {
+            velocities[i] = axes.lift(&w.velocity, 0.0);
+            accelerations[i] = axes.lift(&a, g_normal);
+        }
     }
     Ok(())
 }

@@ -17,6 +17,7 @@ pub mod trace;
 use nalgebra::DVector;
 
 use crate::controller::energy::{storage_function_after_kinematics, PowerTerms};
+use crate::controller::planar::PlanarPath;
 use crate::controller::{ControlError, Controller, TaskPotential};
 use crate::data::Data;
 use crate::dynamics::aba::{aba_accelerations, aba_after_kinematics};
@@ -172,6 +173,12 @@ pub struct Simulation {
     last_powers: PowerTerms,
     /// The task error at the plant's true state, e(x_b, θ), for the trace.
     true_error: crate::controller::TaskEvaluation,
+    /// The in-plane evaluation of the task on the plant (a planar plant and task): then a
+    /// state without audit or wrench is evaluated in the plane too.
+    plant_in_plane: PlanarPath,
+    /// The last evaluation at the state placed the plant in the plane only (the recorded
+    /// error is then read from the in-plane placements).
+    state_in_plane: bool,
     trace: Trace,
 }
 
@@ -289,6 +296,8 @@ impl Simulation {
             last_storage: 0.0,
             last_powers: PowerTerms::default(),
             true_error: crate::controller::TaskEvaluation::new(controller.task().dim(), nv),
+            plant_in_plane: PlanarPath::new(&plant, controller.task()),
+            state_in_plane: false,
             trace,
             q: q0,
             q_dot: q_dot0,
@@ -388,7 +397,13 @@ impl Simulation {
         let wrench_on = self.wrench[..6].iter().any(|w| *w != 0.0);
         // A stage that needs only q̈ leaves the placements to the dynamics, which for a
         // planar model computes them in the plane (`aba_accelerations`).
-        let accelerations_only = !(audit || wrench_on || at_state);
+        // At the state the recorded error needs the task frame: from the 3-D placements,
+        // or for a planar plant and task from the in-plane ones the dynamics computes.
+        let in_plane = self.plant_in_plane.applies && !(audit || wrench_on);
+        let accelerations_only = !(audit || wrench_on || (at_state && !in_plane));
+        if at_state {
+            self.state_in_plane = accelerations_only;
+        }
         if audit {
             forward_kinematics(&self.plant, &mut self.plant_data, q);
         } else if !accelerations_only {
@@ -590,12 +605,17 @@ impl Simulation {
         let tl = self.inputs.target.len();
         // The plant's placements are those of the current state (the last field
         // evaluation was at it); the task error there is what a tool tracker would measure.
-        self.controller.task().evaluate_columns(
-            &self.plant_data,
-            &self.target[..tl],
-            &mut self.true_error,
-            0,
-        );
+        if self.state_in_plane {
+            let error = self.true_error.error.as_mut_slice();
+            self.plant_in_plane.task_error(&self.plant_data, &self.target[..tl], error);
+        } else {
+            self.controller.task().evaluate_columns(
+                &self.plant_data,
+                &self.target[..tl],
+                &mut self.true_error,
+                0,
+            );
+        }
         let out = self.controller.output();
         self.trace.push(&trace::Row {
             time: self.time,

@@ -198,3 +198,47 @@ fn run_summary_reports_the_end_of_the_run_and_the_iteration_rules() {
     let n = RunSummary::new("n", &newton, &settings, trace, sim.q());
     assert_eq!((n.estimator, n.newton_steps), ("newton", Some(2)));
 }
+
+#[test]
+fn recorded_task_error_equals_the_3d_evaluation_at_the_recorded_state() {
+    // Without audit or wrench a planar plant and task is evaluated in the plane at the
+    // state too (no 3-D kinematics): the recorded error must still be the 3-D task error
+    // at the recorded q and target; with the audit the state takes the 3-D path.
+    use flexbase::controller::{TaskEvaluation, TaskPotential};
+    use flexbase::{forward_kinematics, Data};
+    for audit in [false, true] {
+        let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+        spec.simulation.duration = Some(0.5);
+        spec.simulation.control = Some("sampled".into());
+        spec.simulation.energy_audit = Some(audit);
+        let s = spec.build(flexbase::builtin::paper_model()).unwrap();
+        let (plant, task) = (s.plant.clone(), s.controller.task().clone());
+        let mut sim =
+            Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+        sim.run(|_, _| {}).unwrap();
+        let trace = sim.into_trace();
+        let column = |name: &str| {
+            &trace
+                .columns
+                .iter()
+                .find(|c| c.name == name)
+                .unwrap_or_else(|| panic!("{name}"))
+                .values
+        };
+        let q_names: Vec<String> = plant.joints().iter().map(|j| format!("q_{}", j.name)).collect();
+        let (mut data, mut eval) = (Data::new(&plant), TaskEvaluation::new(3, plant.dof()));
+        let rows = column("time").len();
+        assert!(rows > 400);
+        for row in 0..rows {
+            let q = DVector::from_iterator(plant.dof(), q_names.iter().map(|n| column(n)[row]));
+            let target: Vec<f64> =
+                ["target_u", "target_w", "target_angle"].iter().map(|n| column(n)[row]).collect();
+            forward_kinematics(&plant, &mut data, &q);
+            task.evaluate_columns(&data, &target, &mut eval, 0);
+            for (k, name) in ["error_u", "error_w", "error_angle"].iter().enumerate() {
+                let err = (column(name)[row] - eval.error[k]).abs();
+                assert!(err <= 1e-13, "audit {audit}, row {row}: {name} differs by {err:e}");
+            }
+        }
+    }
+}
