@@ -375,7 +375,13 @@ impl Controller {
     /// reads: the first of a cycle direct (and captured for the shortcut), the later ones
     /// by the shortcut when the model allows it.
     pub(super) fn base_forces_pass(&mut self, target: &[f64], full: bool, first: bool) {
-        if !self.moved.applies {
+        if self.planar.applies {
+            if first || !self.planar.moved_applies {
+                self.evaluate_planar_forces(target, full, first && self.planar.moved_applies);
+            } else {
+                self.evaluate_planar_moved(target, full);
+            }
+        } else if !self.moved.applies {
             self.evaluate_base_forces_at_x(target, full);
         } else if first {
             self.evaluate_direct(target, full, true);

@@ -561,11 +561,7 @@ impl Controller {
     /// (the base columns of the Jacobian and gradient, no rotational inertias): an
     /// intermediate estimate pass. The law needs a full pass.
     fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
-        if self.planar.applies {
-            self.evaluate_planar_forces(target, full, false);
-        } else {
-            self.evaluate_base_forces_at_x(target, full);
-        }
+        self.evaluate_base_forces_at_x(target, full);
         self.solve_base_stiffness();
     }
 
@@ -587,7 +583,11 @@ impl Controller {
     /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
     /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
     fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
-        self.evaluate_direct(target, full, full);
+        if self.planar.applies {
+            self.evaluate_planar_forces(target, full, false);
+        } else {
+            self.evaluate_direct(target, full, full);
+        }
     }
 
     /// The direct evaluation behind [`Controller::evaluate_base_forces_at_x`]; with

@@ -137,6 +137,10 @@ impl Controller {
 
     /// `H_0 = K_b + H_g − H_c` at the last evaluation, into `self.hessian` (unfactored).
     fn assemble_base_hessian(&mut self, target: &[f64]) {
+        if self.planar.applies {
+            self.planar_base_hessian();
+            return;
+        }
         let m = self.model.base_dof();
         gravity_hessian(&self.model, &self.data, m, &mut self.hessian);
         self.task.potential_hessian(&self.data, target, &self.eval, m, &mut self.task_hessian);

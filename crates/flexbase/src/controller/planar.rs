@@ -71,6 +71,8 @@ pub(crate) struct PlanarPath {
     gravity: Vector2<f64>,
     /// The constant part of `V_g`: `−(gᵀn) Σ mᵢ nᵀcᵢ` (J).
     potential_offset: f64,
+    /// The task frame's origin in the plane at the last pass (m).
+    tool: Vector2<f64>,
     /// What the shortcut passes reuse from the cycle's first pass (at `x_ref`).
     reference: MovedReference,
 }
@@ -114,6 +116,7 @@ impl PlanarPath {
             moments: vec![Vector2::zeros(); nv],
             gravity: Vector2::zeros(),
             potential_offset: 0.0,
+            tool: Vector2::zeros(),
             reference: MovedReference {
                 arm_columns: vec![(Vector2::zeros(), 0.0); nv - m],
                 arm_gravity: vec![Vector2::zeros(); nv - m],
@@ -297,6 +300,7 @@ impl super::Controller {
         let r = rotate(carrier.turn, &path.axis);
         let [tu, tw] = path.task;
         let tool_angle = crate::math::atan2(tw.dot(&r), tu.dot(&r));
+        path.tool = tool;
         let jacobian = &mut self.eval.jacobian.as_mut_slice()[..3 * nv];
         let wanted = if capture { nv } else { columns };
         for c in 0..wanted {
@@ -356,7 +360,7 @@ impl super::Controller {
         let Task::Planar(task) = &self.task else {
             unreachable!("the planar path applies only to a planar task");
         };
-        let path = &self.planar;
+        let path = &mut self.planar;
         let mv = &path.reference;
         let joints = &plane.joints[..nv];
         let work = &self.data.aba.planar.joints[..m];
@@ -379,6 +383,8 @@ impl super::Controller {
                 mass += joints[i].mass;
                 moment += w.center_of_mass * joints[i].mass;
             }
+            // What the planar Newton Hessian reads.
+            path.moments[i] = moment;
             // Every base joint carries the task frame (the chain ends in its carrier).
             let (lin, ang) = if joints[i].revolute {
                 let s = joints[i].axis_sign;
@@ -412,12 +418,82 @@ impl super::Controller {
             }
             self.gravity_potential = -g.dot(&moment) + path.potential_offset;
         }
+        path.tool = tool;
         let columns = if full { nv } else { m };
         write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
         planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         self.full_evaluation = full;
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
+        }
+    }
+
+    /// Newton's `H_0 = K_b + H_g − H_c` (m×m) in the plane at the last planar pass, into
+    /// `self.hessian` (unfactored). For base joints `a ⪯ b` (a supports b), with σ the
+    /// axis signs, `h`, `M` the subtree first moment and mass, `s` a prismatic axis and
+    /// `J (x, y) = (−y, x)`:
+    ///
+    /// ```text
+    /// H_g[a, b] = σ_a σ_b gᵀ(h_b − M_b p_b)   (both revolute)
+    ///           = −σ_a M_b gᵀJ s_b            (a revolute, b prismatic), else 0
+    /// H_c[a, b] = J_aᵀ K J_b + Fᵀ ∂²p_t/∂q_a∂q_b,   F = (Ke)_u u + (Ke)_w w in the plane,
+    /// ∂²p_t/∂q_a∂q_b = −σ_a σ_b (p_t − p_b)   (both revolute, both moving the task frame)
+    ///                = σ_a J s_b               (a revolute, b prismatic), else 0
+    /// ```
+    ///
+    /// (the task angle is linear in the joint angles, so its second derivatives vanish).
+    pub(super) fn planar_base_hessian(&mut self) {
+        let m = self.model.base_dof();
+        let Some(plane) = self.model.hints().plane.as_ref() else {
+            unreachable!("the planar path applies only to a planar model");
+        };
+        let Task::Planar(task) = &self.task else {
+            unreachable!("the planar path applies only to a planar task");
+        };
+        let path = &self.planar;
+        let joints = &plane.joints[..m];
+        let work = &self.data.aba.planar.joints[..m];
+        let g = path.gravity;
+        let k = &task.stiffness.as_slice()[..9];
+        let e = &self.eval.error.as_slice()[..3];
+        let ke = [k[0] * e[0] + k[3] * e[1] + k[6] * e[2], k[1] * e[0] + k[4] * e[1] + k[7] * e[2]];
+        let force = path.task[0] * ke[0] + path.task[1] * ke[1];
+        let jac = &self.eval.jacobian.as_slice()[..3 * m];
+        let kb = &self.model.base_stiffness().as_slice()[..m * m];
+        let h = &mut self.hessian.as_mut_slice()[..m * m];
+        for b in 0..m {
+            let (wb, jb) = (&work[b], &jac[3 * b..3 * b + 3]);
+            // K J_b, for the J_aᵀ K J_b term.
+            let kj = [
+                k[0] * jb[0] + k[3] * jb[1] + k[6] * jb[2],
+                k[1] * jb[0] + k[4] * jb[1] + k[7] * jb[2],
+                k[2] * jb[0] + k[5] * jb[1] + k[8] * jb[2],
+            ];
+            let carried = path.moments[b] - wb.position * path.subtree_masses[b];
+            let turned_slide = Vector2::new(-wb.slide.y, wb.slide.x);
+            for a in 0..=b {
+                let ja = &jac[3 * a..3 * a + 3];
+                let mut hc = ja[0] * kj[0] + ja[1] * kj[1] + ja[2] * kj[2];
+                let mut hg = 0.0;
+                if self.model.supports(a, b) && joints[a].revolute {
+                    let sa = joints[a].axis_sign;
+                    if joints[b].revolute {
+                        let sb = joints[b].axis_sign;
+                        hg = sa * sb * g.dot(&carried);
+                        if path.supports[b] {
+                            hc -= sa * sb * force.dot(&(path.tool - wb.position));
+                        }
+                    } else {
+                        hg = -sa * path.subtree_masses[b] * g.dot(&turned_slide);
+                        if path.supports[b] {
+                            hc += sa * force.dot(&turned_slide);
+                        }
+                    }
+                }
+                let value = kb[b * m + a] + hg - hc;
+                h[b * m + a] = value;
+                h[a * m + b] = value;
+            }
         }
     }
 }

@@ -5,14 +5,14 @@
 //! the plane, normals along z, y and tilted).
 
 use flexbase::controller::{
-    Controller, ControllerSettings, Iterations, PlanarPoseTask, Task, TaskEvaluation,
+    Controller, ControllerSettings, Estimator, Iterations, PlanarPoseTask, Task, TaskEvaluation,
     TaskPotential, Variant,
 };
 use flexbase::dynamics::aba::aba_general;
 use flexbase::{
-    aba, aba_accelerations, forward_kinematics, frame_jacobian, gravity_torques, potential_energy,
-    rnea, BaseSpec, Data, DynamicsError, FrameSpec, Inertia, JointKind, JointLimits, JointSpec,
-    JointType, LinkSpec, Model, ModelSpec,
+    aba, aba_accelerations, forward_kinematics, frame_jacobian, gravity_hessian, gravity_torques,
+    potential_energy, rnea, BaseSpec, Data, DynamicsError, FrameSpec, Inertia, JointKind,
+    JointLimits, JointSpec, JointType, LinkSpec, Model, ModelSpec,
 };
 use nalgebra::{DMatrix, DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -328,6 +328,14 @@ impl Reference {
         let forces = self.eval.gradient.rows(0, m) - self.data.gravity_torques.rows(0, m);
         model.base_stiffness().clone().cholesky().unwrap().solve(&forces)
     }
+    /// `H_0 = K_b + H_g − H_c` (m×m) at the configuration of the last [`Reference::map`].
+    fn hessian(&self, model: &Model, task: &Task, target: &[f64]) -> DMatrix<f64> {
+        let m = model.base_dof();
+        let (mut hg, mut hc) = (DMatrix::zeros(m, m), DMatrix::zeros(m, m));
+        gravity_hessian(model, &self.data, m, &mut hg);
+        task.potential_hessian(&self.data, target, &self.eval, m, &mut hc);
+        model.base_stiffness() + hg - hc
+    }
 }
 
 /// A random planar model (`planar_spec`) with its first `m` DoF an elastic base, a random
@@ -394,8 +402,8 @@ fn planar_controller_case(
 /// on random planar chains and trees (tilted planes, prismatic joints, fixed rotations,
 /// 1- to 3-DoF bases, one with a prismatic joint, task axes of either handedness, tool
 /// axes out of the plane). Chains take the rigid-arm shortcut after the first pass.
-#[test]
-fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
+/// The shipped planar models with their planar tasks, and random planar models.
+fn planar_controller_cases() -> Vec<(Task, Model)> {
     let tilt = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.2));
     let about_y = UnitQuaternion::from_scaled_axis(Vector3::x() * -std::f64::consts::FRAC_PI_2);
     let paper = flexbase::builtin::paper_model();
@@ -425,8 +433,13 @@ fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
         let (model, task) = planar_controller_case(40 + k as u64, shape, root, m);
         cases.push((task, model));
     }
+    cases
+}
+
+#[test]
+fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
     let mut rng = Rng::new(2024);
-    for (task, model) in cases {
+    for (task, model) in planar_controller_cases() {
         let (m, n) = (model.base_dof(), model.arm_dof());
         let name = model.name().to_string();
         let mut reference = Reference::new(&model, &task);
@@ -512,6 +525,61 @@ fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
                     );
                 }
             }
+        }
+    }
+}
+
+/// Newton's residual and Hessian in the plane (`Controller::planar_base_hessian`) equal
+/// the 3-D ones (`gravity_hessian`, `potential_hessian`) on the same planar models, and
+/// Newton's estimate in the plane converges to the 3-D fixed point.
+#[test]
+fn newtons_in_plane_hessian_equals_the_3d_one() {
+    let mut rng = Rng::new(99);
+    for (task, model) in planar_controller_cases() {
+        let (m, n) = (model.base_dof(), model.arm_dof());
+        let name = model.name().to_string();
+        let mut reference = Reference::new(&model, &task);
+        let settings =
+            ControllerSettings { estimator: Estimator::Newton { steps: 3 }, ..Default::default() };
+        let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
+        for _ in 0..4 {
+            let q = random_q(&mut rng, &model);
+            let theta = q.rows(m, n).into_owned();
+            let mut data = Data::new(&model);
+            forward_kinematics(&model, &mut data, &q);
+            let mut target = vec![0.0; 3];
+            task.target_at(&data, &mut target);
+            for t in target.iter_mut() {
+                *t += rng.uniform(-0.1, 0.1);
+            }
+            let x = rng.vector(m, -0.01, 0.01);
+            let mut h = DMatrix::zeros(m, m);
+            c.base_hessian(&x, &theta, &target, &mut h);
+            reference.map(&model, &task, &x, &theta, &target);
+            let expected = reference.hessian(&model, &task, &target);
+            let err = (&h - &expected).amax();
+            assert!(
+                err <= 1e-12 * expected.amax(),
+                "{name}: H_0 differs by {err:e}\n{h}\n{expected}"
+            );
+            let mut r = DVector::zeros(m);
+            c.base_residual(&x, &theta, &target, &mut r);
+            let tx = reference.map(&model, &task, &x, &theta, &target);
+            let expected = model.base_stiffness() * (&x - &tx);
+            let err = (&r - &expected).amax();
+            assert!(
+                err <= 1e-12 * expected.amax().max(1e-6),
+                "{name}: residual differs by {err:e}"
+            );
+            // Three Newton steps from 0 reach the 3-D fixed point.
+            let mut fixed = DVector::zeros(m);
+            for _ in 0..300 {
+                fixed = reference.map(&model, &task, &fixed, &theta, &target);
+            }
+            let out = c.step(&theta, &DVector::zeros(n), &target, None).unwrap();
+            assert!(out.diagnostics.newton_fallback.is_none(), "{name}: Newton fell back");
+            let err = (&out.base_estimate - &fixed).amax();
+            assert!(err <= 1e-12 * fixed.amax().max(1e-6), "{name}: Newton x̄ differs by {err:e}");
         }
     }
 }
