@@ -758,6 +758,14 @@ impl Controller {
         let rate = self.settings.torque_rate_limits.as_deref().filter(|_| self.has_last_tau);
         let magnitude = self.settings.torque_limits.as_deref();
         o.saturated = false;
+        if rate.is_none() && magnitude.is_none() {
+            // Nothing to limit: the flags stay cleared and τ untouched.
+            o.rate_limited.fill(false);
+            o.torque_limited.fill(false);
+            self.last_tau.copy_from(&o.tau);
+            self.has_last_tau = true;
+            return;
+        }
         for i in 0..o.tau.len() {
             let mut t = o.tau[i];
             o.rate_limited[i] = false;
@@ -863,14 +871,78 @@ impl Controller {
                 jjt[i * r + j] = s;
             }
         }
-        let scale = (0..r).map(|i| self.jjt[(i, i)]).fold(0.0, f64::max).max(1e-300);
-        diag.jacobian_margin = match cholesky_in_place(&mut self.jjt) {
-            Ok(()) => {
-                (0..r).map(|i| self.jjt[(i, i)].powi(2)).fold(f64::INFINITY, f64::min) / scale
-            }
-            Err(_) => 0.0,
-        };
+        let scale = (0..r).map(|i| jjt[i * r + i]).fold(0.0, f64::max).max(1e-300);
+        diag.jacobian_margin = smallest_pivot(jjt, r) / scale;
         diag.singular_jacobian =
             r <= n && diag.jacobian_margin < self.settings.singularity_threshold;
+    }
+}
+
+/// The smallest pivot `d_j` of the symmetric `r×r` matrix `a` (column-major; its lower
+/// triangle is overwritten), from the square-root-free factorisation `a = L D Lᵀ`: the
+/// squares of the Cholesky factor's diagonal, without the square roots. 0 when `a` is
+/// not positive definite (a pivot is not positive and finite).
+fn smallest_pivot(a: &mut [f64], r: usize) -> f64 {
+    let a = &mut a[..r * r];
+    let mut smallest = f64::INFINITY;
+    for j in 0..r {
+        // L is stored below the diagonal (l_jk at column k, row j), D on it.
+        let mut d = a[j * r + j];
+        for k in 0..j {
+            let l = a[k * r + j];
+            d -= l * l * a[k * r + k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return 0.0;
+        }
+        a[j * r + j] = d;
+        smallest = smallest.min(d);
+        if j + 1 < r {
+            let inv = 1.0 / d;
+            for i in j + 1..r {
+                let mut s = a[j * r + i];
+                for k in 0..j {
+                    s -= a[k * r + i] * a[k * r + j] * a[k * r + k];
+                }
+                a[j * r + i] = s * inv;
+            }
+        }
+    }
+    smallest
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The square-root-free pivots equal the squared diagonal of the Cholesky factor, and a
+    /// matrix that is not positive definite gives 0.
+    #[test]
+    fn smallest_pivot_is_the_smallest_squared_cholesky_diagonal() {
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for r in 1..=6 {
+            for _ in 0..20 {
+                let b = DMatrix::from_fn(r, r + 1, |_, _| next());
+                let a = &b * b.transpose();
+                let mut factor = a.clone();
+                cholesky_in_place(&mut factor).unwrap();
+                let expected = (0..r).map(|i| factor[(i, i)].powi(2)).fold(f64::INFINITY, f64::min);
+                let mut work = a.clone();
+                let got = smallest_pivot(work.as_mut_slice(), r);
+                assert!((got - expected).abs() <= 1e-12 * a.amax(), "r = {r}: {got} vs {expected}");
+            }
+            let mut indefinite = DMatrix::identity(r, r);
+            indefinite[(r - 1, r - 1)] = -1.0;
+            assert_eq!(smallest_pivot(indefinite.as_mut_slice(), r), 0.0);
+            let mut nan = DMatrix::identity(r, r);
+            nan[(0, 0)] = f64::NAN;
+            assert_eq!(smallest_pivot(nan.as_mut_slice(), r), 0.0);
+        }
     }
 }

@@ -367,9 +367,6 @@ impl Simulation {
             Which::State => (&self.q, &self.q_dot),
             Which::Stage => (&self.stage_q, &self.stage_v),
         };
-        self.theta.as_mut_slice().copy_from_slice(&q.as_slice()[m..m + n]);
-        self.theta_dot.as_mut_slice().copy_from_slice(&v.as_slice()[m..m + n]);
-        self.base_true.as_mut_slice().copy_from_slice(&q.as_slice()[..m]);
         let tl = self.inputs.target.len();
         let at_state = matches!(which, Which::State);
         // The target enters the law, the audit and (at the state) the recorded error; a
@@ -383,6 +380,9 @@ impl Simulation {
             self.inputs.wrench.eval(t, &mut self.wrench[..6], &mut self.wrench_rate[..6]);
         }
         if control {
+            self.theta.as_mut_slice().copy_from_slice(&q.as_slice()[m..m + n]);
+            self.theta_dot.as_mut_slice().copy_from_slice(&v.as_slice()[m..m + n]);
+            self.base_true.as_mut_slice().copy_from_slice(&q.as_slice()[..m]);
             let out = self
                 .controller
                 .step(&self.theta, &self.theta_dot, &self.target[..tl], Some(&self.base_true))
