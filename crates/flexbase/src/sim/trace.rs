@@ -139,34 +139,35 @@ impl Trace {
     }
 
     pub(crate) fn push(&mut self, row: &Row<'_>) {
-        let mut c = 0;
-        let mut put = |cols: &mut Vec<Column>, v: f64| {
-            cols[c].values.push(v);
-            c += 1;
+        // The columns in order, one value each (an iterator: no index to check per value).
+        let mut columns = self.columns.iter_mut();
+        let mut put = |v: f64| {
+            if let Some(column) = columns.next() {
+                column.values.push(v);
+            }
         };
-        let cols = &mut self.columns;
-        put(cols, row.time);
+        put(row.time);
         for v in row.q.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         for v in row.q_dot.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         for v in row.output.tau.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         for v in row.output.base_estimate.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         for v in &row.target[..self.target_len] {
-            put(cols, *v);
+            put(*v);
         }
         let e = row.true_error;
         for v in e.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         for v in row.output.task_error.as_slice() {
-            put(cols, *v);
+            put(*v);
         }
         let (e_t, e_r) = if self.planar {
             ((e[0] * e[0] + e[1] * e[1]).sqrt(), e[2])
@@ -179,18 +180,18 @@ impl Trace {
         } else {
             (e.norm(), 0.0)
         };
-        put(cols, e_t);
-        put(cols, e_r);
+        put(e_t);
+        put(e_r);
         let d = &row.output.diagnostics;
         let estimated = row.variant == Variant::Proposed;
-        put(cols, if estimated { d.iterations as f64 } else { 0.0 });
-        put(cols, d.residual);
-        put(cols, d.contraction_estimate.unwrap_or(0.0));
-        put(cols, row.storage);
+        put(if estimated { d.iterations as f64 } else { 0.0 });
+        put(d.residual);
+        put(d.contraction_estimate.unwrap_or(0.0));
+        put(row.storage);
         for v in row.energy {
-            put(cols, *v);
+            put(*v);
         }
-        put(cols, row.residual);
+        put(row.residual);
     }
 
     /// The last value of column `name`.
