@@ -326,8 +326,6 @@ pub struct Controller {
     /// Newton: `1 / K_b[i, i]` (the line-search metric `diag(K_b)⁻¹`; m).
     stiffness_inverse_diagonal: DVector<f64>,
     eval: TaskEvaluation,
-    jjt: DMatrix<f64>,
-    task_velocity: DVector<f64>,
     /// Scratch of length n (null-space torques).
     scratch_n: Vec<f64>,
     scratch_n2: Vec<f64>,
@@ -478,8 +476,6 @@ impl Controller {
             newton_start: DVector::zeros(m),
             stiffness_inverse_diagonal: model.base_stiffness().diagonal().map(|k| 1.0 / k),
             eval: TaskEvaluation::new(r, nv),
-            jjt: DMatrix::zeros(r, r),
-            task_velocity: DVector::zeros(r),
             scratch_n: vec![0.0; n],
             scratch_n2: vec![0.0; n],
             full_evaluation: false,
@@ -798,7 +794,22 @@ impl Controller {
 
     /// Torques from the last evaluation (at `self.x`, with `T(x)` in `x_new`).
     fn finish(&mut self, theta_dot: &DVector<f64>, diag: &mut EstimatorDiagnostics) {
-        let (m, n, r) = (self.model.base_dof(), self.model.arm_dof(), self.task.dim());
+        // The task dimension is 3 (planar, position) or 6 (pose): as a constant the small
+        // r-sized loops unroll.
+        if self.task.dim() == 3 {
+            self.finish_with::<3>(theta_dot, diag);
+        } else {
+            self.finish_with::<6>(theta_dot, diag);
+        }
+    }
+
+    /// [`Controller::finish`] for task dimension `R`.
+    fn finish_with<const R: usize>(
+        &mut self,
+        theta_dot: &DVector<f64>,
+        diag: &mut EstimatorDiagnostics,
+    ) {
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let o = &mut self.output;
         o.base_estimate.copy_from(&self.x);
         o.base_next.copy_from(&self.x_new);
@@ -815,29 +826,28 @@ impl Controller {
         o.potential_v0 = vk + self.gravity_potential - self.eval.potential;
         // Task velocity J_m θ̇, then the task force D_d J_m θ̇, then −J_mᵀ times it; on raw
         // column-major slices (nalgebra's checked indexing costs as much as the products).
-        let jac = &self.eval.jacobian.as_slice()[..r * (m + n)];
-        let arm = &jac[r * m..];
+        let jac = &self.eval.jacobian.as_slice()[..R * (m + n)];
+        let arm = &jac[R * m..];
         let rates = &theta_dot.as_slice()[..n];
-        let velocity = &mut self.task_velocity.as_mut_slice()[..r];
-        velocity.fill(0.0);
-        for (col, td) in arm.chunks_exact(r).zip(rates) {
-            for (v, j) in velocity.iter_mut().zip(col) {
-                *v += j * td;
+        let mut velocity = [0.0; R];
+        for (col, td) in arm.chunks_exact(R).zip(rates) {
+            for i in 0..R {
+                velocity[i] += col[i] * td;
             }
         }
-        let dd = &self.task.damping().as_slice()[..r * r];
-        let mut force = [0.0; 6];
-        for (col, v) in dd.chunks_exact(r).zip(velocity.iter()) {
-            for (f, d) in force.iter_mut().zip(col) {
-                *f += d * v;
+        let dd = &self.task.damping().as_slice()[..R * R];
+        let mut force = [0.0; R];
+        for (col, v) in dd.chunks_exact(R).zip(velocity) {
+            for i in 0..R {
+                force[i] += col[i] * v;
             }
         }
         let gravity = &self.data.gravity_torques.as_slice()[m..m + n];
         let gradient = &self.eval.gradient.as_slice()[m..m + n];
-        for (c, col) in arm.chunks_exact(r).enumerate() {
+        for (c, col) in arm.chunks_exact(R).enumerate() {
             let mut s = 0.0;
-            for (j, f) in col.iter().zip(&force) {
-                s += j * f;
+            for i in 0..R {
+                s += col[i] * force[i];
             }
             o.tau_damping[c] = -s;
             o.tau_gravity[c] = gravity[c];
@@ -860,52 +870,49 @@ impl Controller {
             o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
         }
         // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
-        let jjt = &mut self.jjt.as_mut_slice()[..r * r];
-        for j in 0..r {
-            for i in j..r {
-                let mut s = 0.0;
-                for col in arm.chunks_exact(r) {
-                    s += col[i] * col[j];
+        let mut jjt = [[0.0; R]; R];
+        for col in arm.chunks_exact(R) {
+            for j in 0..R {
+                for i in j..R {
+                    jjt[j][i] += col[i] * col[j];
                 }
-                jjt[j * r + i] = s;
-                jjt[i * r + j] = s;
             }
         }
-        let scale = (0..r).map(|i| jjt[i * r + i]).fold(0.0, f64::max).max(1e-300);
-        diag.jacobian_margin = smallest_pivot(jjt, r) / scale;
+        let mut scale = 1e-300_f64;
+        for (j, column) in jjt.iter().enumerate() {
+            scale = scale.max(column[j]);
+        }
+        diag.jacobian_margin = smallest_pivot(&mut jjt) / scale;
         diag.singular_jacobian =
-            r <= n && diag.jacobian_margin < self.settings.singularity_threshold;
+            R <= n && diag.jacobian_margin < self.settings.singularity_threshold;
     }
 }
 
-/// The smallest pivot `d_j` of the symmetric `r×r` matrix `a` (column-major; its lower
-/// triangle is overwritten), from the square-root-free factorisation `a = L D Lᵀ`: the
-/// squares of the Cholesky factor's diagonal, without the square roots. 0 when `a` is
-/// not positive definite (a pivot is not positive and finite).
-fn smallest_pivot(a: &mut [f64], r: usize) -> f64 {
-    let a = &mut a[..r * r];
+/// The smallest pivot `d_j` of the symmetric `R×R` matrix whose lower triangle is
+/// `a[j][i]` (column j, row i ≥ j; overwritten), from the square-root-free factorisation
+/// `L D Lᵀ`: the squares of the Cholesky factor's diagonal, without the square roots. 0
+/// when the matrix is not positive definite (a pivot is not positive and finite).
+fn smallest_pivot<const R: usize>(a: &mut [[f64; R]; R]) -> f64 {
     let mut smallest = f64::INFINITY;
-    for j in 0..r {
-        // L is stored below the diagonal (l_jk at column k, row j), D on it.
-        let mut d = a[j * r + j];
+    for j in 0..R {
+        // L below the diagonal (l_ij at a[j][i]), D on it.
+        let mut d = a[j][j];
         for k in 0..j {
-            let l = a[k * r + j];
-            d -= l * l * a[k * r + k];
+            let l = a[k][j];
+            d -= l * l * a[k][k];
         }
         if !(d > 0.0 && d.is_finite()) {
             return 0.0;
         }
-        a[j * r + j] = d;
+        a[j][j] = d;
         smallest = smallest.min(d);
-        if j + 1 < r {
-            let inv = 1.0 / d;
-            for i in j + 1..r {
-                let mut s = a[j * r + i];
-                for k in 0..j {
-                    s -= a[k * r + i] * a[k * r + j] * a[k * r + k];
-                }
-                a[j * r + i] = s * inv;
+        let inv = 1.0 / d;
+        for i in j + 1..R {
+            let mut s = a[j][i];
+            for k in 0..j {
+                s -= a[k][i] * a[k][j] * a[k][k];
             }
+            a[j][i] = s * inv;
         }
     }
     smallest
@@ -914,6 +921,38 @@ fn smallest_pivot(a: &mut [f64], r: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The square-root-free pivots equal the squared diagonal of the Cholesky factor, and a
+    /// matrix that is not positive definite gives 0.
+    /// `smallest_pivot` against the squared diagonal of `cholesky_in_place`, for `R`×`R`
+    /// random SPD matrices, and 0 for indefinite and NaN ones.
+    fn check_smallest_pivot<const R: usize>(next: &mut impl FnMut() -> f64) {
+        for _ in 0..20 {
+            let b = DMatrix::from_fn(R, R + 1, |_, _| next());
+            let a = &b * b.transpose();
+            let mut factor = a.clone();
+            cholesky_in_place(&mut factor).unwrap();
+            let expected = (0..R).map(|i| factor[(i, i)].powi(2)).fold(f64::INFINITY, f64::min);
+            let mut work = [[0.0; R]; R];
+            for (j, column) in work.iter_mut().enumerate() {
+                for (i, v) in column.iter_mut().enumerate() {
+                    *v = a[(i, j)];
+                }
+            }
+            let got = smallest_pivot(&mut work);
+            assert!((got - expected).abs() <= 1e-12 * a.amax(), "R = {R}: {got} vs {expected}");
+        }
+        let mut indefinite = [[0.0; R]; R];
+        for (j, column) in indefinite.iter_mut().enumerate() {
+            column[j] = if j + 1 == R { -1.0 } else { 1.0 };
+        }
+        assert_eq!(smallest_pivot(&mut indefinite), 0.0);
+        let mut nan = [[0.0; R]; R];
+        for (j, column) in nan.iter_mut().enumerate() {
+            column[j] = if j == 0 { f64::NAN } else { 1.0 };
+        }
+        assert_eq!(smallest_pivot(&mut nan), 0.0);
+    }
 
     /// The square-root-free pivots equal the squared diagonal of the Cholesky factor, and a
     /// matrix that is not positive definite gives 0.
@@ -926,23 +965,9 @@ mod tests {
             state ^= state << 17;
             (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
-        for r in 1..=6 {
-            for _ in 0..20 {
-                let b = DMatrix::from_fn(r, r + 1, |_, _| next());
-                let a = &b * b.transpose();
-                let mut factor = a.clone();
-                cholesky_in_place(&mut factor).unwrap();
-                let expected = (0..r).map(|i| factor[(i, i)].powi(2)).fold(f64::INFINITY, f64::min);
-                let mut work = a.clone();
-                let got = smallest_pivot(work.as_mut_slice(), r);
-                assert!((got - expected).abs() <= 1e-12 * a.amax(), "r = {r}: {got} vs {expected}");
-            }
-            let mut indefinite = DMatrix::identity(r, r);
-            indefinite[(r - 1, r - 1)] = -1.0;
-            assert_eq!(smallest_pivot(indefinite.as_mut_slice(), r), 0.0);
-            let mut nan = DMatrix::identity(r, r);
-            nan[(0, 0)] = f64::NAN;
-            assert_eq!(smallest_pivot(nan.as_mut_slice(), r), 0.0);
-        }
+        check_smallest_pivot::<1>(&mut next);
+        check_smallest_pivot::<2>(&mut next);
+        check_smallest_pivot::<3>(&mut next);
+        check_smallest_pivot::<6>(&mut next);
     }
 }
