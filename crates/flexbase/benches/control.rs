@@ -18,53 +18,60 @@
 //! `cargo build --release -p flexbase --example control_calls`, then
 //! `valgrind --tool=callgrind --toggle-collect='control_calls::call_*'
 //! target/release/examples/control_calls <model> <control|plant|closed_loop> 1000 [fixed:N|newton:S]`;
-//! total Ir / 1000. Measured 2026-12-14 on the final tree of the session:
+//! total Ir / 1000. Measured 2026-12-14 (fourth session) on its final tree:
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 | 10,085 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 35,596 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 35,985 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 10,078 | | |
-//! | control step, bench_6p7, N = 3 | 26,840 | | |
-//! | control step, bench_6p7, Newton 2 steps | 33,118 | ≤ N = 3 (26,840): **missed** | |
-//! | control step, paper model, Newton 2 steps | 10,853 | ≤ N = 3 (10,078): **missed** | |
-//! | plant RK4 step, bench_1p3 (planar) | 7,127 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
-//! | plant RK4 step, bench_6p7 | 46,541 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
-//! | plant RK4 step, panda_6dof | 49,751 | | |
-//! | plant RK4 step, paper model (planar) | 7,081 | | |
-//! | closed-loop step, paper simulation 1 (`closed_loop`) | 20,258 | ≈ 17,000 for 300× here | |
+//! | control step, bench_1p3, planar task, N = 3 | 5,318 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 33,318 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 33,709 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 5,315 | | |
+//! | control step, bench_6p7, N = 3 | 24,476 | | |
+//! | control step, bench_6p7, Newton 2 steps | 30,699 | ≤ N = 3 (24,476): **missed** | |
+//! | control step, paper model, Newton 2 steps | 5,930 | ≤ N = 3 (5,315): **missed** | |
+//! | plant RK4 step, bench_1p3 (planar) | 7,035 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
+//! | plant RK4 step, bench_6p7 | 46,121 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
+//! | plant RK4 step, panda_6dof | 49,247 | | |
+//! | plant RK4 step, paper model (planar) | 7,049 | | |
+//! | closed-loop step, paper simulation 1 (`closed_loop`) | 14,185 | | |
 //!
-//! The control-step and plant-step targets are met. Where the instructions went this
-//! session (paper closed-loop step 33,906 → 20,258, same commands before and after):
+//! Where the instructions went this session (closed-loop step 20,258 → 14,185, control
+//! step on the paper model 10,078 → 5,315; same commands before and after):
 //!
-//! - **The estimate's passes after the first** (`controller/base_estimate.rs`,
-//!   `MovedBase`): when the base joints form a chain from the root whose last body carries
-//!   the arm and the task frame, a new x_b moves all of that rigidly by
-//!   `ΔT = T_b(x) T_b(x_ref)⁻¹`. Those passes place only the base joints, move the task
-//!   frame and the carried first moment by ΔT and write the base Jacobian columns
-//!   directly; the final pass also turns the arm's Jacobian columns and gravity vectors by
-//!   ΔR. Tested against the direct map to 1e-12 (paper, Panda on 6 DoF, a random tree on 3).
-//!   Paper N = 3 13,426 → 10,078; bench_6p7 N = 5 49,663 → 35,596; Panda 52,067 → 35,985.
-//!   Newton's passes after its first take it too (the shortcut pass then also writes the
-//!   base subtree moments its Hessian reads): Newton 2 on bench_6p7 35,808 → 33,118.
-//! - **The planar ABA** (`dynamics/planar_aba.rs`): planar models (`Model::plane_normal`;
-//!   the paper model and bench_1p3) run the recursion on 3-D planar vectors (AVX2 build as
-//!   the 6-D one, bit-identical to the baseline build): an ABA after kinematics 2,680 →
-//!   ~1,000 on the paper model.
-//! - **`aba_accelerations`**: the simulator's intermediate RK4 stages (no wrench, no audit)
-//!   and the plant bench compute a planar model's placements in the plane from q (one
-//!   sin_cos per revolute joint and 2-D offsets) instead of the 3-D joint kinematics.
-//! - **A table-driven `atan2`** (`math.rs`, within 1 ulp of std, ~62 instructions) for the
-//!   planar task; K_b⁻¹ applied as one product; `finish`, the field and RK4 updates on raw
-//!   slices; a sampled run's intermediate stages skip the target signal and a zero wrench
-//!   signal is not evaluated; without the audit only the needed frames are placed.
+//! - **The controller in the plane** (`controller/planar.rs`): a planar model with a
+//!   planar task whose axes span the model's plane (the paper's, bench_1p3) is evaluated
+//!   on in-plane placements (each body's angle, 2-D joint origins and centres of mass,
+//!   one `sin_cos` per joint; the planar ABA's placements): gravity torques from 2-D
+//!   subtree moments, the task Jacobian columns as `σ J (p_t − p_c)` and `±σ`, the error
+//!   with the same `atan2` and wrapping. The passes after the first take the rigid-arm
+//!   shortcut in the plane (only the base joints placed; the carried task frame, moment,
+//!   arm columns and gravity vectors turned by the base body's change of angle), and
+//!   Newton's `H_0` is assembled in the plane too. Tested against the 3-D evaluation of the
+//!   public functions to 1e-12 on the shipped planar models and random planar chains and
+//!   trees (`tests/integration/planar.rs`). Control step 10,078 → 6,098; Newton 2 10,853 →
+//!   5,930.
+//! - **`finish` with the task dimension as a constant** (3 or 6): the r-sized loops of
+//!   the damping, torques and the singularity proxy (`J_m J_mᵀ` on a stack array, its
+//!   pivots square-root-free) unroll: paper 6,148 → 5,315, bench_6p7 N = 5 35,773 →
+//!   33,318.
+//! - **The simulator's state in the plane** for a planar plant and task without audit or
+//!   wrench (`aba_accelerations` there too, the recorded error from the in-plane
+//!   placements, tested against the 3-D error at every row); `aba_accelerations` no
+//!   longer lifts the 6-D body motions; θ, θ̇ copied only when the controller runs; the
+//!   trace's columns by an iterator.
 //!
-//! With the baseline x86-64 build (no AVX2) the 6-D plant steps count 19,292 and 55,558
-//! (before the planar path). History: with RNEA + CRBA + Cholesky the plant steps were
-//! 25,179 and 101,325; before the light estimate passes, cached joint sin/cos and the
-//! closed-form quaternion the control steps were 21,102 (1+3) and 122,229 (6+7). Counts
-//! move by about ±1 % between builds with code layout alone.
+//! Per closed-loop step now: the control step 5,315, the four plant dynamics evaluations
+//! about 5,600, the trace row about 800 (the tool error at the true state, 34 column
+//! pushes), signals, stage bookkeeping and RK4 updates the rest.
+//!
+//! Earlier sessions: the estimate's rigid-arm shortcut in 3-D (`MovedBase`: paper N = 3
+//! 13,426 → 10,078, bench_6p7 N = 5 49,663 → 35,596), the planar ABA (an ABA after
+//! kinematics 2,680 → ~1,000 on the paper model), `aba_accelerations` for the RK4 stages,
+//! a table-driven `atan2`. With the baseline x86-64 build (no AVX2) the 6-D plant steps
+//! count 19,292 and 55,558 (before the planar path). With RNEA + CRBA + Cholesky the plant
+//! steps were 25,179 and 101,325; before the light estimate passes, cached joint sin/cos
+//! and the closed-form quaternion the control steps were 21,102 (1+3) and 122,229 (6+7).
+//! Counts move by about ±1 % between builds with code layout alone.
 //!
 //! ## Estimators: error of x̄_b versus cost (issue 5)
 //!
@@ -74,52 +81,50 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 7,006 | 4.8e-2 | 7,005 | 7.5e-3 | 18,084 |
-//! | fixed point N = 2 | 1.9e-2 | 8,542 | 2.3e-3 | 8,542 | 2.3e-4 | 22,462 |
-//! | fixed point N = 3 | 2.7e-3 | 10,078 | 1.1e-4 | 10,079 | 8.7e-6 | 26,840 |
-//! | fixed point N = 4 | 3.8e-4 | 11,614 | 5.2e-6 | 11,616 | 3.4e-7 | 31,218 |
-//! | fixed point N = 5 | 5.3e-5 | 13,150 | 2.5e-7 | 13,153 | 1.3e-8 | 35,596 |
-//! | fixed point N = 6 | 7.4e-6 | 14,686 | 1.2e-8 | 14,690 | 5.1e-10 | 39,970 |
-//! | fixed point N = 7 | 1.0e-6 | 16,222 | 5.7e-10 | 16,223 | 2.0e-11 | 44,334 |
-//! | fixed point N = 8 | 1.4e-7 | 17,758 | 2.7e-11 | 17,756 | 7.7e-13 | 48,702 |
-//! | Newton, 1 step | 2.8e-7 | 8,349 | 8.2e-5 | 8,354 | 1.5e-5 | 24,187 |
-//! | Newton, 2 steps | 1.3e-15 | 10,853 | 5.7e-13 | 10,853 | 1.4e-14 | 33,118 |
-//! | Newton, 3 steps | 2.7e-15 | 13,357 | 4.1e-16 | 13,364 | 5.1e-16 | 42,013 |
+//! | fixed point N = 1 | 1.4e-1 | 3,819 | 4.8e-2 | 3,822 | 7.5e-3 | 15,634 |
+//! | fixed point N = 2 | 1.9e-2 | 4,567 | 2.3e-3 | 4,570 | 2.3e-4 | 20,055 |
+//! | fixed point N = 3 | 2.7e-3 | 5,315 | 1.1e-4 | 5,318 | 8.7e-6 | 24,476 |
+//! | fixed point N = 4 | 3.8e-4 | 6,063 | 5.2e-6 | 6,066 | 3.4e-7 | 28,897 |
+//! | fixed point N = 5 | 5.3e-5 | 6,811 | 2.5e-7 | 6,814 | 1.3e-8 | 33,318 |
+//! | fixed point N = 6 | 7.4e-6 | 7,559 | 1.2e-8 | 7,562 | 5.1e-10 | 37,735 |
+//! | fixed point N = 7 | 1.0e-6 | 8,307 | 5.7e-10 | 8,306 | 2.0e-11 | 42,146 |
+//! | fixed point N = 8 | 1.4e-7 | 9,055 | 2.7e-11 | 9,050 | 7.7e-13 | 46,559 |
+//! | Newton, 1 step | 2.8e-7 | 4,686 | 8.2e-5 | 4,689 | 1.5e-5 | 21,753 |
+//! | Newton, 2 steps | 1.6e-15 | 5,930 | 5.7e-13 | 5,933 | 1.4e-14 | 30,699 |
+//! | Newton, 3 steps | 7.4e-16 | 7,174 | 2.7e-16 | 7,177 | 5.1e-16 | 39,637 |
 //!
-//! With the rigid-arm shortcut a fixed-point iteration after the first costs ~1,540
-//! (paper) and ~4,380 (bench_6p7) instructions and a Newton step ~2,500 and ~8,900 (the
-//! Hessian assembly and factor on top), so two Newton steps cost more than the paper's
-//! N = 3 (+8 % on the paper model, +23 % on bench_6p7, less than the fixed point's N = 5
-//! there), for 10⁸ times less error.
+//! A fixed-point iteration after the first costs ~750 (paper, in the plane) and ~4,420
+//! (bench_6p7) instructions and a Newton step ~1,240 and ~8,940 (the Hessian assembly and
+//! factor on top), so two Newton steps cost more than the paper's N = 3 (+12 % on the
+//! paper model, +25 % on bench_6p7, less than the fixed point's N = 5 there), for 10¹²
+//! (paper) and 10⁸ (bench_6p7) times less error.
 //!
-//! ## Criterion medians (2026-12-14 02:44 UTC, the other core idle, load ≈ 1; this
-//! shared VM swings ±25 % within a session and more between sessions: the same build
-//! measured the closed loop at 4.08, 4.30 and 4.71 ms within one hour)
+//! ## Criterion (2026-12-14 04:20–04:50 UTC, the other core idle)
 //!
 //! `cargo bench -p flexbase --bench control -- "paper_closed_loop|control_step|plant_rk4"`
 //!
-//! | bench | median |
-//! |---|---:|
-//! | control_step bench_1p3 N=3 | 2.13 µs |
-//! | control_step bench_6p7 N=5 | 6.77 µs |
-//! | control_step panda_6dof N=5 | 6.87 µs (target ≤ 10 µs) |
-//! | control_step paper N=3 | 2.12 µs |
-//! | control_step bench_6p7 N=3 / newton 1 / newton 2 | 5.19 / 4.99 / 6.97 µs |
-//! | control_step paper newton 2 | 2.42 µs |
-//! | plant_rk4_step bench_1p3 | 1.70 µs (MuJoCo: about 7 µs) |
-//! | plant_rk4_step bench_6p7 | 9.40 µs (MuJoCo: about 12 µs) |
-//! | paper_closed_loop_1s, sampled 1 kHz | 4.30 ms (233× real time; target ≥ 300×) |
-//! | paper_closed_loop_1s, sampled 1 kHz, audit | 12.5 ms (80× real time) |
+//! This shared VM's speed drifts by up to 1.8× within an hour: the unchanged
+//! `plant_rk4_step bench_1p3` bench measured between 1.05 and 1.86 µs this session. The
+//! ranges below are over the runs of that half hour; the instruction counts above are the
+//! numbers that compare across sessions.
 //!
-//! **The closed loop still misses its target** (173× at the start of the session). Per
-//! 1 ms step, 20,258 instructions: the N = 3 control step 10,078; the plant's four dynamics
-//! evaluations about 5,300 (three in-plane `aba_accelerations` and one ABA after the
-//! state's 3-D kinematics, which the trace's tool error needs); the state's kinematics
-//! ~800; the trace row ~1,000 (the tool error at the true state, then 40 column pushes);
-//! signals, stage bookkeeping and the RK4 updates the rest. This machine ran 4.7–5.2
-//! instructions/ns today, so 300× (3.33 µs per step) needs about 17,000. Next candidates:
-//! a planar path for the controller's direct pass (its 3-D kinematics, gravity and Jacobian
-//! are ~2,200 of the 10,000).
+//! | bench | estimate |
+//! |---|---:|
+//! | control_step paper N=3 | 1.01–1.16 µs |
+//! | control_step bench_1p3 N=3 | 1.20 µs |
+//! | control_step bench_6p7 N=5 | 6.13 µs |
+//! | control_step panda_6dof N=5 | 5.91 µs (target ≤ 10 µs) |
+//! | control_step bench_6p7 N=3 / newton 1 / newton 2 | 4.51 / 4.03 / 5.59 µs |
+//! | control_step paper newton 2 | 1.19 µs |
+//! | plant_rk4_step bench_1p3 | 1.05–1.86 µs (MuJoCo: about 7 µs) |
+//! | plant_rk4_step bench_6p7 | 8.85 µs (MuJoCo: about 12 µs) |
+//! | paper_closed_loop_1s, sampled 1 kHz (trace every step) | 2.16–3.31 ms when the plant bench ran at ≤ 1.70 µs (302–463× real time; target ≥ 300×); 3.64–4.68 ms in two runs whose own samples spread by ±10 % (214–275×) |
+//! | paper_closed_loop_1s, sampled 1 kHz, no trace | 3.02–3.07 ms (326–331×, same runs as the 3.20–3.31 ms above) |
+//! | paper_closed_loop_1s, sampled 1 kHz, audit | 8.06–8.68 ms (115–124×) |
+//!
+//! The closed loop at 14,185 instructions a step reaches 300× whenever the machine runs
+//! at the speed the earlier sessions' numbers were taken at (the plant bench at 1.7 µs
+//! then); it was 173× two sessions ago and 212–245× at the start of this one.
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]
@@ -194,13 +199,20 @@ fn plant_steps(c: &mut Criterion) {
 fn closed_loop(c: &mut Criterion) {
     let mut group = c.benchmark_group("paper_closed_loop_1s");
     group.sample_size(20);
-    for audit in [false, true] {
+    // The trace every step (the default), with the audit, and with a trace row only at
+    // the start and the end (the plant and controller alone).
+    for (name, audit, record_every) in [
+        ("sampled 1 kHz", false, 1),
+        ("sampled 1 kHz, audit", true, 1),
+        ("sampled 1 kHz, no trace", false, 1000),
+    ] {
         let mut spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
         spec.simulation.duration = Some(1.0);
         spec.simulation.control = Some("sampled".into());
         spec.simulation.energy_audit = Some(audit);
+        spec.simulation.record_every = Some(record_every);
         let scenario = spec.build(flexbase::builtin::paper_model()).unwrap();
-        group.bench_function(if audit { "sampled 1 kHz, audit" } else { "sampled 1 kHz" }, |b| {
+        group.bench_function(name, |b| {
             b.iter(|| {
                 let s = scenario.clone();
                 let mut sim =

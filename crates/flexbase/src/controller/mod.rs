@@ -564,6 +564,11 @@ impl Controller {
     /// `self.x_new ← K_b⁻¹ self.x_new`.
     fn solve_base_stiffness(&mut self) {
         let m = self.scratch_m.len();
+        if m == 1 {
+            // One base DoF (the paper's): a product, without the general loops.
+            self.x_new[0] *= self.stiffness_inverse[0];
+            return;
+        }
         let (inverse, b) = (&self.stiffness_inverse[..m * m], &mut self.scratch_m[..m]);
         b.copy_from_slice(&self.x_new.as_slice()[..m]);
         let x = &mut self.x_new.as_mut_slice()[..m];
@@ -618,6 +623,10 @@ impl Controller {
     fn k_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
         let k = self.model.base_stiffness();
         let m = a.len();
+        if m == 1 {
+            let d = a[0] - b[0];
+            return (d * k[0] * d).max(0.0).sqrt();
+        }
         let mut s = 0.0;
         for i in 0..m {
             for j in 0..m {
