@@ -416,10 +416,6 @@ impl Controller {
     fn k_norm_of_x_new(&self) -> f64 {
         let k = self.model.base_stiffness();
         let m = self.x_new.len();
-        if m == 1 {
-            let x = self.x_new[0];
-            return (x * k[0] * x).max(0.0).sqrt();
-        }
         let mut s = 0.0;
         for i in 0..m {
             for j in 0..m {

@@ -623,10 +623,6 @@ impl Controller {
     fn k_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
         let k = self.model.base_stiffness();
         let m = a.len();
-        if m == 1 {
-            let d = a[0] - b[0];
-            return (d * k[0] * d).max(0.0).sqrt();
-        }
         let mut s = 0.0;
         for i in 0..m {
             for j in 0..m {
