@@ -11,7 +11,9 @@
 //! - `plant_rk4_step`: one RK4 step (4 ABA evaluations with base springs) of
 //!   the plant alone, comparable with MuJoCo's `mj_step` (RK4, contacts off).
 //! - `paper_closed_loop_1s`: 1 s of the paper's simulation 1 (RK4 at 1 ms, N = 3 controller
-//!   sampled at 1 kHz), with and without the energy audit; real-time factor = 1 s / time.
+//!   sampled at 1 kHz) with the trace recorded every step, the same with the energy audit,
+//!   and without the trace (a row at the start and the end only: the plant and the
+//!   controller alone); real-time factor = 1 s / time.
 //!
 //! ## Instructions per call (callgrind, `examples/control_calls.rs`, release profile)
 //!
@@ -22,21 +24,21 @@
 //!
 //! | call | ours | target | peer |
 //! |---|---:|---:|---:|
-//! | control step, bench_1p3, planar task, N = 3 | 5,318 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
-//! | control step, bench_6p7, pose task, N = 5 | 33,318 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
-//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 33,709 | ≤ 60,000 | |
-//! | control step, paper model, N = 3 | 5,315 | | |
-//! | control step, bench_6p7, N = 3 | 24,476 | | |
-//! | control step, bench_6p7, Newton 2 steps | 30,699 | ≤ N = 3 (24,476): **missed** | |
-//! | control step, paper model, Newton 2 steps | 5,930 | ≤ N = 3 (5,315): **missed** | |
+//! | control step, bench_1p3, planar task, N = 3 | 5,170 | ≤ 13,500 | Pinocchio 4 × 6,725 = 26,900 |
+//! | control step, bench_6p7, pose task, N = 5 | 33,330 | ≤ 60,000 | Pinocchio 6 × 19,768 = 118,608 |
+//! | control step, Panda on its 6-DoF base (`panda_6dof`), pose task, N = 5 | 33,721 | ≤ 60,000 | |
+//! | control step, paper model, N = 3 | 5,167 | | |
+//! | control step, bench_6p7, N = 3 | 24,480 | | |
+//! | control step, bench_6p7, Newton 2 steps | 30,699 | ≤ N = 3 (24,480): **missed** | |
+//! | control step, paper model, Newton 2 steps | 5,930 | ≤ N = 3 (5,167): **missed** | |
 //! | plant RK4 step, bench_1p3 (planar) | 7,035 | ≤ 19,296 (⅓ MuJoCo) | MuJoCo 57,887 |
 //! | plant RK4 step, bench_6p7 | 46,121 | ≤ 48,348 (⅓ MuJoCo) | MuJoCo 145,045 |
 //! | plant RK4 step, panda_6dof | 49,247 | | |
 //! | plant RK4 step, paper model (planar) | 7,049 | | |
-//! | closed-loop step, paper simulation 1 (`closed_loop`) | 14,185 | | |
+//! | closed-loop step, paper simulation 1 (`closed_loop`) | 14,037 | | |
 //!
-//! Where the instructions went this session (closed-loop step 20,258 → 14,185, control
-//! step on the paper model 10,078 → 5,315; same commands before and after):
+//! Where the instructions went this session (closed-loop step 20,258 → 14,037, control
+//! step on the paper model 10,078 → 5,167; same commands before and after):
 //!
 //! - **The controller in the plane** (`controller/planar.rs`): a planar model with a
 //!   planar task whose axes span the model's plane (the paper's, bench_1p3) is evaluated
@@ -53,14 +55,14 @@
 //! - **`finish` with the task dimension as a constant** (3 or 6): the r-sized loops of
 //!   the damping, torques and the singularity proxy (`J_m J_mᵀ` on a stack array, its
 //!   pivots square-root-free) unroll: paper 6,148 → 5,315, bench_6p7 N = 5 35,773 →
-//!   33,318.
+//!   33,318; with one base DoF the K_b solve is a product (paper 5,167).
 //! - **The simulator's state in the plane** for a planar plant and task without audit or
 //!   wrench (`aba_accelerations` there too, the recorded error from the in-plane
 //!   placements, tested against the 3-D error at every row); `aba_accelerations` no
 //!   longer lifts the 6-D body motions; θ, θ̇ copied only when the controller runs; the
 //!   trace's columns by an iterator.
 //!
-//! Per closed-loop step now: the control step 5,315, the four plant dynamics evaluations
+//! Per closed-loop step now: the control step 5,167, the four plant dynamics evaluations
 //! about 5,600, the trace row about 800 (the tool error at the true state, 34 column
 //! pushes), signals, stage bookkeeping and RK4 updates the rest.
 //!
@@ -81,50 +83,53 @@
 //!
 //! | estimator | paper | instr. | bench_1p3 | instr. | bench_6p7 | instr. |
 //! |---|---:|---:|---:|---:|---:|---:|
-//! | fixed point N = 1 | 1.4e-1 | 3,819 | 4.8e-2 | 3,822 | 7.5e-3 | 15,634 |
-//! | fixed point N = 2 | 1.9e-2 | 4,567 | 2.3e-3 | 4,570 | 2.3e-4 | 20,055 |
-//! | fixed point N = 3 | 2.7e-3 | 5,315 | 1.1e-4 | 5,318 | 8.7e-6 | 24,476 |
-//! | fixed point N = 4 | 3.8e-4 | 6,063 | 5.2e-6 | 6,066 | 3.4e-7 | 28,897 |
-//! | fixed point N = 5 | 5.3e-5 | 6,811 | 2.5e-7 | 6,814 | 1.3e-8 | 33,318 |
-//! | fixed point N = 6 | 7.4e-6 | 7,559 | 1.2e-8 | 7,562 | 5.1e-10 | 37,735 |
-//! | fixed point N = 7 | 1.0e-6 | 8,307 | 5.7e-10 | 8,306 | 2.0e-11 | 42,146 |
-//! | fixed point N = 8 | 1.4e-7 | 9,055 | 2.7e-11 | 9,050 | 7.7e-13 | 46,559 |
+//! | fixed point N = 1 | 1.4e-1 | 3,745 | 4.8e-2 | 3,748 | 7.5e-3 | 15,638 |
+//! | fixed point N = 2 | 1.9e-2 | 4,456 | 2.3e-3 | 4,459 | 2.3e-4 | 20,057 |
+//! | fixed point N = 3 | 2.7e-3 | 5,167 | 1.1e-4 | 5,170 | 8.7e-6 | 24,480 |
+//! | fixed point N = 4 | 3.8e-4 | 5,878 | 5.2e-6 | 5,881 | 3.4e-7 | 28,907 |
+//! | fixed point N = 5 | 5.3e-5 | 6,589 | 2.5e-7 | 6,592 | 1.3e-8 | 33,330 |
+//! | fixed point N = 6 | 7.4e-6 | 7,300 | 1.2e-8 | 7,303 | 5.1e-10 | 37,749 |
+//! | fixed point N = 7 | 1.0e-6 | 8,011 | 5.7e-10 | 8,010 | 2.0e-11 | 42,168 |
+//! | fixed point N = 8 | 1.4e-7 | 8,722 | 2.7e-11 | 8,717 | 7.7e-13 | 46,577 |
 //! | Newton, 1 step | 2.8e-7 | 4,686 | 8.2e-5 | 4,689 | 1.5e-5 | 21,753 |
 //! | Newton, 2 steps | 1.6e-15 | 5,930 | 5.7e-13 | 5,933 | 1.4e-14 | 30,699 |
-//! | Newton, 3 steps | 7.4e-16 | 7,174 | 2.7e-16 | 7,177 | 5.1e-16 | 39,637 |
+//! | Newton, 3 steps | 7.4e-16 | 7,174 | 2.7e-16 | 7,177 | 5.1e-16 | 39,601 |
 //!
-//! A fixed-point iteration after the first costs ~750 (paper, in the plane) and ~4,420
-//! (bench_6p7) instructions and a Newton step ~1,240 and ~8,940 (the Hessian assembly and
-//! factor on top), so two Newton steps cost more than the paper's N = 3 (+12 % on the
+//! A fixed-point iteration after the first costs ~710 (paper, in the plane) and ~4,420
+//! (bench_6p7) instructions and a Newton step ~1,240 and ~8,900 (the Hessian assembly and
+//! factor on top), so two Newton steps cost more than the paper's N = 3 (+15 % on the
 //! paper model, +25 % on bench_6p7, less than the fixed point's N = 5 there), for 10¹²
 //! (paper) and 10⁸ (bench_6p7) times less error.
 //!
-//! ## Criterion (2026-12-14 04:20–04:50 UTC, the other core idle)
+//! ## Criterion (2026-12-14, three runs 04:50–04:57 UTC on the final tree, the other core idle)
 //!
 //! `cargo bench -p flexbase --bench control -- "paper_closed_loop|control_step|plant_rk4"`
 //!
-//! This shared VM's speed drifts by up to 1.8× within an hour: the unchanged
-//! `plant_rk4_step bench_1p3` bench measured between 1.05 and 1.86 µs this session. The
-//! ranges below are over the runs of that half hour; the instruction counts above are the
-//! numbers that compare across sessions.
+//! This shared VM's speed drifts by up to 1.8× within an hour (the unchanged
+//! `plant_rk4_step bench_1p3` bench measured between 1.05 and 1.86 µs this session), so
+//! the ranges below are over the three runs; the instruction counts above are the numbers
+//! that compare across sessions.
 //!
 //! | bench | estimate |
 //! |---|---:|
-//! | control_step paper N=3 | 1.01–1.16 µs |
-//! | control_step bench_1p3 N=3 | 1.20 µs |
-//! | control_step bench_6p7 N=5 | 6.13 µs |
-//! | control_step panda_6dof N=5 | 5.91 µs (target ≤ 10 µs) |
-//! | control_step bench_6p7 N=3 / newton 1 / newton 2 | 4.51 / 4.03 / 5.59 µs |
-//! | control_step paper newton 2 | 1.19 µs |
-//! | plant_rk4_step bench_1p3 | 1.05–1.86 µs (MuJoCo: about 7 µs) |
-//! | plant_rk4_step bench_6p7 | 8.85 µs (MuJoCo: about 12 µs) |
-//! | paper_closed_loop_1s, sampled 1 kHz (trace every step) | 2.16–3.31 ms when the plant bench ran at ≤ 1.70 µs (302–463× real time; target ≥ 300×); 3.64–4.68 ms in two runs whose own samples spread by ±10 % (214–275×) |
-//! | paper_closed_loop_1s, sampled 1 kHz, no trace | 3.02–3.07 ms (326–331×, same runs as the 3.20–3.31 ms above) |
-//! | paper_closed_loop_1s, sampled 1 kHz, audit | 8.06–8.68 ms (115–124×) |
+//! | control_step paper N=3 | 0.95–0.97 µs |
+//! | control_step bench_1p3 N=3 | 0.83–1.04 µs |
+//! | control_step bench_6p7 N=5 | 5.18–5.85 µs |
+//! | control_step panda_6dof N=5 | 5.29–5.95 µs (target ≤ 10 µs) |
+//! | control_step bench_6p7 N=3 / newton 1 / newton 2 | 4.30–4.45 / 3.61–5.32 / 5.47–6.37 µs |
+//! | control_step paper newton 2 | 1.00–1.12 µs |
+//! | plant_rk4_step bench_1p3 | 1.51–1.67 µs (MuJoCo: about 7 µs) |
+//! | plant_rk4_step bench_6p7 | 8.4–12.4 µs (MuJoCo: about 12 µs) |
+//! | paper_closed_loop_1s, sampled 1 kHz (trace every step) | **2.88–3.30 ms (303–348× real time; target ≥ 300×)** |
+//! | paper_closed_loop_1s, sampled 1 kHz, no trace | 2.77–3.34 ms (300–361×) |
+//! | paper_closed_loop_1s, sampled 1 kHz, audit | 6.77–8.19 ms (122–148×) |
 //!
-//! The closed loop at 14,185 instructions a step reaches 300× whenever the machine runs
-//! at the speed the earlier sessions' numbers were taken at (the plant bench at 1.7 µs
-//! then); it was 173× two sessions ago and 212–245× at the start of this one.
+//! Before the last two commits (14,185 instructions a step) seven runs over the preceding
+//! half hour gave 3.19–3.31 ms three times and 3.64–4.68 ms four times, the slow ones in
+//! stretches where the VM itself was slow (the plant bench at 1.66–1.86 µs, and samples
+//! spreading by ±10 % within one run): on this machine the 300× holds in its normal state
+//! and can be lost in its slow one. Two sessions ago the closed loop was 173×; at the start
+//! of this one 212–245×.
 
 // `criterion_group!` generates undocumented public functions.
 #![allow(missing_docs)]

@@ -212,10 +212,11 @@ pub struct EstimatorDiagnostics {
 /// body, by `ΔT = T_b(x) T_b(x_ref)⁻¹` with `T_b` the world placement of the last base
 /// body. A pass then needs only the base chain's kinematics: the task frame is moved by
 /// ΔT, and the carried mass's world first moment by `ΔR h + M Δp`, instead of placing
-/// every arm joint again. On the paper's model a pass drops from about 2,400 to 1,500
-/// instructions (bench_6p7: about 6,600 to 4,300); the result equals the direct
-/// evaluation to rounding (the tests compare both to 1e-12). Newton's passes after its
-/// first use it too ([`Controller::base_forces_pass`]).
+/// every arm joint again. On bench_6p7 a pass drops from about 6,600 to 4,300
+/// instructions (on the paper's model, in 3-D, from 2,400 to 1,500; a planar model with a
+/// planar task takes the in-plane version of [`super::planar`] instead); the result
+/// equals the direct evaluation to rounding (the tests compare both to 1e-12). Newton's
+/// passes after its first use it too ([`Controller::base_forces_pass`]).
 #[derive(Clone, Debug)]
 pub(crate) struct MovedBase {
     /// The model has that structure (and at least one base joint).
