@@ -218,6 +218,19 @@ const ATAN_ROWS: [[f64; 3]; 64] = [
     [1.0, 0.7853981633970761, 3.7217737402433116e-13],
 ];
 
+/// A deterministic xorshift sequence of uniform numbers in [−1, 1) for the crate's unit
+/// tests (seeded; no dependency).
+#[cfg(test)]
+pub(crate) fn test_uniforms(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::{atan2, sin_cos, ATAN_ROWS, OCTANTS};

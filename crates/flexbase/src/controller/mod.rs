@@ -963,13 +963,7 @@ mod tests {
     /// matrix that is not positive definite gives 0.
     #[test]
     fn smallest_pivot_is_the_smallest_squared_cholesky_diagonal() {
-        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut next = crate::math::test_uniforms(0x9E37_79B9_7F4A_7C15_u64);
         check_smallest_pivot::<1>(&mut next);
         check_smallest_pivot::<2>(&mut next);
         check_smallest_pivot::<3>(&mut next);

@@ -35,7 +35,7 @@ use crate::controller::task::{PlanarPoseTask, Task, TaskEvaluation};
 use crate::data::Data;
 use crate::dynamics::planar_aba::place_in_plane_prefix;
 use crate::kinematics::forward_kinematics;
-use crate::model::Model;
+use crate::model::{Model, PlaneHint};
 
 /// Tolerance on `|uᵀn|`, `|wᵀn|` for the task's axes to be taken as in the model's plane
 /// (the planarity test's own tolerance).
@@ -185,6 +185,16 @@ impl PlanarPath {
     }
 }
 
+/// The model's plane and the planar task, which [`PlanarPath::applies`] guarantees (both
+/// are fixed at construction).
+#[inline(always)]
+fn planar_parts<'a>(model: &'a Model, task: &'a Task) -> (&'a PlaneHint, &'a PlanarPoseTask) {
+    match (model.hints().plane.as_ref(), task) {
+        (Some(plane), Task::Planar(task)) => (plane, task),
+        _ => unreachable!("the planar path applies only to a planar model and task"),
+    }
+}
+
 /// `(cos φ, sin φ)` turning `v` by φ.
 #[inline(always)]
 fn rotate(turn: Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {
@@ -257,13 +267,8 @@ impl super::Controller {
     pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool, capture: bool) {
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let Some(plane) = self.model.hints().plane.as_ref() else {
-            unreachable!("the planar path applies only to a planar model");
-        };
+        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
-        let Task::Planar(task) = &self.task else {
-            unreachable!("the planar path applies only to a planar task");
-        };
         let path = &mut self.planar;
         let joints = &plane.joints[..nv];
         let work = &self.data.aba.planar.joints[..nv];
@@ -353,13 +358,8 @@ impl super::Controller {
     pub(super) fn evaluate_planar_moved(&mut self, target: &[f64], full: bool) {
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let Some(plane) = self.model.hints().plane.as_ref() else {
-            unreachable!("the planar path applies only to a planar model");
-        };
+        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, m);
-        let Task::Planar(task) = &self.task else {
-            unreachable!("the planar path applies only to a planar task");
-        };
         let path = &mut self.planar;
         let mv = &path.reference;
         let joints = &plane.joints[..nv];
@@ -444,12 +444,7 @@ impl super::Controller {
     /// (the task angle is linear in the joint angles, so its second derivatives vanish).
     pub(super) fn planar_base_hessian(&mut self) {
         let m = self.model.base_dof();
-        let Some(plane) = self.model.hints().plane.as_ref() else {
-            unreachable!("the planar path applies only to a planar model");
-        };
-        let Task::Planar(task) = &self.task else {
-            unreachable!("the planar path applies only to a planar task");
-        };
+        let (plane, task) = planar_parts(&self.model, &self.task);
         let path = &self.planar;
         let joints = &plane.joints[..m];
         let work = &self.data.aba.planar.joints[..m];

@@ -470,13 +470,7 @@ mod tests {
     fn agree(model: &Model) {
         let n = model.dof();
         let mut data = Data::new(model);
-        let mut state = 0x2545_F491_4F6C_DD1D_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut next = crate::math::test_uniforms(0x2545_F491_4F6C_DD1D_u64);
         for _ in 0..200 {
             let q = DVector::from_fn(n, |_, _| 3.0 * next());
             let v = DVector::from_fn(n, |_, _| 2.0 * next());

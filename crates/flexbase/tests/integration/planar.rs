@@ -402,6 +402,22 @@ fn planar_controller_case(
 /// on random planar chains and trees (tilted planes, prismatic joints, fixed rotations,
 /// 1- to 3-DoF bases, one with a prismatic joint, task axes of either handedness, tool
 /// axes out of the plane). Chains take the rigid-arm shortcut after the first pass.
+/// Random arm angles, and a target 0.1 (m, rad) or less from the task frame's pose there
+/// with the base undeflected.
+fn random_arm_and_target(rng: &mut Rng, model: &Model, task: &Task) -> (DVector<f64>, Vec<f64>) {
+    let (m, n) = (model.base_dof(), model.arm_dof());
+    let mut q = random_q(rng, model);
+    q.rows_mut(0, m).fill(0.0);
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &q);
+    let mut target = vec![0.0; task.target_len()];
+    task.target_at(&data, &mut target);
+    for t in target.iter_mut() {
+        *t += rng.uniform(-0.1, 0.1);
+    }
+    (q.rows(m, n).into_owned(), target)
+}
+
 /// The shipped planar models with their planar tasks, and random planar models.
 fn planar_controller_cases() -> Vec<(Task, Model)> {
     let tilt = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.2));
@@ -452,15 +468,7 @@ fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
                 };
                 let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
                 for _ in 0..3 {
-                    let q = random_q(&mut rng, &model);
-                    let theta = q.rows(m, n).into_owned();
-                    let mut data = Data::new(&model);
-                    forward_kinematics(&model, &mut data, &q);
-                    let mut target = vec![0.0; 3];
-                    task.target_at(&data, &mut target);
-                    for t in target.iter_mut() {
-                        *t += rng.uniform(-0.1, 0.1);
-                    }
+                    let (theta, target) = random_arm_and_target(&mut rng, &model, &task);
                     let theta_dot = rng.vector(n, -0.5, 0.5);
                     // The map at a random x.
                     let x = rng.vector(m, -0.01, 0.01);
@@ -543,15 +551,7 @@ fn newtons_in_plane_hessian_equals_the_3d_one() {
             ControllerSettings { estimator: Estimator::Newton { steps: 3 }, ..Default::default() };
         let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
         for _ in 0..4 {
-            let q = random_q(&mut rng, &model);
-            let theta = q.rows(m, n).into_owned();
-            let mut data = Data::new(&model);
-            forward_kinematics(&model, &mut data, &q);
-            let mut target = vec![0.0; 3];
-            task.target_at(&data, &mut target);
-            for t in target.iter_mut() {
-                *t += rng.uniform(-0.1, 0.1);
-            }
+            let (theta, target) = random_arm_and_target(&mut rng, &model, &task);
             let x = rng.vector(m, -0.01, 0.01);
             let mut h = DMatrix::zeros(m, m);
             c.base_hessian(&x, &theta, &target, &mut h);
