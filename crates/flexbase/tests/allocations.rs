@@ -328,3 +328,93 @@ fn soak_limit_check_finds_and_names_the_first_violation() {
     assert_eq!(v.kind, LimitKind::Position);
     assert!(v.describe(&joints).contains("`elbow` at 1.5000"), "{}", v.describe(&joints));
 }
+
+/// The real-time API (issue 13) allocates nothing in any branch: good steps from a given
+/// and from the stored target, every fault action (hold, ramp, gravity, zero, no sample,
+/// recovery), overruns, the fixed-base-gravity output, the continuous fall-back of a
+/// too-soft base, and the setters with their blends (a null-space potential added to a
+/// controller built without one included). The script runs once to warm up, then is counted.
+#[test]
+fn the_realtime_api_allocates_nothing_in_any_branch() {
+    use flexbase::controller::{Controller, ControllerSettings, FaultPolicy, Task, TorqueOutput};
+    use nalgebra::DMatrix;
+    let model = flexbase::builtin::paper_model();
+    let soft =
+        model.with_base(DMatrix::from_element(1, 1, 200.0), model.base_damping().clone()).unwrap();
+    let hold = FaultPolicy::HoldThenGravity { hold_cycles: 3, ramp_time: 0.004 };
+    let cases = [
+        (model.clone(), ControllerSettings { fault_policy: hold, ..Default::default() }),
+        (
+            model.clone(),
+            ControllerSettings { fault_policy: FaultPolicy::Zero, ..Default::default() },
+        ),
+        (
+            model.clone(),
+            ControllerSettings {
+                fault_policy: hold,
+                torque_output: TorqueOutput::WithoutFixedBaseGravity,
+                torque_limits: Some(vec![5.0; 3]),
+                torque_rate_limits: Some(vec![100.0; 3]),
+                ..Default::default()
+            },
+        ),
+        (soft, ControllerSettings { fault_policy: hold, ..Default::default() }),
+    ];
+    let theta0 = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    for (k, (model, settings)) in cases.into_iter().enumerate() {
+        let task = Task::Planar(flexbase::builtin::paper_task(&model));
+        let mut c = Controller::new(model, task, settings).unwrap();
+        let target = c.target_at(&theta0);
+        let mut goal = target.clone();
+        goal[0] += 0.05;
+        let stiffness = DMatrix::<f64>::identity(3, 3) * 800.0;
+        let damping = DMatrix::<f64>::identity(3, 3) * 60.0;
+        let kn = DMatrix::<f64>::identity(3, 3) * 2.0;
+        let mut tau = [0.0; 3];
+        let nan = [f64::NAN, 0.0, 0.0];
+        // Bit a of `seen`: the fault action with discriminant a happened; bit 8: fall-back.
+        let mut seen = 0u32;
+        let mut script = || {
+            c.reset();
+            for i in 0..60 {
+                // The soft base's estimate does not contract away from the initial posture.
+                let theta = [theta0[0] + 0.004 * i as f64, theta0[1], theta0[2]];
+                let given = (i % 3 == 0).then_some(&target[..]);
+                let r = c.step_into(1e-3, &theta, &[0.1, 0.0, -0.1], given, None, &mut tau);
+                if r.is_ok_and(|info| info.in_fallback) {
+                    seen |= 1 << 8;
+                }
+            }
+            c.set_task_stiffness(stiffness.as_slice(), 0.01).unwrap();
+            c.set_task_damping(damping.as_slice(), 0.01).unwrap();
+            c.set_nullspace(kn.as_slice(), kn.as_slice(), theta0.as_slice(), 0.01).unwrap();
+            c.set_target(&goal, 0.01).unwrap();
+            let still = theta0.as_slice();
+            for i in 0..30 {
+                let dt = if i == 5 { 0.05 } else { 1e-3 };
+                black_box(c.step_into(dt, still, &[0.0; 3], None, None, &mut tau).unwrap());
+            }
+            for i in 0..15 {
+                let r = if i % 2 == 0 {
+                    c.step_without_sample(1e-3, &mut tau)
+                } else {
+                    c.step_into(1e-3, &nan, &[0.0; 3], None, None, &mut tau)
+                };
+                seen |= 1 << r.unwrap_err().info.fault_action as u32;
+            }
+            for _ in 0..80 {
+                let r = c.step_into(1e-3, still, &[0.0; 3], None, None, &mut tau);
+                seen |= 1 << r.unwrap().fault_action as u32;
+            }
+            assert!(c.set_task_stiffness(&[1.0, 2.0, 3.0], 0.0).is_err());
+            assert!(c.set_target(&nan, 0.0).is_err());
+        };
+        script();
+        let n = count_allocations(&mut script);
+        assert_eq!(n, 0, "case {k}: the real-time script allocated {n} times after warm-up");
+        // none, recovering, and hold, ramp, gravity (or zero); the soft base's fall-back.
+        let expected = if k == 1 { 0b10_0001 | 1 << 4 } else { 0b10_1111 };
+        let expected = if k == 3 { expected | 1 << 8 } else { expected };
+        assert_eq!(seen & expected, expected, "case {k}: branches seen {seen:#b}");
+    }
+}

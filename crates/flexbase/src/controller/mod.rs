@@ -39,6 +39,7 @@ pub mod energy;
 pub mod newton;
 pub mod nullspace;
 pub(crate) mod planar;
+pub mod realtime;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
@@ -47,6 +48,7 @@ pub use base_estimate::{
     EstimateStatus, Estimator, EstimatorDiagnostics, Iterations, NewtonFallback, MAX_NEWTON_STEPS,
 };
 pub use nullspace::NullSpacePotential;
+pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
 pub use task::{
     PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
 };
@@ -120,11 +122,11 @@ pub struct ControllerSettings {
     /// `tau_damping` stay unsaturated, so their sum is the unsaturated command.
     pub torque_limits: Option<Vec<f64>>,
     /// Optional per-joint torque rate limits (N·m/s, N/s; one entry per arm joint, finite
-    /// and positive): a step changes `τ_i` by at most `rate_i · control_period` from the
-    /// previous output. Applied before the magnitude limit. The first step after
+    /// and positive): a step changes `τ_i` by at most `rate_i · dt` from the previous
+    /// output, with `dt` the period of [`Controller::step_into`] (capped at
+    /// `overrun_factor · control_period`) or `control_period` for [`Controller::step`]. Applied before the magnitude limit. The first step after
     /// [`Controller::new`] or [`Controller::reset`] has no previous output and is not
-    /// rate-limited; after a failed step the previous output is the zero torque it
-    /// returned, so the command ramps back up.
+    /// rate-limited; after a failed step the previous output is the fault policy's torque.
     pub torque_rate_limits: Option<Vec<f64>>,
     /// The control period (s) the rate limit assumes between two calls of
     /// [`Controller::step`]; finite and positive, default 10⁻³ s (1 kHz). Rate limits are a
@@ -135,6 +137,66 @@ pub struct ControllerSettings {
     /// for a redundant arm ([`nullspace`]): its torque is part of `tau_stiffness` and
     /// `tau_damping`, its potential part of `V_0`. Default none (the paper's law).
     pub nullspace: Option<NullSpacePotential>,
+    /// What a cycle without a usable sample commands ([`realtime`]); default: hold the last
+    /// good torque for 20 cycles, then ramp over 0.5 s to gravity compensation.
+    pub fault_policy: FaultPolicy,
+    /// After faulty cycles, the time (s, ≥ 0) over which the command blends from the fault
+    /// torque back to the law; default 0.05 s.
+    pub recovery_time: f64,
+    /// A period `dt` above `overrun_factor · control_period` is an overrun
+    /// ([`StepInfo::overrun`]) and is capped there for the rate limit and the blends;
+    /// finite and ≥ 1, default 2.5.
+    pub overrun_factor: f64,
+    /// The continuous fall-back from a non-contracting estimate to x̄ = 0 takes this long
+    /// (s, ≥ 0; 0: the instant switch); default 0.05 s ([`realtime`]).
+    pub fallback_blend_time: f64,
+    /// The fall-back is left only when the step ratio is below `divergence_ratio −
+    /// fallback_hysteresis` (in [0, divergence_ratio)); default 0.05.
+    pub fallback_hysteresis: f64,
+    /// Which torque [`Controller::step_into`] writes: the total (default) or without the
+    /// fixed-base gravity torque that some firmware adds itself.
+    pub torque_output: TorqueOutput,
+}
+
+impl ControllerSettings {
+    /// Checks the real-time settings: `recovery_time`, `fallback_blend_time` and a fault
+    /// policy's `ramp_time` finite and ≥ 0, `overrun_factor` finite and ≥ 1,
+    /// `fallback_hysteresis` in `[0, divergence_ratio)`.
+    fn check_realtime(&self) -> Result<(), ControllerConfigError> {
+        let ramp = match self.fault_policy {
+            FaultPolicy::HoldThenGravity { ramp_time, .. } => ramp_time,
+            FaultPolicy::Zero => 0.0,
+        };
+        for (setting, value) in [
+            ("recovery_time", self.recovery_time),
+            ("fallback_blend_time", self.fallback_blend_time),
+            ("fault_policy.ramp_time", ramp),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ControllerConfigError::InvalidSetting {
+                    setting,
+                    value,
+                    reason: "must be finite and non-negative (s)",
+                });
+            }
+        }
+        if !(self.overrun_factor.is_finite() && self.overrun_factor >= 1.0) {
+            return Err(ControllerConfigError::InvalidSetting {
+                setting: "overrun_factor",
+                value: self.overrun_factor,
+                reason: "must be finite and at least 1",
+            });
+        }
+        let h = self.fallback_hysteresis;
+        if !(h.is_finite() && h >= 0.0 && h < self.divergence_ratio) {
+            return Err(ControllerConfigError::InvalidSetting {
+                setting: "fallback_hysteresis",
+                value: h,
+                reason: "must be in [0, divergence_ratio)",
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for ControllerSettings {
@@ -151,14 +213,21 @@ impl Default for ControllerSettings {
             torque_rate_limits: None,
             control_period: 1e-3,
             nullspace: None,
+            fault_policy: FaultPolicy::default(),
+            recovery_time: 0.05,
+            overrun_factor: 2.5,
+            fallback_blend_time: 0.05,
+            fallback_hysteresis: 0.05,
+            torque_output: TorqueOutput::Total,
         }
     }
 }
 
-/// A control step that could not produce a torque. The safe output: every torque of the
-/// [`ControlOutput`] (`tau` and its three parts) is set to zero, never NaN, and the
-/// saturation flags are cleared.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A control step that could not use its sample. The safe output: `tau` of the
+/// [`ControlOutput`] holds what [`ControllerSettings::fault_policy`] commands (never NaN; by
+/// default the last good torque, then gravity compensation), and its parts `tau_gravity`,
+/// `tau_stiffness`, `tau_damping` are zero (no law was evaluated).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ControlError {
     /// An input vector has the wrong length.
@@ -183,6 +252,12 @@ pub enum ControlError {
     /// The computation produced a non-finite number.
     #[error("the control law produced a non-finite value")]
     NonFiniteOutput,
+    /// The cycle had no fresh sample ([`Controller::step_without_sample`]).
+    #[error("no fresh sample this cycle")]
+    NoSample,
+    /// A step without a target before any target was given or set.
+    #[error("no target given and none stored (pass one, or call set_target first)")]
+    NoTarget,
 }
 
 /// A controller that cannot be built from its configuration.
@@ -278,6 +353,10 @@ pub struct ControlOutput {
     pub tau_nullspace: DVector<f64>,
     /// The null-space potential V_n(θ) (J), included in `potential_v0`; 0 without one.
     pub nullspace_potential: f64,
+    /// The fixed-base arm's gravity torque `g_m(0, θ)` (n; N·m, N) when the settings ask for
+    /// [`TorqueOutput::WithoutFixedBaseGravity`] (that output is `tau` minus this); zeros
+    /// otherwise.
+    pub tau_fixed_base_gravity: DVector<f64>,
     /// The base deflection the law was evaluated at (m): x̄_b for proposed, zeros for
     /// reference, the given true value for ideal.
     pub base_estimate: DVector<f64>,
@@ -341,6 +420,11 @@ pub struct Controller {
     last_tau: DVector<f64>,
     has_last_tau: bool,
     output: ControlOutput,
+    /// Fault policy, fall-back, blends and the stored target ([`realtime`]).
+    rt: realtime::RealtimeState,
+    /// A null-space potential sized at construction, for [`Controller::set_nullspace`] on a
+    /// controller built without one.
+    nullspace_spare: NullSpacePotential,
 }
 
 fn is_spd(m: &DMatrix<f64>) -> bool {
@@ -443,6 +527,7 @@ impl Controller {
                 return Err(ControllerConfigError::InvalidLimit { setting, joint, value });
             }
         }
+        settings.check_realtime()?;
         if let Some((setting, reason)) =
             settings.nullspace.as_ref().and_then(|ns| ns.problem(model.arm_dof()))
         {
@@ -484,6 +569,20 @@ impl Controller {
             planar: planar::PlanarPath::new(&model, &task),
             last_tau: DVector::zeros(n),
             has_last_tau: false,
+            rt: realtime::RealtimeState::new(
+                nv,
+                m,
+                n,
+                r,
+                task.target_len(),
+                (settings.torque_output == TorqueOutput::WithoutFixedBaseGravity)
+                    .then(|| Data::new(&model)),
+            ),
+            nullspace_spare: NullSpacePotential {
+                stiffness: DMatrix::zeros(n, n),
+                damping: DMatrix::zeros(n, n),
+                posture: DVector::zeros(n),
+            },
             output: ControlOutput {
                 tau: DVector::zeros(n),
                 saturated: false,
@@ -494,6 +593,7 @@ impl Controller {
                 tau_damping: DVector::zeros(n),
                 tau_nullspace: DVector::zeros(n),
                 nullspace_potential: 0.0,
+                tau_fixed_base_gravity: DVector::zeros(n),
                 base_estimate: DVector::zeros(m),
                 base_next: DVector::zeros(m),
                 task_error: DVector::zeros(r),
@@ -547,9 +647,14 @@ impl Controller {
 
     /// Forgets the warm-start state (the next cycle starts from 0) and the previous torque
     /// of the rate limit (the next cycle is not rate-limited).
+    ///
+    /// Also forgets the fault history (the next faulty cycle before a good one commands
+    /// zero torque), the fall-back state and any recovery blend; gain and target blends in
+    /// progress keep going, and the stored target stays.
     pub fn reset(&mut self) {
         self.warm.fill(0.0);
         self.has_last_tau = false;
+        self.rt.reset();
     }
 
     /// One evaluation at base deflection `self.x`: kinematics, Jacobian, gravity, task.
@@ -635,21 +740,25 @@ impl Controller {
     /// One control cycle: estimate the base, then evaluate the law. `target` is in task
     /// coordinates (planar: x, y, angle; pose: x, y, z, qw, qx, qy, qz; position: x, y,
     /// z). `base_deflection` is used only by the ideal variant. Allocation-free; the cost
-    /// is bounded by the iteration cap.
+    /// is bounded by the iteration cap. The period is the nominal `control_period`; the
+    /// slice-based [`Controller::step_into`] takes the actual one and writes into caller
+    /// memory.
     ///
     /// A non-contracting estimate (Assumption 2 violated) is reported in the diagnostics
-    /// and the law falls back to x̄ = 0 (the passive reference controller), so torques stay
-    /// finite and bounded. A failed Newton estimate ([`Estimator::Newton`]) falls back to
-    /// the fixed-point iteration first ([`EstimatorDiagnostics::newton_fallback`]). Torque rate and magnitude limits (see [`ControllerSettings`])
-    /// are applied last, to `tau` only, with flags in [`ControlOutput`].
+    /// and the law cross-fades to x̄ = 0 (the passive reference controller) over
+    /// `fallback_blend_time` ([`realtime`]), so torques stay finite, bounded and without a
+    /// jump. A failed Newton estimate ([`Estimator::Newton`]) falls back to the
+    /// fixed-point iteration first ([`EstimatorDiagnostics::newton_fallback`]). Torque rate
+    /// and magnitude limits (see [`ControllerSettings`]) are applied last, to `tau` only,
+    /// with flags in [`ControlOutput`].
     ///
     /// # Errors
     /// Wrong lengths or non-finite inputs (NaN, ±∞, a non-unit target quaternion), a
     /// missing base deflection for the ideal variant, or a non-finite result
-    /// ([`ControlError`]). **Safe output:** on every error the stored output's torques
-    /// (`tau`, `tau_gravity`, `tau_stiffness`, `tau_damping`) are exactly zero — never NaN —
-    /// and the saturation flags are cleared; read them with [`Controller::output`]. With a
-    /// rate limit the next good step ramps up from that zero torque.
+    /// ([`ControlError`]). **Safe output:** on every error the stored output's `tau` is what
+    /// the fault policy commands ([`ControllerSettings::fault_policy`]; by default the last
+    /// good torque held, then gravity compensation; never NaN), its parts are zero; read it
+    /// with [`Controller::output`].
     pub fn step(
         &mut self,
         theta: &DVector<f64>,
@@ -657,25 +766,49 @@ impl Controller {
         target: &[f64],
         base_deflection: Option<&DVector<f64>>,
     ) -> Result<&ControlOutput, ControlError> {
-        if let Err(e) = self.check_inputs(theta, theta_dot, target, base_deflection) {
-            self.zero_output();
-            return Err(e);
-        }
-        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
-        self.q.rows_mut(m, n).copy_from(theta);
-        let mut diag = EstimatorDiagnostics::default();
-        match self.settings.variant {
-            Variant::Reference => self.x.fill(0.0),
-            Variant::Ideal => self.x.copy_from(base_deflection.expect("checked")),
-            Variant::Proposed => {
-                diag = self.estimate(target, true, false);
+        let dt = self.settings.control_period;
+        self.advance_gain_blends(dt);
+        let base = base_deflection.map(|b| b.as_slice());
+        match self.law_step(dt, theta.as_slice(), theta_dot.as_slice(), target, base) {
+            Ok(()) => {
+                self.after_good_step(dt, false);
+                Ok(&self.output)
+            }
+            Err(e) => {
+                self.fault_step(dt, false);
+                Err(e)
             }
         }
-        // The final evaluation at x̄ (for the proposed variant it was already done by the
-        // last estimate pass unless we fell back).
-        let estimated =
-            self.settings.variant == Variant::Proposed && diag.status == EstimateStatus::Evaluated;
-        if !estimated || !self.full_evaluation {
+    }
+
+    /// The law at one sample into the stored output, with the limits over period `dt` (s).
+    /// On error the output is not meaningful: the caller runs the fault policy.
+    fn law_step(
+        &mut self,
+        dt: f64,
+        theta: &[f64],
+        theta_dot: &[f64],
+        target: &[f64],
+        base_deflection: Option<&[f64]>,
+    ) -> Result<(), ControlError> {
+        self.check_inputs(theta, theta_dot, target, base_deflection)?;
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        self.q.as_mut_slice()[m..m + n].copy_from_slice(theta);
+        let mut diag = EstimatorDiagnostics::default();
+        // Whether the last evaluation is already the law's, at `self.x`.
+        let mut evaluated = false;
+        match (self.settings.variant, base_deflection) {
+            (Variant::Reference, _) | (Variant::Ideal, None) => self.x.fill(0.0),
+            (Variant::Ideal, Some(b)) => self.x.as_mut_slice().copy_from_slice(b),
+            (Variant::Proposed, _) => {
+                diag = self.estimate(target, true, false);
+                evaluated = diag.status == EstimateStatus::Evaluated && self.full_evaluation;
+                if self.update_fallback(&diag, dt) {
+                    evaluated = false;
+                }
+            }
+        }
+        if !evaluated {
             // Keep T(x̄) from the estimate: a re-evaluation at the same x gives the same.
             self.evaluate_at_x(target, true);
             if self.settings.variant != Variant::Proposed {
@@ -695,23 +828,85 @@ impl Controller {
         self.finish(theta_dot, &mut diag);
         self.output.diagnostics = diag;
         if self.output.tau.iter().any(|t| !t.is_finite()) || !self.output.potential_v0.is_finite() {
-            self.zero_output();
-            self.output.diagnostics.status = EstimateStatus::NonFinite;
             return Err(ControlError::NonFiniteOutput);
         }
-        self.apply_limits();
+        self.apply_limits(dt);
+        if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
+            self.fixed_base_gravity(theta);
+        }
         if self.settings.warm_start && self.settings.variant == Variant::Proposed {
             self.warm.copy_from(&self.output.base_estimate);
         }
-        Ok(&self.output)
+        Ok(())
+    }
+
+    /// The continuous fall-back ([`realtime`]): updates its state from this cycle's
+    /// estimate and, during a cross-fade, sets `self.x` between the law's point when the
+    /// mode last switched and this mode's goal (the fresh estimate, or 0 in fall-back).
+    /// Returns whether `self.x` was changed (the law must then be evaluated there).
+    fn update_fallback(&mut self, diag: &EstimatorDiagnostics, dt: f64) -> bool {
+        let failed =
+            matches!(diag.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
+        let leave = self.settings.divergence_ratio - self.settings.fallback_hysteresis;
+        let rt = &mut self.rt;
+        let switch = if failed {
+            !rt.fallback_active
+        } else {
+            rt.fallback_active && !matches!(diag.contraction_estimate, Some(rho) if rho >= leave)
+        };
+        if switch {
+            rt.fallback_active = !rt.fallback_active;
+            rt.fallback_from.copy_from(&rt.fallback_last);
+            rt.fallback_fade = 0.0;
+        }
+        let blend = self.settings.fallback_blend_time;
+        let change = if blend > 0.0 { dt / blend } else { 1.0 };
+        rt.fallback_fade = (rt.fallback_fade + change).min(1.0);
+        let c = rt.fallback_fade;
+        let changed = if rt.fallback_active {
+            // Towards x̄ = 0 (the estimate is not usable).
+            for i in 0..self.x.len() {
+                self.x[i] = if c >= 1.0 { 0.0 } else { (1.0 - c) * rt.fallback_from[i] };
+            }
+            true
+        } else if c < 1.0 {
+            for i in 0..self.x.len() {
+                self.x[i] = (1.0 - c) * rt.fallback_from[i] + c * self.x[i];
+            }
+            true
+        } else {
+            false
+        };
+        rt.fallback_weight = match (rt.fallback_active, c >= 1.0) {
+            (true, _) => c,
+            (false, false) => 1.0 - c,
+            (false, true) => 0.0,
+        };
+        rt.fallback_last.copy_from(&self.x);
+        changed
+    }
+
+    /// `g_m(0, θ)`, the fixed-base arm's gravity torque, into the output (a pass on its own
+    /// data, so the law's evaluation is untouched).
+    fn fixed_base_gravity(&mut self, theta: &[f64]) {
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        let Some(data) = self.rt.fixed_data.as_deref_mut() else { return };
+        let q = &mut self.rt.fixed_q;
+        q.as_mut_slice()[m..m + n].copy_from_slice(theta);
+        joint_kinematics(&self.model, data, q);
+        gravity_torques(&self.model, data);
+        self.output
+            .tau_fixed_base_gravity
+            .as_mut_slice()
+            .copy_from_slice(&data.gravity_torques.as_slice()[m..m + n]);
     }
 
     fn check_inputs(
         &self,
-        theta: &DVector<f64>,
-        theta_dot: &DVector<f64>,
+        theta: &[f64],
+        theta_dot: &[f64],
         target: &[f64],
-        base_deflection: Option<&DVector<f64>>,
+        base_deflection: Option<&[f64]>,
     ) -> Result<(), ControlError> {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let check = |input: &'static str, v: &[f64], expected: usize| {
@@ -723,39 +918,23 @@ impl Controller {
             }
             Ok(())
         };
-        check("theta", theta.as_slice(), n)?;
-        check("theta_dot", theta_dot.as_slice(), n)?;
+        check("theta", theta, n)?;
+        check("theta_dot", theta_dot, n)?;
         check("target", target, self.task.target_len())?;
         if !self.task.target_is_valid(target) {
             return Err(ControlError::NonFiniteInput { input: "target" });
         }
         if self.settings.variant == Variant::Ideal {
             let b = base_deflection.ok_or(ControlError::MissingBaseDeflection)?;
-            check("base_deflection", b.as_slice(), m)?;
+            check("base_deflection", b, m)?;
         }
         Ok(())
     }
 
-    fn zero_output(&mut self) {
-        let o = &mut self.output;
-        o.tau.fill(0.0);
-        o.tau_gravity.fill(0.0);
-        o.tau_stiffness.fill(0.0);
-        o.tau_damping.fill(0.0);
-        o.tau_nullspace.fill(0.0);
-        o.saturated = false;
-        o.torque_limited.fill(false);
-        o.rate_limited.fill(false);
-        // The zero torque is what was output: a rate limit ramps up from it.
-        self.last_tau.fill(0.0);
-        self.has_last_tau = true;
-    }
-
     /// The rate limit (relative to the previous output), then the magnitude limit, on
     /// `tau`; entries within both limits are left untouched (bit-identical).
-    fn apply_limits(&mut self) {
+    fn apply_limits(&mut self, period: f64) {
         let o = &mut self.output;
-        let period = self.settings.control_period;
         let rate = self.settings.torque_rate_limits.as_deref().filter(|_| self.has_last_tau);
         let magnitude = self.settings.torque_limits.as_deref();
         o.saturated = false;
@@ -798,7 +977,7 @@ impl Controller {
     }
 
     /// Torques from the last evaluation (at `self.x`, with `T(x)` in `x_new`).
-    fn finish(&mut self, theta_dot: &DVector<f64>, diag: &mut EstimatorDiagnostics) {
+    fn finish(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
         // The task dimension is 3 (planar, position) or 6 (pose): as a constant the small
         // r-sized loops unroll.
         if self.task.dim() == 3 {
@@ -809,11 +988,7 @@ impl Controller {
     }
 
     /// [`Controller::finish`] for task dimension `R`.
-    fn finish_with<const R: usize>(
-        &mut self,
-        theta_dot: &DVector<f64>,
-        diag: &mut EstimatorDiagnostics,
-    ) {
+    fn finish_with<const R: usize>(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let o = &mut self.output;
         o.base_estimate.copy_from(&self.x);
@@ -833,7 +1008,7 @@ impl Controller {
         // column-major slices (nalgebra's checked indexing costs as much as the products).
         let jac = &self.eval.jacobian.as_slice()[..R * (m + n)];
         let arm = &jac[R * m..];
-        let rates = &theta_dot.as_slice()[..n];
+        let rates = &theta_dot[..n];
         let mut velocity = [0.0; R];
         for (col, td) in arm.chunks_exact(R).zip(rates) {
             for i in 0..R {
@@ -862,7 +1037,7 @@ impl Controller {
             // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
             let theta = &self.q.as_slice()[m..m + n];
             let (ks, ds) = (&mut self.scratch_n[..n], &mut self.scratch_n2[..n]);
-            let vn = ns.evaluate(theta, theta_dot.as_slice(), ks, ds);
+            let vn = ns.evaluate(theta, theta_dot, ks, ds);
             o.nullspace_potential = vn;
             o.potential_v0 -= vn;
             for c in 0..n {

@@ -186,12 +186,16 @@ impl PlanarPath {
 }
 
 /// The model's plane and the planar task, which [`PlanarPath::applies`] guarantees (both
-/// are fixed at construction).
+/// are fixed at construction). `None` cannot happen then; the callers still take the 3-D
+/// path on it rather than panic inside a control step.
 #[inline(always)]
-fn planar_parts<'a>(model: &'a Model, task: &'a Task) -> (&'a PlaneHint, &'a PlanarPoseTask) {
+fn planar_parts<'a>(
+    model: &'a Model,
+    task: &'a Task,
+) -> Option<(&'a PlaneHint, &'a PlanarPoseTask)> {
     match (model.hints().plane.as_ref(), task) {
-        (Some(plane), Task::Planar(task)) => (plane, task),
-        _ => unreachable!("the planar path applies only to a planar model and task"),
+        (Some(plane), Task::Planar(task)) => Some((plane, task)),
+        _ => None,
     }
 }
 
@@ -265,9 +269,11 @@ impl super::Controller {
     /// The 3-D placements in `self.data` are left as they were. With `capture` (needs
     /// `moved_applies`) it also records what [`Controller::evaluate_planar_moved`] reuses.
     pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool, capture: bool) {
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            return self.evaluate_direct(target, full, full);
+        };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
         let path = &mut self.planar;
         let joints = &plane.joints[..nv];
@@ -356,9 +362,11 @@ impl super::Controller {
     /// frame, the carried first moment, the arm's Jacobian columns and gravity vectors
     /// with it.
     pub(super) fn evaluate_planar_moved(&mut self, target: &[f64], full: bool) {
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            return self.evaluate_direct(target, full, full);
+        };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, m);
         let path = &mut self.planar;
         let mv = &path.reference;
@@ -444,7 +452,12 @@ impl super::Controller {
     /// (the task angle is linear in the joint angles, so its second derivatives vanish).
     pub(super) fn planar_base_hessian(&mut self) {
         let m = self.model.base_dof();
-        let (plane, task) = planar_parts(&self.model, &self.task);
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            // Unreachable (see `planar_parts`): K_b alone, a positive definite Hessian
+            // that keeps Newton's step a descent direction.
+            self.hessian.copy_from(self.model.base_stiffness());
+            return;
+        };
         let path = &self.planar;
         let joints = &plane.joints[..m];
         let work = &self.data.aba.planar.joints[..m];

@@ -1,10 +1,11 @@
 //! Hardening of the control step (issue 6): torque magnitude and rate limits (applied
 //! last, flags, bit-identical within limits, validated settings, scenario keys) and the
-//! documented safe output (zero torque, never NaN) on bad inputs.
+//! documented safe output (the fault policy's torque, never NaN) on bad inputs.
 
 use flexbase::builtin::{self, PAPER_INITIAL_POSTURE};
 use flexbase::controller::{
-    ControlError, Controller, ControllerConfigError, ControllerSettings, Iterations, Task,
+    ControlError, Controller, ControllerConfigError, ControllerSettings, FaultPolicy, Iterations,
+    Task,
 };
 use flexbase::scenario::{ScenarioError, ScenarioSpec, PAPER_SIM1};
 use nalgebra::DVector;
@@ -108,9 +109,28 @@ fn rate_limits_bound_the_change_per_period_from_the_previous_output() {
     c.reset();
     let o = c.step(&theta, &zero, &target, None).unwrap();
     assert!(!o.saturated);
-    // After a failed step the output was zero, and the command ramps up from zero.
+    // After a failed step the default policy held the last torque, and the command goes on
+    // from it within the rate limit.
+    let held = o.tau.clone();
     let nan = DVector::from_element(3, f64::NAN);
     assert!(c.step(&nan, &zero, &target, None).is_err());
+    assert_eq!(c.output().tau, held);
+    let o = c.step(&theta, &zero, &target, None).unwrap();
+    for i in 0..3 {
+        assert!((o.tau[i] - held[i]).abs() <= rate * period * (1.0 + 1e-12));
+    }
+    // With the zero policy the failed step's output was zero, and the command ramps up
+    // from zero.
+    let mut c = controller(ControllerSettings {
+        torque_rate_limits: Some(vec![rate; 3]),
+        control_period: period,
+        fault_policy: FaultPolicy::Zero,
+        ..Default::default()
+    })
+    .unwrap();
+    c.step(&theta, &zero, &target, None).unwrap();
+    assert!(c.step(&nan, &zero, &target, None).is_err());
+    assert!(c.output().tau.iter().all(|t| *t == 0.0));
     let o = c.step(&theta, &zero, &target, None).unwrap();
     assert!(o.tau.iter().all(|t| t.abs() <= rate * period * (1.0 + 1e-12)));
 }
@@ -177,13 +197,20 @@ fn scenario_keys_set_the_limits_and_bad_values_name_them() {
 /// Which input is bad, then θ, θ̇ and the target.
 type Case = (&'static str, DVector<f64>, DVector<f64>, Vec<f64>);
 
-/// The documented safe output: every bad θ, θ̇ or target gives a typed error and exactly
-/// zero torques (never NaN), even right after a good step with non-zero torques.
+/// The documented safe output: every bad θ, θ̇ or target gives a typed error and the fault
+/// policy's torque (never NaN), right after a good step with non-zero torques: the held
+/// last torque by default, exactly zero with [`FaultPolicy::Zero`]; the law's parts are zero.
 #[test]
-fn bad_inputs_give_a_typed_error_and_zero_torque() {
+fn bad_inputs_give_a_typed_error_and_the_fault_policy_torque() {
+    bad_inputs_with(FaultPolicy::default());
+    bad_inputs_with(FaultPolicy::Zero);
+}
+
+fn bad_inputs_with(fault_policy: FaultPolicy) {
     let mut c = controller(ControllerSettings {
         iterations: Iterations::Fixed(3),
         torque_limits: Some(vec![100.0; 3]),
+        fault_policy,
         ..Default::default()
     })
     .unwrap();
@@ -212,8 +239,9 @@ fn bad_inputs_give_a_typed_error_and_zero_torque() {
         cases.push(("target", theta.clone(), theta_dot.clone(), v.as_slice().to_vec()));
     }
     for (input, t, td, g) in &cases {
-        let good = c.step(&theta, &theta_dot, &target, None).unwrap();
-        assert!(good.tau.iter().any(|v| *v != 0.0));
+        c.reset();
+        let good = c.step(&theta, &theta_dot, &target, None).unwrap().tau.clone();
+        assert!(good.iter().any(|v| *v != 0.0));
         let e = c.step(t, td, g, None).unwrap_err();
         match e {
             ControlError::WrongLength { input: i, .. }
@@ -223,8 +251,14 @@ fn bad_inputs_give_a_typed_error_and_zero_torque() {
             other => panic!("{input}: unexpected {other:?}"),
         }
         let o = c.output();
-        for v in [&o.tau, &o.tau_gravity, &o.tau_stiffness, &o.tau_damping] {
-            assert!(v.iter().all(|x| *x == 0.0), "{input}: torques not zero after {e}");
+        for v in [&o.tau_gravity, &o.tau_stiffness, &o.tau_damping] {
+            assert!(v.iter().all(|x| *x == 0.0), "{input}: law parts not zero after {e}");
+        }
+        match fault_policy {
+            FaultPolicy::Zero => {
+                assert!(o.tau.iter().all(|x| *x == 0.0), "{input}: not zero after {e}")
+            }
+            _ => assert_eq!(o.tau, good, "{input}: the last good torque is not held after {e}"),
         }
         assert!(!o.saturated);
     }

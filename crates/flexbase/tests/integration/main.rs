@@ -11,5 +11,6 @@ mod nullspace;
 mod panda;
 mod planar;
 mod properties;
+mod realtime;
 mod simulation;
 mod sweep;
