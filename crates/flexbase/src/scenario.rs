@@ -217,6 +217,34 @@ pub struct RawController {
     pub model: Option<RawOverrides>,
     /// `[controller.nullspace]`: a joint-space potential for a redundant arm.
     pub nullspace: Option<RawNullSpace>,
+    /// `[controller.realtime]`: the fault policy, fall-back and output convention of the
+    /// real-time step ([`crate::controller::realtime`]).
+    pub realtime: Option<RawRealtime>,
+}
+
+/// `[controller.realtime]`: how the real-time step behaves on faults and at the contraction
+/// threshold, and which torque it writes ([`crate::controller::realtime`]). Every key is
+/// optional; the defaults are [`ControllerSettings::default`]'s.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawRealtime {
+    /// `hold_then_gravity` (default) or `zero` (only for a robot with brakes).
+    pub fault_policy: Option<String>,
+    /// Faulty cycles the last good torque is held (default 20; `hold_then_gravity` only).
+    pub hold_cycles: Option<u32>,
+    /// The ramp to gravity compensation (s, default 0.5; `hold_then_gravity` only).
+    pub ramp_time: Option<f64>,
+    /// The blend back to the law after faults (s, default 0.05).
+    pub recovery_time: Option<f64>,
+    /// A period above this many control periods is an overrun (default 2.5, ≥ 1).
+    pub overrun_factor: Option<f64>,
+    /// The cross-fade to and from the x̄ = 0 fall-back (s, default 0.05; 0 = instant).
+    pub fallback_blend_time: Option<f64>,
+    /// Leave the fall-back below `divergence ratio − this` (default 0.05).
+    pub fallback_hysteresis: Option<f64>,
+    /// `total` (default) or `without_fixed_base_gravity` (τ − g_m(0, θ), for firmware that
+    /// adds the fixed-base arm's gravity itself, such as libfranka).
+    pub torque_output: Option<String>,
 }
 
 /// `[controller.nullspace]`: `V_n = ½(θ − θ_n)ᵀK_n(θ − θ_n)` and joint damping `D_n`
@@ -850,7 +878,82 @@ fn build_controller(
         },
         ..Default::default()
     };
+    let settings = match &raw.realtime {
+        Some(rt) => with_realtime(settings, rt)?,
+        None => settings,
+    };
     Ok(Controller::new(model, task, settings)?)
+}
+
+/// `[controller.realtime]` into the settings, each value checked with its key path.
+fn with_realtime(
+    mut settings: ControllerSettings,
+    raw: &RawRealtime,
+) -> Result<ControllerSettings, ScenarioError> {
+    use crate::controller::realtime::{DEFAULT_HOLD_CYCLES, DEFAULT_RAMP_TIME};
+    use crate::controller::{FaultPolicy, TorqueOutput};
+    let path = "controller.realtime";
+    let seconds = |key: &str, value: Option<f64>, default: f64| match value {
+        Some(v) if !(v.is_finite() && v >= 0.0) => {
+            Err(invalid(&format!("{path}.{key}"), format!("{v} must be finite and ≥ 0 (s)")))
+        }
+        Some(v) => Ok(v),
+        None => Ok(default),
+    };
+    settings.fault_policy = match raw.fault_policy.as_deref() {
+        None | Some("hold_then_gravity") => FaultPolicy::HoldThenGravity {
+            hold_cycles: raw.hold_cycles.unwrap_or(DEFAULT_HOLD_CYCLES),
+            ramp_time: seconds("ramp_time", raw.ramp_time, DEFAULT_RAMP_TIME)?,
+        },
+        Some("zero") => {
+            for (key, set) in
+                [("hold_cycles", raw.hold_cycles.is_some()), ("ramp_time", raw.ramp_time.is_some())]
+            {
+                if set {
+                    return Err(invalid(
+                        &format!("{path}.{key}"),
+                        "needs `fault_policy = \"hold_then_gravity\"` (the zero policy holds nothing)",
+                    ));
+                }
+            }
+            FaultPolicy::Zero
+        }
+        Some(other) => {
+            return Err(invalid(
+                &format!("{path}.fault_policy"),
+                format!("`{other}` is not `hold_then_gravity` or `zero`"),
+            ))
+        }
+    };
+    settings.recovery_time = seconds("recovery_time", raw.recovery_time, settings.recovery_time)?;
+    settings.fallback_blend_time =
+        seconds("fallback_blend_time", raw.fallback_blend_time, settings.fallback_blend_time)?;
+    if let Some(f) = raw.overrun_factor {
+        if !(f.is_finite() && f >= 1.0) {
+            return Err(invalid(&format!("{path}.overrun_factor"), format!("{f} must be ≥ 1")));
+        }
+        settings.overrun_factor = f;
+    }
+    if let Some(h) = raw.fallback_hysteresis {
+        if !(h.is_finite() && h >= 0.0 && h < settings.divergence_ratio) {
+            return Err(invalid(
+                &format!("{path}.fallback_hysteresis"),
+                format!("{h} must be in [0, {})", settings.divergence_ratio),
+            ));
+        }
+        settings.fallback_hysteresis = h;
+    }
+    settings.torque_output = match raw.torque_output.as_deref() {
+        None | Some("total") => TorqueOutput::Total,
+        Some("without_fixed_base_gravity") => TorqueOutput::WithoutFixedBaseGravity,
+        Some(other) => {
+            return Err(invalid(
+                &format!("{path}.torque_output"),
+                format!("`{other}` is not `total` or `without_fixed_base_gravity`"),
+            ))
+        }
+    };
+    Ok(settings)
 }
 
 fn build_nullspace(

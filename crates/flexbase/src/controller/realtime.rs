@@ -67,9 +67,20 @@ pub enum FaultPolicy {
     Zero,
 }
 
+/// The default policy's hold: 20 cycles (20 ms at 1 kHz), long enough to ride out a burst
+/// of bad samples unchanged, short enough that an arm that moved is not held long at a stale
+/// torque.
+pub const DEFAULT_HOLD_CYCLES: u32 = 20;
+/// The default policy's ramp to gravity compensation (s): slow against the arm's dynamics,
+/// so the change of torque does not excite it.
+pub const DEFAULT_RAMP_TIME: f64 = 0.5;
+
 impl Default for FaultPolicy {
     fn default() -> Self {
-        FaultPolicy::HoldThenGravity { hold_cycles: 20, ramp_time: 0.5 }
+        FaultPolicy::HoldThenGravity {
+            hold_cycles: DEFAULT_HOLD_CYCLES,
+            ramp_time: DEFAULT_RAMP_TIME,
+        }
     }
 }
 

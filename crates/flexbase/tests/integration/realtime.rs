@@ -580,3 +580,48 @@ fn step_into_never_panics_and_never_writes_a_non_finite_torque() {
         }
     }
 }
+
+#[test]
+fn realtime_scenario_keys_set_the_settings_and_bad_values_name_their_key() {
+    use flexbase::scenario::PAPER_SIM1;
+    let with = |section: &str| format!("{PAPER_SIM1}\n[controller.realtime]\n{section}\n");
+    let text = with(
+        "fault_policy = \"hold_then_gravity\"\nhold_cycles = 7\nramp_time = 0.2\n\
+         recovery_time = 0.1\noverrun_factor = 3.0\nfallback_blend_time = 0.02\n\
+         fallback_hysteresis = 0.1\ntorque_output = \"without_fixed_base_gravity\"",
+    );
+    let s = ScenarioSpec::from_toml_str(&text).unwrap().build(builtin::paper_model()).unwrap();
+    let settings = s.controller.settings();
+    assert_eq!(
+        settings.fault_policy,
+        FaultPolicy::HoldThenGravity { hold_cycles: 7, ramp_time: 0.2 }
+    );
+    assert_eq!(
+        (settings.recovery_time, settings.overrun_factor, settings.fallback_blend_time),
+        (0.1, 3.0, 0.02)
+    );
+    assert_eq!(settings.fallback_hysteresis, 0.1);
+    assert_eq!(settings.torque_output, TorqueOutput::WithoutFixedBaseGravity);
+    let zero = ScenarioSpec::from_toml_str(&with("fault_policy = \"zero\"")).unwrap();
+    let s = zero.build(builtin::paper_model()).unwrap();
+    assert_eq!(s.controller.settings().fault_policy, FaultPolicy::Zero);
+    // Without the section, the defaults.
+    let s = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap().build(builtin::paper_model()).unwrap();
+    assert_eq!(s.controller.settings().fault_policy, FaultPolicy::default());
+    for (section, key) in [
+        ("fault_policy = \"brake\"", "controller.realtime.fault_policy"),
+        ("fault_policy = \"zero\"\nhold_cycles = 3", "controller.realtime.hold_cycles"),
+        ("ramp_time = -1.0", "controller.realtime.ramp_time"),
+        ("recovery_time = nan", "controller.realtime.recovery_time"),
+        ("overrun_factor = 0.5", "controller.realtime.overrun_factor"),
+        ("fallback_blend_time = inf", "controller.realtime.fallback_blend_time"),
+        ("fallback_hysteresis = 0.99", "controller.realtime.fallback_hysteresis"),
+        ("torque_output = \"net\"", "controller.realtime.torque_output"),
+    ] {
+        let result = ScenarioSpec::from_toml_str(&with(section))
+            .and_then(|spec| spec.build(builtin::paper_model()).map(|_| ()));
+        let Err(e) = result else { panic!("{section}: accepted") };
+        assert!(e.to_string().contains(key), "{section}: {e}");
+    }
+    assert!(ScenarioSpec::from_toml_str(&with("hold = 3")).is_err(), "unknown keys are refused");
+}
