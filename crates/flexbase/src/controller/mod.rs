@@ -771,7 +771,7 @@ impl Controller {
         let base = base_deflection.map(|b| b.as_slice());
         match self.law_step(dt, theta.as_slice(), theta_dot.as_slice(), target, base) {
             Ok(()) => {
-                self.after_good_step(dt, false);
+                self.after_good_step(dt);
                 Ok(&self.output)
             }
             Err(e) => {
@@ -847,8 +847,12 @@ impl Controller {
     fn update_fallback(&mut self, diag: &EstimatorDiagnostics, dt: f64) -> bool {
         let failed =
             matches!(diag.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
-        let leave = self.settings.divergence_ratio - self.settings.fallback_hysteresis;
         let rt = &mut self.rt;
+        if !failed && !rt.fallback_active && rt.fallback_fade >= 1.0 {
+            // The paper's law at the fresh estimate (the common case).
+            return false;
+        }
+        let leave = self.settings.divergence_ratio - self.settings.fallback_hysteresis;
         let switch = if failed {
             !rt.fallback_active
         } else {
@@ -856,7 +860,8 @@ impl Controller {
         };
         if switch {
             rt.fallback_active = !rt.fallback_active;
-            rt.fallback_from.copy_from(&rt.fallback_last);
+            // The last cycle's law point (the output is not yet overwritten).
+            rt.fallback_from.copy_from(&self.output.base_estimate);
             rt.fallback_fade = 0.0;
         }
         let blend = self.settings.fallback_blend_time;
@@ -882,7 +887,6 @@ impl Controller {
             (false, false) => 1.0 - c,
             (false, true) => 0.0,
         };
-        rt.fallback_last.copy_from(&self.x);
         changed
     }
 

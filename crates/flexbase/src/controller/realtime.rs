@@ -257,13 +257,11 @@ pub(super) struct RealtimeState {
     recovery_elapsed: f64,
     recovering: bool,
     /// Continuous fall-back: in fall-back; the cross-fade's progress (1: done) since the
-    /// last switch; the reported weight; the law's base point at the switch and at the last
-    /// cycle (m).
+    /// last switch; the reported weight; the law's base point at the switch (m).
     pub(super) fallback_active: bool,
     pub(super) fallback_fade: f64,
     pub(super) fallback_weight: f64,
     pub(super) fallback_from: DVector<f64>,
-    pub(super) fallback_last: DVector<f64>,
     /// A second data for g_m(0, θ) (only with `WithoutFixedBaseGravity`).
     pub(super) fixed_data: Option<Box<Data>>,
     pub(super) fixed_q: DVector<f64>,
@@ -301,17 +299,17 @@ impl RealtimeState {
             fallback_fade: 1.0,
             fallback_weight: 0.0,
             fallback_from: DVector::zeros(m),
-            fallback_last: DVector::zeros(m),
             fixed_data: fixed.map(Box::new),
             fixed_q: DVector::zeros(nv),
         }
     }
 
     fn blending(&self) -> bool {
-        self.target_blend.active
-            || self.stiffness_blend.active
-            || self.damping_blend.active
-            || self.nullspace_blend.active
+        self.gain_blending() || self.target_blend.active
+    }
+
+    fn gain_blending(&self) -> bool {
+        self.stiffness_blend.active || self.damping_blend.active || self.nullspace_blend.active
     }
 
     /// Forgets faults, fall-back and recovery (blends keep going).
@@ -324,7 +322,6 @@ impl RealtimeState {
         self.fallback_fade = 1.0;
         self.fallback_weight = 0.0;
         self.fallback_from.fill(0.0);
-        self.fallback_last.fill(0.0);
     }
 }
 
@@ -414,7 +411,10 @@ impl Controller {
         let (dt, overrun) = self.effective_period(dt);
         let result = self.sample_step(dt, theta, theta_dot, target, base_deflection);
         let info = match result {
-            Ok(()) => self.after_good_step(dt, overrun),
+            Ok(()) => {
+                self.after_good_step(dt);
+                self.good_step_info(overrun)
+            }
             Err(error) => {
                 let info = self.fault_step(dt, overrun);
                 self.write_command(tau_out);
@@ -518,37 +518,60 @@ impl Controller {
         result
     }
 
-    /// After a good law step: the recovery blend, the record of the good cycle, the info.
-    pub(super) fn after_good_step(&mut self, dt: f64, overrun: bool) -> StepInfo {
-        let n = self.model.arm_dof();
-        let mut action = FaultAction::None;
+    /// After a good law step: the recovery blend and the record of the good cycle.
+    #[inline]
+    pub(super) fn after_good_step(&mut self, dt: f64) {
         if self.rt.recovering {
-            self.rt.recovery_elapsed += dt;
-            let recovery = self.settings.recovery_time;
-            let s =
-                if recovery > 0.0 { (self.rt.recovery_elapsed / recovery).min(1.0) } else { 1.0 };
-            if s >= 1.0 {
-                self.rt.recovering = false;
-            } else {
-                for i in 0..n {
-                    let t = (1.0 - s) * self.rt.fault_tau[i] + s * self.output.tau[i];
-                    self.output.tau[i] = t;
-                }
-                self.reapply_magnitude_limit();
-                self.last_tau.copy_from(&self.output.tau);
-                action = FaultAction::Recovering;
-            }
+            self.recovery_blend(dt);
         }
-        let rt = &mut self.rt;
+        let (o, rt) = (&self.output, &mut self.rt);
         rt.has_good = true;
-        rt.fault_cycles = 0;
-        rt.ramp_elapsed = 0.0;
-        rt.good_tau.copy_from_slice(self.output.tau.as_slice());
-        rt.good_gravity.copy_from_slice(self.output.tau_gravity.as_slice());
-        rt.good_fixed_gravity.copy_from_slice(self.output.tau_fixed_base_gravity.as_slice());
+        if rt.fault_cycles != 0 {
+            rt.fault_cycles = 0;
+            rt.ramp_elapsed = 0.0;
+        }
+        // A loop on equal-length slices, not copy_from_slice: for a few joints a memcpy
+        // call costs more (measured: 5,341 against 5,305 instructions per paper step).
+        let n = rt.good_tau.len();
+        let (tau, gravity) = (&o.tau.as_slice()[..n], &o.tau_gravity.as_slice()[..n]);
+        let (good_tau, good_gravity) = (&mut rt.good_tau[..n], &mut rt.good_gravity[..n]);
+        #[allow(clippy::manual_memcpy)]
+        for i in 0..n {
+            good_tau[i] = tau[i];
+            good_gravity[i] = gravity[i];
+        }
+        if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
+            rt.good_fixed_gravity.copy_from_slice(o.tau_fixed_base_gravity.as_slice());
+        }
+    }
+
+    /// The blend from the last fault torque back to the law's, after faults.
+    fn recovery_blend(&mut self, dt: f64) {
+        let n = self.model.arm_dof();
+        self.rt.recovery_elapsed += dt;
+        let recovery = self.settings.recovery_time;
+        let s = if recovery > 0.0 { (self.rt.recovery_elapsed / recovery).min(1.0) } else { 1.0 };
+        if s >= 1.0 {
+            self.rt.recovering = false;
+            return;
+        }
+        for i in 0..n {
+            let t = (1.0 - s) * self.rt.fault_tau[i] + s * self.output.tau[i];
+            self.output.tau[i] = t;
+        }
+        self.reapply_magnitude_limit();
+        self.last_tau.copy_from(&self.output.tau);
+    }
+
+    /// What a good step did (after [`Controller::after_good_step`]).
+    fn good_step_info(&self, overrun: bool) -> StepInfo {
         let d = &self.output.diagnostics;
         StepInfo {
-            fault_action: action,
+            fault_action: if self.rt.recovering {
+                FaultAction::Recovering
+            } else {
+                FaultAction::None
+            },
             fault_cycles: 0,
             overrun,
             status: d.status,
@@ -860,7 +883,15 @@ impl Controller {
 
     /// Advances the gain blends by `dt` and writes the blended gains into the task and the
     /// null-space potential.
+    #[inline]
     pub(super) fn advance_gain_blends(&mut self, dt: f64) {
+        if self.rt.gain_blending() {
+            self.advance_active_gain_blends(dt);
+        }
+    }
+
+    #[inline(never)]
+    fn advance_active_gain_blends(&mut self, dt: f64) {
         let r = self.task.dim();
         if self.rt.stiffness_blend.active {
             let s = self.rt.stiffness_blend.advance(dt);
