@@ -40,6 +40,7 @@ pub mod jacobian;
 pub mod kinematics;
 mod math;
 pub mod model;
+pub mod sampling;
 pub mod scenario;
 pub mod sim;
 pub mod spatial;

@@ -1,0 +1,555 @@
+//! Sampled (Monte Carlo) studies over a scenario: scenario keys drawn from distributions
+//! (`plant.base_stiffness_scale=normal(1, 0.1)`), alone or on top of a [`Sweep`] grid,
+//! and the deterministic, balanced slicing of any study into shards for a batch engine.
+//!
+//! Point `p` of a study with `G` grid points and `N` samples is grid point `p / N` with
+//! sample `p % N`: every grid point sees the same `N` sampled platforms (common random
+//! numbers, so variants are compared on the same platforms). Sample `s` draws its values
+//! from its own generator seeded by `(seed, s)` ([`SampleRng::for_sample`]), one draw per
+//! sampled key in the order given, so a sample's values do not depend on the thread
+//! count, the shard count or which other samples run.
+//!
+//! ```
+//! use flexbase::sampling::{SampleAxis, Study};
+//! use flexbase::sweep::SweepAxis;
+//! let grid = vec![SweepAxis::parse("controller.variant=proposed,reference").unwrap()];
+//! let sampled = vec![SampleAxis::parse("plant.base_stiffness_scale=uniform(0.8, 1.2)").unwrap()];
+//! let study = Study::new(flexbase::scenario::PAPER_SIM1, grid, sampled, 100, 7).unwrap();
+//! assert_eq!(study.len(), 200);
+//! // Point 100 is the reference controller on the same platform as point 0.
+//! assert_eq!(study.sample_values(0), study.sample_values(100));
+//! let k = study.sample_values(0)[0];
+//! assert!((0.8..1.2).contains(&k));
+//! assert_eq!(study.spec(100).unwrap().plant.unwrap().base_stiffness_scale, Some(k));
+//! ```
+
+use toml::Table;
+
+use crate::scenario::ScenarioSpec;
+use crate::sweep::{set_key, Sweep, SweepAxis, SweepError, Value};
+
+/// A study that cannot be set up: each variant names the flag text, key or value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SamplingError {
+    /// A `KEY=DIST` that does not parse, or a distribution with bad parameters.
+    #[error("`{assignment}`: {message}")]
+    Distribution {
+        /// The assignment as given.
+        assignment: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A shard that is not `i/n` with `0 ≤ i < n`.
+    #[error("shard `{text}`: {message}")]
+    Shard {
+        /// The shard as given.
+        text: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// No samples (`--samples 0`) while keys are sampled, or samples without keys.
+    #[error("{0}")]
+    Samples(String),
+    /// The same key sampled twice, or both sampled and swept.
+    #[error("key `{key}` is {message}")]
+    DuplicateKey {
+        /// The dotted key.
+        key: String,
+        /// `sampled twice` or `both sampled and swept`.
+        message: &'static str,
+    },
+    /// A grid or key error from [`crate::sweep`].
+    #[error(transparent)]
+    Sweep(#[from] SweepError),
+}
+
+/// A distribution of one scalar scenario value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Distribution {
+    /// Normal with mean `mean` and standard deviation `std_dev` (≥ 0), in the key's unit.
+    Normal {
+        /// Mean μ.
+        mean: f64,
+        /// Standard deviation σ.
+        std_dev: f64,
+    },
+    /// Uniform on `[low, high)`, in the key's unit.
+    Uniform {
+        /// Lower bound a.
+        low: f64,
+        /// Upper bound b (> a).
+        high: f64,
+    },
+    /// `exp(Y)` with `Y` normal(μ, σ): μ and σ are those of the logarithm (median e^μ).
+    LogNormal {
+        /// μ of ln X.
+        log_mean: f64,
+        /// σ of ln X (≥ 0).
+        log_std_dev: f64,
+    },
+}
+
+impl Distribution {
+    /// Parses `normal(μ, σ)`, `uniform(a, b)` or `lognormal(μ, σ)` (spaces anywhere).
+    ///
+    /// # Errors
+    /// Another name, not two numbers, a non-finite parameter, σ < 0, or b ≤ a; the
+    /// message names the distribution and the parameter.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let t = text.trim();
+        let form = "expected normal(μ, σ), uniform(a, b) or lognormal(μ, σ)";
+        let open = t.find('(').ok_or_else(|| format!("`{t}`: {form}"))?;
+        let inner = t[open + 1..]
+            .strip_suffix(')')
+            .ok_or_else(|| format!("`{t}`: missing `)` ({form})"))?;
+        let name = t[..open].trim();
+        let numbers = inner
+            .split(',')
+            .map(|p| {
+                p.trim()
+                    .parse::<f64>()
+                    .map_err(|_| format!("`{t}`: `{}` is not a number", p.trim()))
+            })
+            .collect::<Result<Vec<f64>, String>>()?;
+        let &[a, b] = numbers.as_slice() else {
+            return Err(format!("`{t}`: {name} takes two numbers, got {}", numbers.len()));
+        };
+        if !(a.is_finite() && b.is_finite()) {
+            return Err(format!("`{t}`: parameters must be finite"));
+        }
+        let sigma = |s: f64, what: &str| {
+            if s < 0.0 {
+                Err(format!("`{t}`: {what} must be ≥ 0, got {s}"))
+            } else {
+                Ok(s)
+            }
+        };
+        match name {
+            "normal" => Ok(Distribution::Normal { mean: a, std_dev: sigma(b, "σ")? }),
+            "lognormal" => {
+                Ok(Distribution::LogNormal { log_mean: a, log_std_dev: sigma(b, "σ of ln X")? })
+            }
+            "uniform" if b > a => Ok(Distribution::Uniform { low: a, high: b }),
+            "uniform" => Err(format!("`{t}`: uniform(a, b) needs a < b, got a = {a}, b = {b}")),
+            other => Err(format!("`{t}`: unknown distribution `{other}` ({form})")),
+        }
+    }
+
+    /// One draw, using the generator's next one or two numbers.
+    pub fn draw(&self, rng: &mut SampleRng) -> f64 {
+        match *self {
+            Distribution::Normal { mean, std_dev } => mean + std_dev * rng.standard_normal(),
+            Distribution::Uniform { low, high } => low + (high - low) * rng.uniform(),
+            Distribution::LogNormal { log_mean, log_std_dev } => {
+                (log_mean + log_std_dev * rng.standard_normal()).exp()
+            }
+        }
+    }
+
+    /// The median (μ, (a + b)/2, e^μ): the value the schema is checked with up front.
+    pub fn median(&self) -> f64 {
+        match *self {
+            Distribution::Normal { mean, .. } => mean,
+            Distribution::Uniform { low, high } => 0.5 * (low + high),
+            Distribution::LogNormal { log_mean, .. } => log_mean.exp(),
+        }
+    }
+}
+
+/// The SplitMix64 finaliser (Steele, Lea and Flood 2014): a bijection of `u64` that mixes
+/// every input bit into every output bit.
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The golden-ratio increment of SplitMix64.
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// A SplitMix64 generator: one per sample, seeded from the study seed and the sample
+/// index, so samples are independent of the order in which they run.
+#[derive(Clone, Debug)]
+pub struct SampleRng {
+    state: u64,
+}
+
+impl SampleRng {
+    /// The generator of sample `index` of a study seeded with `seed`.
+    pub fn for_sample(seed: u64, index: u64) -> Self {
+        SampleRng { state: mix64(mix64(seed ^ GOLDEN) ^ index.wrapping_mul(GOLDEN)) }
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(GOLDEN);
+        mix64(self.state)
+    }
+
+    /// Uniform on `[0, 1)` with 53 random bits.
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A standard normal draw (Box–Muller, the cosine branch; `u₁` in `(0, 1]`).
+    pub fn standard_normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform();
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// One sampled key and its distribution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleAxis {
+    /// Dotted key path, e.g. `plant.base_stiffness_scale`.
+    pub key: String,
+    /// Its distribution.
+    pub distribution: Distribution,
+}
+
+impl SampleAxis {
+    /// Parses `KEY=DIST`, e.g. `plant.payload.mass=uniform(0.9, 1.1)`.
+    ///
+    /// # Errors
+    /// No `=`, an empty key or a bad distribution ([`SamplingError::Distribution`]).
+    pub fn parse(assignment: &str) -> Result<Self, SamplingError> {
+        let bad = |message: String| SamplingError::Distribution {
+            assignment: assignment.into(),
+            message,
+        };
+        let (key, dist) =
+            assignment.split_once('=').ok_or_else(|| bad("expected KEY=DIST".into()))?;
+        let key = key.trim();
+        if key.is_empty() {
+            return Err(bad("empty key".into()));
+        }
+        let distribution = Distribution::parse(dist).map_err(bad)?;
+        Ok(SampleAxis { key: key.to_string(), distribution })
+    }
+}
+
+/// A grid (possibly empty) times `samples` sampled platforms.
+#[derive(Clone, Debug)]
+pub struct Study {
+    base: Table,
+    grid: Option<Sweep>,
+    sampled: Vec<SampleAxis>,
+    samples: usize,
+    seed: u64,
+}
+
+impl Study {
+    /// The study of `scenario_text` over the grid `axes` (may be empty) and `samples`
+    /// draws of the `sampled` keys with `seed`. Without sampled keys, `samples` must be
+    /// 1 (a plain grid). Every sampled key is checked up front with its median value.
+    ///
+    /// # Errors
+    /// As [`Sweep::new`]; no grid and no sampled key; `samples` 0 (or not 1 without
+    /// sampled keys); a key sampled twice or both swept and sampled; a sampled key the
+    /// schema rejects ([`SweepError::Value`]).
+    pub fn new(
+        scenario_text: &str,
+        axes: Vec<SweepAxis>,
+        sampled: Vec<SampleAxis>,
+        samples: usize,
+        seed: u64,
+    ) -> Result<Self, SamplingError> {
+        let base: Table = toml::from_str(scenario_text)
+            .map_err(|e| SweepError::Scenario(e.to_string().trim().to_string()))?;
+        if sampled.is_empty() && axes.is_empty() {
+            return Err(SamplingError::Samples("give a --set grid or --sample keys".into()));
+        }
+        if sampled.is_empty() && samples != 1 {
+            return Err(SamplingError::Samples(format!(
+                "--samples {samples} without any --sample KEY=DIST"
+            )));
+        }
+        if samples == 0 {
+            return Err(SamplingError::Samples("--samples: must be at least 1, got 0".into()));
+        }
+        for (i, s) in sampled.iter().enumerate() {
+            if sampled[..i].iter().any(|o| o.key == s.key) {
+                return Err(SamplingError::DuplicateKey {
+                    key: s.key.clone(),
+                    message: "sampled twice",
+                });
+            }
+            if axes.iter().any(|a| a.key == s.key) {
+                return Err(SamplingError::DuplicateKey {
+                    key: s.key.clone(),
+                    message: "both sampled and swept",
+                });
+            }
+            let mut doc = base.clone();
+            let value = Value::Float(s.distribution.median());
+            set_key(&mut doc, &s.key, value.clone())?;
+            to_spec(doc).map_err(|message| SweepError::Value {
+                key: s.key.clone(),
+                value: crate::sweep::format_value(&value),
+                message,
+            })?;
+        }
+        let grid = if axes.is_empty() { None } else { Some(Sweep::new(scenario_text, axes)?) };
+        Ok(Study { base, grid, sampled, samples, seed })
+    }
+
+    /// The grid's keys and values (empty without a grid).
+    pub fn axes(&self) -> &[SweepAxis] {
+        self.grid.as_ref().map_or(&[], |g| g.axes())
+    }
+
+    /// The sampled keys.
+    pub fn sampled(&self) -> &[SampleAxis] {
+        &self.sampled
+    }
+
+    /// Samples per grid point.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Number of grid points (1 without a grid).
+    pub fn grid_len(&self) -> usize {
+        self.grid.as_ref().map_or(1, |g| g.len())
+    }
+
+    /// Number of points: grid points × samples.
+    pub fn len(&self) -> usize {
+        self.grid_len() * self.samples
+    }
+
+    /// Whether the study is empty (never, for a built study).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// `(grid point, sample)` of point `index`.
+    ///
+    /// # Panics
+    /// `index >= self.len()` (a caller bug).
+    #[track_caller]
+    pub fn split(&self, index: usize) -> (usize, usize) {
+        assert!(index < self.len(), "study point {index} of {}", self.len());
+        (index / self.samples, index % self.samples)
+    }
+
+    /// `(key, value label)` of each grid axis at point `index`.
+    #[track_caller]
+    pub fn grid_assignments(&self, index: usize) -> Vec<(String, String)> {
+        let (g, _) = self.split(index);
+        self.grid.as_ref().map_or_else(Vec::new, |grid| grid.assignments(g))
+    }
+
+    /// The value index of each grid axis at point `index`.
+    #[track_caller]
+    pub fn grid_indices(&self, index: usize) -> Vec<usize> {
+        let (g, _) = self.split(index);
+        self.grid.as_ref().map_or_else(Vec::new, |grid| grid.indices(g))
+    }
+
+    /// The sampled keys' values of sample `sample` (in the keys' order).
+    pub fn sample_values(&self, sample: usize) -> Vec<f64> {
+        let mut rng = SampleRng::for_sample(self.seed, sample as u64);
+        self.sampled.iter().map(|s| s.distribution.draw(&mut rng)).collect()
+    }
+
+    /// The scenario document of point `index`: the grid point's, with the sampled keys set.
+    ///
+    /// # Errors
+    /// Keys that cannot be set together.
+    #[track_caller]
+    pub fn document(&self, index: usize) -> Result<Table, SweepError> {
+        let (g, s) = self.split(index);
+        let mut doc = match &self.grid {
+            Some(grid) => grid.document(g)?,
+            None => self.base.clone(),
+        };
+        for (axis, x) in self.sampled.iter().zip(self.sample_values(s)) {
+            set_key(&mut doc, &axis.key, Value::Float(x))?;
+        }
+        Ok(doc)
+    }
+
+    /// The parsed scenario of point `index`.
+    ///
+    /// # Errors
+    /// As [`Study::document`], or values the schema rejects ([`SweepError::Value`] naming
+    /// every key of the point).
+    #[track_caller]
+    pub fn spec(&self, index: usize) -> Result<ScenarioSpec, SweepError> {
+        let doc = self.document(index)?;
+        to_spec(doc).map_err(|message| {
+            let (_, s) = self.split(index);
+            let (mut keys, mut values): (Vec<_>, Vec<_>) =
+                self.grid_assignments(index).into_iter().unzip();
+            for (axis, x) in self.sampled.iter().zip(self.sample_values(s)) {
+                keys.push(axis.key.clone());
+                values.push(x.to_string());
+            }
+            SweepError::Value { key: keys.join(", "), value: values.join(", "), message }
+        })
+    }
+}
+
+fn to_spec(doc: Table) -> Result<ScenarioSpec, String> {
+    doc.try_into::<ScenarioSpec>().map_err(|e| e.to_string().trim().replace('\n', " "))
+}
+
+/// Shard `index` of `count`: a deterministic, balanced slice of a study's points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// Zero-based shard index, `< count`.
+    pub index: usize,
+    /// Number of shards (≥ 1).
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole study as one shard.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `i/n` (zero-based `i`, `0 ≤ i < n`).
+    ///
+    /// # Errors
+    /// Not two integers separated by `/`, `n` = 0 or `i ≥ n`.
+    pub fn parse(text: &str) -> Result<Self, SamplingError> {
+        let bad = |message: String| SamplingError::Shard { text: text.into(), message };
+        let (i, n) = text.split_once('/').ok_or_else(|| bad("expected i/n".into()))?;
+        let parse = |s: &str| {
+            s.trim().parse::<usize>().map_err(|_| bad(format!("`{}` is not an index", s.trim())))
+        };
+        Shard::new(parse(i)?, parse(n)?).map_err(|m| bad(m))
+    }
+
+    /// Shard `index` of `count`.
+    ///
+    /// # Errors
+    /// `count` = 0 or `index ≥ count`, with a message saying so.
+    pub fn new(index: usize, count: usize) -> Result<Self, String> {
+        if count == 0 {
+            return Err("the shard count must be at least 1".into());
+        }
+        if index >= count {
+            return Err(format!("shard index {index} must be below the count {count} (0-based)"));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The points `[start, end)` of this shard among `total`: consecutive slices whose
+    /// sizes differ by at most one, the larger first.
+    pub fn range(&self, total: usize) -> std::ops::Range<usize> {
+        let (q, r) = (total / self.count, total % self.count);
+        let start = self.index * q + self.index.min(r);
+        start..start + q + usize::from(self.index < r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distributions_parse_and_bad_ones_name_the_parameter() {
+        assert_eq!(
+            Distribution::parse("normal(1, 0.1)"),
+            Ok(Distribution::Normal { mean: 1.0, std_dev: 0.1 })
+        );
+        assert_eq!(
+            Distribution::parse(" uniform( -1 ,2 )"),
+            Ok(Distribution::Uniform { low: -1.0, high: 2.0 })
+        );
+        let e = |t: &str| Distribution::parse(t).unwrap_err();
+        assert!(
+            e("normal(1, -0.1)").contains("σ must be ≥ 0, got -0.1"),
+            "{}",
+            e("normal(1,-0.1)")
+        );
+        assert!(e("uniform(2, 1)").contains("a < b"));
+        assert!(e("gamma(1, 2)").contains("unknown distribution `gamma`"));
+        assert!(e("normal(1)").contains("takes two numbers, got 1"));
+        assert!(e("normal(1, x)").contains("`x` is not a number"));
+        assert!(e("normal(nan, 1)").contains("finite"));
+        assert!(e("normal(1, 2").contains("missing `)`"));
+        let a = SampleAxis::parse("plant.payload.mass=lognormal(0, 0.1)").unwrap();
+        assert_eq!(a.key, "plant.payload.mass");
+        assert!(SampleAxis::parse("plant.payload.mass").is_err());
+    }
+
+    /// Moments of many draws match the distributions' (4σ of the estimator).
+    #[test]
+    fn draws_have_the_distributions_moments() {
+        let n = 20_000;
+        let moments = |d: Distribution| {
+            let xs: Vec<f64> =
+                (0..n).map(|s| d.draw(&mut SampleRng::for_sample(11, s as u64))).collect();
+            let mean = xs.iter().sum::<f64>() / n as f64;
+            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            (xs, mean, var)
+        };
+        let (_, mean, var) = moments(Distribution::Normal { mean: 2.0, std_dev: 0.5 });
+        assert!((mean - 2.0).abs() < 4.0 * 0.5 / (n as f64).sqrt(), "{mean}");
+        assert!((var - 0.25).abs() < 4.0 * 0.25 * (2.0 / n as f64).sqrt(), "{var}");
+        let (xs, mean, var) = moments(Distribution::Uniform { low: 1.0, high: 3.0 });
+        assert!(xs.iter().all(|x| (1.0..3.0).contains(x)));
+        assert!((mean - 2.0).abs() < 4.0 * (1.0f64 / 3.0).sqrt() / (n as f64).sqrt());
+        assert!((var - 1.0 / 3.0).abs() < 0.02, "{var}");
+        let (xs, _, _) = moments(Distribution::LogNormal { log_mean: 0.5, log_std_dev: 0.2 });
+        let logs: Vec<f64> = xs.iter().map(|x| x.ln()).collect();
+        let log_mean = logs.iter().sum::<f64>() / n as f64;
+        assert!((log_mean - 0.5).abs() < 4.0 * 0.2 / (n as f64).sqrt(), "{log_mean}");
+    }
+
+    #[test]
+    fn a_samples_values_depend_only_on_seed_and_index() {
+        let d = Distribution::Normal { mean: 0.0, std_dev: 1.0 };
+        let a = d.draw(&mut SampleRng::for_sample(5, 42));
+        assert_eq!(a.to_bits(), d.draw(&mut SampleRng::for_sample(5, 42)).to_bits());
+        assert_ne!(a, d.draw(&mut SampleRng::for_sample(5, 43)));
+        assert_ne!(a, d.draw(&mut SampleRng::for_sample(6, 42)));
+    }
+
+    #[test]
+    fn shards_are_balanced_disjoint_and_cover_the_study() {
+        for total in [0, 1, 7, 10, 101] {
+            for count in 1..=12 {
+                let ranges: Vec<_> =
+                    (0..count).map(|i| Shard::new(i, count).unwrap().range(total)).collect();
+                assert_eq!(ranges[0].start, 0);
+                assert_eq!(ranges[count - 1].end, total);
+                for w in ranges.windows(2) {
+                    assert_eq!(w[0].end, w[1].start);
+                }
+                let sizes: Vec<usize> = ranges.iter().map(|r| r.len()).collect();
+                let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+                assert!(hi - lo <= 1, "{total}/{count}: {sizes:?}");
+            }
+        }
+        assert_eq!(Shard::parse("2/4"), Ok(Shard { index: 2, count: 4 }));
+        for bad in ["4/4", "1/0", "a/2", "1", "-1/2"] {
+            assert!(Shard::parse(bad).is_err(), "`{bad}` parsed");
+        }
+    }
+
+    #[test]
+    fn a_study_checks_its_keys_up_front() {
+        let text = crate::scenario::PAPER_SIM1;
+        let s = |a: &str| vec![SampleAxis::parse(a).unwrap()];
+        let err = Study::new(text, vec![], s("plant.nonsense=normal(1, 0.1)"), 10, 1).unwrap_err();
+        assert!(err.to_string().contains("plant.nonsense"), "{err}");
+        let err = Study::new(text, vec![], s("plant.base_stiffness_scale=normal(1, 0.1)"), 0, 1)
+            .unwrap_err();
+        assert!(err.to_string().contains("--samples"), "{err}");
+        let grid = vec![SweepAxis::parse("plant.base_stiffness_scale=1,2").unwrap()];
+        let err = Study::new(text, grid, s("plant.base_stiffness_scale=normal(1, 0.1)"), 3, 1)
+            .unwrap_err();
+        assert!(err.to_string().contains("both sampled and swept"), "{err}");
+    }
+}
