@@ -15,6 +15,7 @@ mod paper;
 mod run_report;
 mod scenario_arg;
 mod simulate;
+mod study;
 mod sweep;
 mod torque;
 
@@ -47,8 +48,9 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Reproduce the paper's Section IV: simulations 1 and 2, figures, claims.
     Paper(paper::PaperArgs),
-    /// Run a scenario over a grid of parameter values in parallel; write sweep.csv,
-    /// sweep.json and a figure of the steady-state error.
+    /// Run a scenario over a grid of parameter values and/or sampled platforms in
+    /// parallel (sharded for a batch engine, `sweep merge DIR…` joins shards); write
+    /// sweep.csv, sweep.json, a figure of the steady-state error and a study summary.
     Sweep(sweep::SweepArgs),
 }
 
