@@ -233,12 +233,15 @@ fn shard_arg(flag: Option<&str>) -> Result<Shard, Failure> {
     })
 }
 
+/// A base joint's name and the unit of its coordinate (`m` or `rad`).
+type BaseJoint = (String, &'static str);
+
 /// The scenario name and the elastic base's joints (name, unit) of the study's first
 /// point (the same for every shard).
 fn first_point(
     dir: Option<&std::path::Path>,
     study: &Study,
-) -> Result<(String, Vec<(String, &'static str)>), Failure> {
+) -> Result<(String, Vec<BaseJoint>), Failure> {
     let spec = study.spec(0).map_err(|e| Failure::input(format!("--set {e}")))?;
     let scenario = scenario_arg::build(&spec, dir)?;
     let plant = &scenario.plant;

@@ -963,3 +963,156 @@ fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
     assert!(doc["runs"][1]["error"].as_str().unwrap().contains("not finite"), "{}", doc["runs"][1]);
     assert!(dir.join("sweep_e_t.png").exists());
 }
+
+/// A small sampled study of the paper scenario: two variants × 5 sampled platforms.
+const STUDY: [&str; 10] = [
+    "--set",
+    "controller.variant=proposed,reference",
+    "--set",
+    "simulation.duration=0.3",
+    "--sample",
+    "plant.base_stiffness_scale=uniform(0.8, 1.2)",
+    "--sample",
+    "plant.payload.mass=normal(1, 0.1)",
+    "--samples",
+    "5",
+];
+
+/// Issue 17: a sampled study writes the same bytes on 1 and 2 threads and when run as
+/// shards (one of them from the Slurm array's variables) joined by `sweep merge`; its
+/// rows carry the sampled values (within the uniform's bounds, the same platforms for
+/// both variants), and its summary counts every run, with ordered percentiles.
+#[test]
+fn a_sampled_study_is_the_same_on_threads_and_merged_shards() {
+    let root = temp_dir("study");
+    let whole = root.join("whole");
+    let mut args = STUDY.to_vec();
+    args.extend(["--threads", "1"]);
+    let out = sweep_paper(&whole, &args);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let two = root.join("two");
+    let mut args = STUDY.to_vec();
+    args.extend(["--threads", "2"]);
+    assert_eq!(sweep_paper(&two, &args).status.code(), Some(0));
+    let shards = root.join("shards");
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let mut args = vec!["sweep", "paper", "--out", shards.to_str().unwrap()];
+        args.extend(STUDY);
+        if i != 1 {
+            args.extend(["--shard", &shard]);
+        }
+        let mut command = Command::new(env!("CARGO_BIN_EXE_flexbase"));
+        command.args(&args);
+        if i == 1 {
+            // Slurm numbers array tasks from SLURM_ARRAY_TASK_MIN (here 1-based).
+            command.env("SLURM_ARRAY_TASK_ID", "2").env("SLURM_ARRAY_TASK_COUNT", "3");
+            command.env("SLURM_ARRAY_TASK_MIN", "1");
+        }
+        let out = command.output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    }
+    let merged = root.join("merged");
+    let dirs: Vec<String> = (0..3)
+        .rev()
+        .map(|i| shards.join(format!("shard-{i}-of-3")).to_str().unwrap().to_owned())
+        .collect();
+    let mut args = vec!["sweep", "merge", "--out", merged.to_str().unwrap()];
+    args.extend(dirs.iter().map(String::as_str));
+    let out = flexbase(&args);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    for file in ["sweep.csv", "sweep.json", "study.json", "study.md", "study_cdf.svg"] {
+        let a = std::fs::read(whole.join(file)).unwrap();
+        assert_eq!(a, std::fs::read(two.join(file)).unwrap(), "{file}: 1 vs 2 threads");
+        assert_eq!(a, std::fs::read(merged.join(file)).unwrap(), "{file}: merged shards");
+    }
+    let csv = std::fs::read_to_string(whole.join("sweep.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 10);
+    for (k, row) in rows.iter().enumerate() {
+        let scale: f64 = row[2].parse().unwrap();
+        assert!((0.8..1.2).contains(&scale), "{row:?}");
+        assert_eq!(row[4], (k % 5).to_string(), "sample column");
+        // Common random numbers: sample s is the same platform for both variants.
+        assert_eq!(row[2..5], rows[k % 5][2..5]);
+    }
+    let study: Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("study.json")).unwrap()).unwrap();
+    let variants = study["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 2);
+    for v in variants {
+        assert_eq!(v["runs"], 5);
+        let p = &v["e_t_m"];
+        let p: Vec<f64> = ["p5", "p50", "p95", "p99"].map(|k| p[k].as_f64().unwrap()).to_vec();
+        assert!(p.windows(2).all(|w| w[0] <= w[1]), "{p:?}");
+    }
+    assert!(whole.join("study_cdf.png").metadata().unwrap().len() > 5000);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Issue 17: `sweep merge` refuses a missing, a duplicate and a mismatched shard (another
+/// seed), and a directory that is not a shard, naming them; exit 2.
+#[test]
+fn sweep_merge_refuses_missing_duplicate_and_mismatched_shards() {
+    let root = temp_dir("merge-bad");
+    let run = |seed: &str, shard: &str, out: &std::path::Path| {
+        let mut args = STUDY.to_vec();
+        args.extend(["--seed", seed, "--shard", shard, "--set", "simulation.step=0.002"]);
+        let out = sweep_paper(out, &args);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    };
+    let (a, b) = (root.join("a"), root.join("b"));
+    run("1", "0/2", &a);
+    run("1", "1/2", &a);
+    run("2", "1/2", &b);
+    let s =
+        |dir: &PathBuf, i: usize| dir.join(format!("shard-{i}-of-2")).to_str().unwrap().to_owned();
+    let out = root.join("out");
+    let out = out.to_str().unwrap();
+    fails_with_input_error(&["sweep", "merge", "--out", out, &s(&a, 0)], &["missing shard 1 of 2"]);
+    fails_with_input_error(
+        &["sweep", "merge", "--out", out, &s(&a, 0), &s(&a, 0)],
+        &["shard 0 of 2 given twice"],
+    );
+    fails_with_input_error(
+        &["sweep", "merge", "--out", out, &s(&a, 0), &s(&b, 1)],
+        &["is a shard of another study", "`seed` differs"],
+    );
+    fails_with_input_error(
+        &["sweep", "merge", "--out", out, a.to_str().unwrap()],
+        &["cannot read", "sweep.json"],
+    );
+    fails_with_input_error(&["sweep", "merge", "--out", out], &["give the shard directories"]);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Issue 17: bad distributions, sample counts and shards exit 2 naming the flag and value.
+#[test]
+fn bad_samples_and_shards_name_the_flag_and_the_value() {
+    let dir = temp_dir("study-bad");
+    let d = dir.to_str().unwrap();
+    let sweep = |extra: &[&str], needles: &[&str]| {
+        let mut args = vec!["sweep", "paper", "--out", d];
+        args.extend_from_slice(extra);
+        fails_with_input_error(&args, needles);
+    };
+    let k = "plant.base_stiffness_scale";
+    sweep(
+        &["--sample", &format!("{k}=normal(1, -0.1)"), "--samples", "3"],
+        &["--sample", "normal(1, -0.1)", "σ must be ≥ 0, got -0.1"],
+    );
+    sweep(&["--sample", &format!("{k}=uniform(2, 1)"), "--samples", "3"], &["a < b"]);
+    sweep(
+        &["--sample", &format!("{k}=beta(2, 1)"), "--samples", "3"],
+        &["unknown distribution `beta`"],
+    );
+    sweep(&["--sample", &format!("{k}=normal(1, 0.1)")], &["--sample needs --samples N"]);
+    sweep(&["--sample", &format!("{k}=normal(1, 0.1)"), "--samples", "0"], &["--samples", "got 0"]);
+    sweep(&["--sample", "plant.nonsense=normal(1, 0.1)", "--samples", "2"], &["plant.nonsense"]);
+    sweep(
+        &["--set", "controller.variant=proposed", "--shard", "3/3"],
+        &["--shard", "`3/3`", "below the count 3"],
+    );
+    sweep(&["--samples", "3", "--set", "controller.variant=proposed"], &["--samples needs"]);
+    sweep(&[], &["give a --set grid or --sample keys"]);
+}

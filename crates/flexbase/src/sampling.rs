@@ -426,7 +426,7 @@ impl Shard {
         let parse = |s: &str| {
             s.trim().parse::<usize>().map_err(|_| bad(format!("`{}` is not an index", s.trim())))
         };
-        Shard::new(parse(i)?, parse(n)?).map_err(|m| bad(m))
+        Shard::new(parse(i)?, parse(n)?).map_err(bad)
     }
 
     /// Shard `index` of `count`.
