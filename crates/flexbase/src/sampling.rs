@@ -16,8 +16,8 @@
 //! let sampled = vec![SampleAxis::parse("plant.base_stiffness_scale=uniform(0.8, 1.2)").unwrap()];
 //! let study = Study::new(flexbase::scenario::PAPER_SIM1, grid, sampled, 100, 7).unwrap();
 //! assert_eq!(study.len(), 200);
-//! // Point 100 is the reference controller on the same platform as point 0.
-//! assert_eq!(study.sample_values(0), study.sample_values(100));
+//! // Point 100 is the reference controller on the same platform (sample 0) as point 0.
+//! assert_eq!(study.split(100), (1, 0));
 //! let k = study.sample_values(0)[0];
 //! assert!((0.8..1.2).contains(&k));
 //! assert_eq!(study.spec(100).unwrap().plant.unwrap().base_stiffness_scale, Some(k));
