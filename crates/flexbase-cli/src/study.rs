@@ -6,7 +6,7 @@
 //!
 //! A sampled study also gets `study.json` and `study.md`: per controller variant, the
 //! 5/50/95/99th percentiles (linear interpolation between order statistics) of e_t (m),
-//! e_r (rad) and ‖x_b − x̄_b‖ (the Euclidean norm over the base coordinates, m or rad)
+//! |e_r| (rad; e_r is signed on a planar task) and ‖x_b − x̄_b‖ (the Euclidean norm over the base coordinates, m or rad)
 //! over its successful runs, and the fractions of runs that failed or whose platform
 //! breaks Assumption 1 or 2; and `study_cdf.png/.svg`, the empirical distribution of e_t.
 
@@ -169,7 +169,9 @@ fn summarise(name: &str, study: &Study, runs: &[Value]) -> Value {
                 "fraction_assumption2_fails": fraction(a2),
                 "assumptions_unchecked": unchecked,
                 "e_t_m": percentiles(&sorted(group.iter().map(|r| ok_number(r, "e_t")))),
-                "e_r_rad": percentiles(&sorted(group.iter().map(|r| ok_number(r, "e_r")))),
+                "e_r_rad": percentiles(&sorted(
+                    group.iter().map(|r| ok_number(r, "e_r").map(f64::abs))
+                )),
                 "base_estimate_error": percentiles(&sorted(group.iter().map(|r| base_error(r)))),
             })
         })
@@ -213,7 +215,7 @@ fn markdown(summary: &Value) -> String {
     let variants = summary["variants"].as_array().map_or(&[][..], |v| v.as_slice());
     for (title, key) in [
         ("Steady-state translational error e_t (m)", "e_t_m"),
-        ("Steady-state orientation error e_r (rad)", "e_r_rad"),
+        ("Steady-state orientation error |e_r| (rad)", "e_r_rad"),
         ("Base estimate error ‖x_b − x̄_b‖ (m or rad)", "base_estimate_error"),
     ] {
         md += &format!("## {title}\n\n| variant | p5 | p50 | p95 | p99 |\n|---|---|---|---|---|\n");

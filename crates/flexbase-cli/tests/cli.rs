@@ -1045,6 +1045,8 @@ fn a_sampled_study_is_the_same_on_threads_and_merged_shards() {
         let p = &v["e_t_m"];
         let p: Vec<f64> = ["p5", "p50", "p95", "p99"].map(|k| p[k].as_f64().unwrap()).to_vec();
         assert!(p.windows(2).all(|w| w[0] <= w[1]), "{p:?}");
+        // e_r is signed on the planar task; the study reports its magnitude.
+        assert!(v["e_r_rad"]["p5"].as_f64().unwrap() >= 0.0, "{v}");
     }
     assert!(whole.join("study_cdf.png").metadata().unwrap().len() > 5000);
     let _ = std::fs::remove_dir_all(&root);
