@@ -1,0 +1,706 @@
+//! The C ABI of the flexbase compliance controller: an opaque handle, created from a
+//! scenario file's text or from URDF + overlay text plus the controller's settings, that a
+//! 1 kHz C or C++ loop steps with the measured arm state and that writes the arm torques
+//! into caller memory. The header is `include/flexbase.h` (generated from this file by
+//! cbindgen; `tests/header.rs` fails when it is stale), the C++17 wrapper
+//! `include/flexbase.hpp`.
+//!
+//! # Contract
+//! - **Allocation** happens only in the `flexbase_controller_new_*` functions (and in
+//!   [`flexbase_controller_target_at`], a set-up call). `step`, `step_without_sample`,
+//!   the setters, `reset` and the accessors allocate nothing: the handle owns every
+//!   buffer, and its last-error message is formatted into a fixed buffer.
+//! - **Errors** are a [`FlexbaseStatus`]; no function panics across the boundary (each
+//!   body runs under `catch_unwind`; a caught panic returns
+//!   [`FlexbaseStatus::Panic`] and poisons the handle). Null pointers give
+//!   [`FlexbaseStatus::NullPointer`], wrong lengths [`FlexbaseStatus::WrongLength`].
+//! - **Threads:** one handle per thread. A handle is not synchronised: never call two
+//!   functions on the same handle at once. Different handles share nothing and may be
+//!   used from different threads concurrently; a handle may move between threads between
+//!   calls. [`flexbase_last_error`] is per thread.
+//!
+//! Units are SI (m, rad, s, N, N·m); arrays are `double`, matrices column-major.
+
+// The C boundary needs raw pointers: this crate overrides the workspace's
+// `unsafe_code = "deny"`. Every `unsafe` block is a pointer-to-slice or pointer-to-reference
+// conversion of caller memory, behind a null check, with a `// SAFETY:` note.
+#![allow(unsafe_code)]
+
+mod error_buffer;
+mod handle;
+
+use std::ffi::{c_char, CStr};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+pub use handle::FlexbaseController;
+
+use error_buffer::{set_thread_error, thread_error_ptr};
+
+/// The result of every fallible call.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlexbaseStatus {
+    /// Success.
+    Ok = 0,
+    /// A required pointer argument was null.
+    NullPointer = 1,
+    /// An array argument has the wrong length (the message names it and both lengths).
+    WrongLength = 2,
+    /// A text argument is not valid UTF-8, or a file it names cannot be read.
+    InvalidText = 3,
+    /// Scenario, model, overlay or controller-settings text is invalid (the message names
+    /// the key and the value).
+    InvalidConfig = 4,
+    /// A sample contains NaN or ±∞ (or a target quaternion is not unit): the fault policy
+    /// ran and `tau_out` holds its torque.
+    NonFiniteInput = 5,
+    /// The ideal variant was stepped without the true base deflection.
+    MissingBaseDeflection = 6,
+    /// The control law produced a non-finite value: the fault policy ran.
+    NonFiniteOutput = 7,
+    /// A gain matrix is not symmetric positive definite, or a setter's value is out of
+    /// range; nothing was changed.
+    InvalidGain = 8,
+    /// The call does not apply to this handle (e.g. scenario data of a handle made from
+    /// URDF).
+    Unsupported = 9,
+    /// A panic was caught (a bug in flexbase): the handle is poisoned and every later
+    /// call on it returns this; free it. `tau_out` holds the last torque written.
+    Panic = 10,
+}
+
+/// The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never
+/// null, never freed).
+#[no_mangle]
+pub extern "C" fn flexbase_version() -> *const c_char {
+    const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), "\0");
+    VERSION.as_ptr().cast()
+}
+
+/// The message of the last failed `flexbase_controller_new_*` call on this thread (a
+/// NUL-terminated string owned by the library, valid until the next such call on this
+/// thread; empty when none failed). Errors of calls on a handle are read with
+/// [`flexbase_controller_last_error`].
+#[no_mangle]
+pub extern "C" fn flexbase_last_error() -> *const c_char {
+    thread_error_ptr()
+}
+
+/// Runs `f` with panics caught: a panic becomes [`FlexbaseStatus::Panic`] with the thread's
+/// last error set.
+fn guarded(f: impl FnOnce() -> FlexbaseStatus) -> FlexbaseStatus {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(status) => status,
+        Err(_) => {
+            set_thread_error("flexbase panicked (a bug): the call was abandoned");
+            FlexbaseStatus::Panic
+        }
+    }
+}
+
+/// A `&str` from a C string argument, or the status to return (thread error set).
+///
+/// # Safety
+/// `text` must be null or point to a NUL-terminated string that stays valid during the
+/// call.
+unsafe fn text_arg<'a>(text: *const c_char, name: &str) -> Result<&'a str, FlexbaseStatus> {
+    if text.is_null() {
+        set_thread_error(&format!("`{name}` is null"));
+        return Err(FlexbaseStatus::NullPointer);
+    }
+    // SAFETY: non-null, NUL-terminated and live for the call (the caller's contract).
+    let c = unsafe { CStr::from_ptr(text) };
+    c.to_str().map_err(|e| {
+        set_thread_error(&format!("`{name}` is not valid UTF-8: {e}"));
+        FlexbaseStatus::InvalidText
+    })
+}
+
+/// Stores a new handle in `*out`, or sets the thread error.
+fn create(
+    out: *mut *mut FlexbaseController,
+    make: impl FnOnce() -> Result<FlexbaseController, (FlexbaseStatus, String)>,
+) -> FlexbaseStatus {
+    if out.is_null() {
+        set_thread_error("`out` is null");
+        return FlexbaseStatus::NullPointer;
+    }
+    guarded(|| match make() {
+        Ok(handle) => {
+            // SAFETY: `out` is non-null and points to writable storage for one pointer
+            // (the caller's contract).
+            unsafe { *out = Box::into_raw(Box::new(handle)) };
+            set_thread_error("");
+            FlexbaseStatus::Ok
+        }
+        Err((status, message)) => {
+            // SAFETY: as above.
+            unsafe { *out = std::ptr::null_mut() };
+            set_thread_error(&message);
+            status
+        }
+    })
+}
+
+/// Creates a controller from the text of a scenario file (the `flexbase simulate` format):
+/// its `[model]`, `[controller]` (with `[controller.model]` overrides) and `[initial]`
+/// sections make the controller; its `[initial]` state and `[target]` signal stay
+/// readable ([`flexbase_controller_scenario_initial_state`],
+/// [`flexbase_controller_scenario_target`]) for simulations. The simulation and plant
+/// sections are validated but unused.
+///
+/// `base_dir` is the directory the scenario's relative `model.file` and `model.overlay`
+/// paths are resolved against (null: the current directory); those files are read here.
+/// On success `*out` is a new handle (free it with [`flexbase_controller_free`]); on
+/// failure `*out` is null and [`flexbase_last_error`] says why, naming the key and value.
+///
+/// # Safety
+/// `scenario_toml` and `base_dir` (when not null) are NUL-terminated strings; `out` points
+/// to storage for one pointer.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_new_from_scenario(
+    scenario_toml: *const c_char,
+    base_dir: *const c_char,
+    out: *mut *mut FlexbaseController,
+) -> FlexbaseStatus {
+    create(out, || {
+        // SAFETY: the caller's contract for both strings.
+        let text = unsafe { text_arg(scenario_toml, "scenario_toml") }
+            .map_err(|s| (s, thread_message()))?;
+        let dir = if base_dir.is_null() {
+            None
+        } else {
+            // SAFETY: as above.
+            Some(unsafe { text_arg(base_dir, "base_dir") }.map_err(|s| (s, thread_message()))?)
+        };
+        FlexbaseController::from_scenario(text, dir)
+    })
+}
+
+/// Creates a controller from the text of a URDF file, the text of its TOML overlay
+/// (gravity, elastic base joints and K_b, D_b, tool frame) and the controller's settings
+/// as the TOML text of a scenario's `[controller]` table without its header, e.g.
+/// `task = "pose"`, `stiffness = [1500, 1500, 1500, 100, 100, 100]`,
+/// `damping = [...]`, `iterations = 5`, optional `[nullspace]`, `[model]` overrides
+/// (the payload the controller assumes). No file is read.
+///
+/// On success `*out` is a new handle; on failure `*out` is null and
+/// [`flexbase_last_error`] says why.
+///
+/// # Safety
+/// The three strings are NUL-terminated (`overlay_toml` may be null: no overlay); `out`
+/// points to storage for one pointer.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_new_from_urdf(
+    urdf: *const c_char,
+    overlay_toml: *const c_char,
+    controller_toml: *const c_char,
+    out: *mut *mut FlexbaseController,
+) -> FlexbaseStatus {
+    create(out, || {
+        let err = |s| (s, thread_message());
+        // SAFETY: the caller's contract for the strings.
+        let urdf = unsafe { text_arg(urdf, "urdf") }.map_err(err)?;
+        let overlay = if overlay_toml.is_null() {
+            None
+        } else {
+            // SAFETY: as above.
+            Some(unsafe { text_arg(overlay_toml, "overlay_toml") }.map_err(err)?)
+        };
+        // SAFETY: as above.
+        let settings = unsafe { text_arg(controller_toml, "controller_toml") }.map_err(err)?;
+        FlexbaseController::from_urdf(urdf, overlay, settings)
+    })
+}
+
+fn thread_message() -> String {
+    // SAFETY: the thread error is always a valid NUL-terminated string.
+    unsafe { CStr::from_ptr(thread_error_ptr()) }.to_string_lossy().into_owned()
+}
+
+/// Frees a handle (null is allowed and does nothing). The handle must not be used again.
+///
+/// # Safety
+/// `controller` is null or a handle from `flexbase_controller_new_*` not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_free(controller: *mut FlexbaseController) {
+    if controller.is_null() {
+        return;
+    }
+    // A panic in a destructor cannot happen here (plain buffers), but stay guarded.
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: the pointer came from Box::into_raw in `create` and is freed once.
+        drop(unsafe { Box::from_raw(controller) });
+    }));
+}
+
+/// The handle's last error message (a NUL-terminated string owned by the handle, valid
+/// until the next call on it; empty after a successful call). Null handle: a static
+/// message saying so.
+///
+/// # Safety
+/// `controller` is null or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_last_error(
+    controller: *const FlexbaseController,
+) -> *const c_char {
+    if controller.is_null() {
+        return c"the controller handle is null".as_ptr();
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    unsafe { &*controller }.last_error_ptr()
+}
+
+/// Evaluates `f` on the handle behind `controller` with null check and panic guard.
+///
+/// # Safety
+/// `controller` is null or a live handle not used concurrently.
+unsafe fn with_handle(
+    controller: *mut FlexbaseController,
+    f: impl FnOnce(&mut FlexbaseController) -> FlexbaseStatus,
+) -> FlexbaseStatus {
+    if controller.is_null() {
+        return FlexbaseStatus::NullPointer;
+    }
+    // SAFETY: a live handle with exclusive access for the call (the caller's contract).
+    let handle = unsafe { &mut *controller };
+    if handle.poisoned() {
+        return FlexbaseStatus::Panic;
+    }
+    match catch_unwind(AssertUnwindSafe(|| f(&mut *handle))) {
+        Ok(status) => status,
+        Err(_) => {
+            handle.poison();
+            FlexbaseStatus::Panic
+        }
+    }
+}
+
+/// A read-only slice from a pointer and a length (null with length 0 is the empty slice).
+///
+/// # Safety
+/// When non-null, `ptr` points to `len` readable doubles valid during the call.
+unsafe fn slice<'a>(ptr: *const f64, len: usize) -> Option<&'a [f64]> {
+    if ptr.is_null() {
+        return if len == 0 { Some(&[]) } else { None };
+    }
+    // SAFETY: `len` readable doubles at `ptr` (the caller's contract).
+    Some(unsafe { std::slice::from_raw_parts(ptr, len) })
+}
+
+/// A writable slice from a pointer and a length.
+///
+/// # Safety
+/// When non-null, `ptr` points to `len` writable doubles, not aliased during the call.
+unsafe fn slice_mut<'a>(ptr: *mut f64, len: usize) -> Option<&'a mut [f64]> {
+    if ptr.is_null() {
+        return if len == 0 { Some(&mut []) } else { None };
+    }
+    // SAFETY: `len` writable, unaliased doubles at `ptr` (the caller's contract).
+    Some(unsafe { std::slice::from_raw_parts_mut(ptr, len) })
+}
+
+/// What one step did, written by the step functions.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FlexbaseStepInfo {
+    /// What the fault policy did this cycle ([`FlexbaseFaultAction`] as an integer).
+    pub fault_action: u8,
+    /// Consecutive faulty cycles up to and including this one (0 on a good cycle).
+    pub fault_cycles: u32,
+    /// The measured period `dt` exceeded the overrun threshold (see the settings).
+    pub overrun: bool,
+    /// The base estimate's status ([`FlexbaseEstimateStatus`] as an integer).
+    pub estimate_status: u8,
+    /// Estimate iterations run this cycle.
+    pub iterations: u32,
+    /// The estimate met its convergence tolerance.
+    pub converged: bool,
+    /// A torque magnitude or rate limit was active on some joint.
+    pub saturated: bool,
+    /// The continuous fall-back weight: 0 = the law at the estimate x̄, 1 = at x̄ = 0.
+    pub fallback_weight: f64,
+    /// A gain or target blend is in progress.
+    pub blending: bool,
+}
+
+/// The fault policy's action in [`FlexbaseStepInfo::fault_action`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlexbaseFaultAction {
+    /// A good cycle: the control law's torque.
+    None = 0,
+    /// Faulty: the last good torque is held.
+    Hold = 1,
+    /// Faulty: ramping from the held torque to gravity compensation at the last good state.
+    RampToGravity = 2,
+    /// Faulty: gravity compensation at the last good state.
+    Gravity = 3,
+    /// Faulty: zero torque (the `zero` policy, for robots with brakes).
+    Zero = 4,
+    /// A good cycle after faults: blending from the fault torque back to the law.
+    Recovering = 5,
+}
+
+/// The base estimate's status in [`FlexbaseStepInfo::estimate_status`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlexbaseEstimateStatus {
+    /// Converged within the tolerance.
+    Converged = 0,
+    /// Contracting, stopped by the iteration count (normal for a fixed N).
+    IterationLimit = 1,
+    /// The iteration does not contract (base too soft for the gains): fall-back to x̄ = 0.
+    NotContracting = 2,
+    /// A non-finite value appeared.
+    NonFinite = 3,
+    /// No estimate (reference or ideal variant, or no sample this cycle).
+    NotEstimated = 4,
+}
+
+/// One control cycle with a fresh sample: writes the arm torques (N·m for revolute, N for
+/// prismatic joints) into `tau_out` and, when `info` is not null, what the step did.
+///
+/// - `dt`: the measured time since the previous step (s); it drives the torque-rate limit
+///   and the overrun check (the first step after creation or reset may pass the nominal
+///   period).
+/// - `theta`, `theta_dot`: measured arm angles (rad, m) and rates (rad/s, m/s), `n` =
+///   [`flexbase_controller_arm_dof`] each.
+/// - `target`: null to use the stored target (set by [`flexbase_controller_set_target`],
+///   possibly blending), or [`flexbase_controller_target_len`] values in task coordinates
+///   (planar: x, y, angle; pose: x, y, z, qw, qx, qy, qz; position: x, y, z), which are
+///   used and stored.
+/// - `base_deflection`: null, or the true base deflection (m, rad;
+///   [`flexbase_controller_base_dof`] values) for the ideal variant (comparison only).
+/// - `tau_out`: `n` doubles, always written (never NaN) unless the status is
+///   `NullPointer` or `WrongLength` for `tau_out` itself.
+///
+/// A NaN in a sample returns [`FlexbaseStatus::NonFiniteInput`] with the fault policy's
+/// torque in `tau_out`; keep commanding it. Allocation-free.
+///
+/// # Safety
+/// `controller` is a live handle used by this thread only; every non-null pointer points
+/// to the given number of doubles.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_step(
+    controller: *mut FlexbaseController,
+    dt: f64,
+    theta: *const f64,
+    theta_len: usize,
+    theta_dot: *const f64,
+    theta_dot_len: usize,
+    target: *const f64,
+    target_len: usize,
+    base_deflection: *const f64,
+    base_deflection_len: usize,
+    tau_out: *mut f64,
+    tau_len: usize,
+    info: *mut FlexbaseStepInfo,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract for the handle.
+    unsafe {
+        with_handle(controller, |h| {
+            // SAFETY: the caller's contract for each pointer and length.
+            let (Some(theta), Some(theta_dot), Some(tau)) = (
+                slice(theta, theta_len),
+                slice(theta_dot, theta_dot_len),
+                slice_mut(tau_out, tau_len),
+            ) else {
+                return h.fail_null("theta, theta_dot or tau_out is null with a non-zero length");
+            };
+            let target = if target.is_null() { None } else { slice(target, target_len) };
+            let base = if base_deflection.is_null() {
+                None
+            } else {
+                slice(base_deflection, base_deflection_len)
+            };
+            let (status, step_info) = h.step(dt, theta, theta_dot, target, base, tau);
+            if !info.is_null() {
+                // SAFETY: non-null, writable `FlexbaseStepInfo` (the caller's contract).
+                *info = step_info;
+            }
+            status
+        })
+    }
+}
+
+/// A cycle without a fresh sample (lost or stale): runs the fault policy (hold the last
+/// good torque, then ramp to gravity compensation at the last good state, by default) and
+/// writes its torque into `tau_out` (`n` doubles). Returns `Ok` when a torque was written.
+/// Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_step_without_sample(
+    controller: *mut FlexbaseController,
+    dt: f64,
+    tau_out: *mut f64,
+    tau_len: usize,
+    info: *mut FlexbaseStepInfo,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            // SAFETY: the caller's contract.
+            let Some(tau) = slice_mut(tau_out, tau_len) else {
+                return h.fail_null("tau_out is null with a non-zero length");
+            };
+            let (status, step_info) = h.step_without_sample(dt, tau);
+            if !info.is_null() {
+                // SAFETY: the caller's contract.
+                *info = step_info;
+            }
+            status
+        })
+    }
+}
+
+/// Sets the stored task target (`target_len` values in task coordinates, see
+/// [`flexbase_controller_step`]), reached by a smooth blend over `blend_time` s (0: at
+/// once). Validated (finite, unit quaternion); on error nothing changes. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_target(
+    controller: *mut FlexbaseController,
+    target: *const f64,
+    target_len: usize,
+    blend_time: f64,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice(target, target_len) {
+            Some(t) => h.set_target(t, blend_time),
+            None => h.fail_null("target is null"),
+        })
+    }
+}
+
+/// Sets the task stiffness K_d: an r×r column-major matrix, r = [`flexbase_controller_task_dim`]
+/// (pose: 6×6 block-diagonal, N/m then N·m/rad; planar and position: 3×3), symmetric
+/// positive definite, blended over `blend_time` s. On error nothing changes.
+/// Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_task_stiffness(
+    controller: *mut FlexbaseController,
+    stiffness: *const f64,
+    len: usize,
+    blend_time: f64,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice(stiffness, len) {
+            Some(k) => h.set_task_stiffness(k, blend_time),
+            None => h.fail_null("stiffness is null"),
+        })
+    }
+}
+
+/// Sets the task damping D_d (r×r column-major, N·s/m and N·m·s/rad, SPD), blended over
+/// `blend_time` s. On error nothing changes. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_task_damping(
+    controller: *mut FlexbaseController,
+    damping: *const f64,
+    len: usize,
+    blend_time: f64,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice(damping, len) {
+            Some(d) => h.set_task_damping(d, blend_time),
+            None => h.fail_null("damping is null"),
+        })
+    }
+}
+
+/// Sets the null-space potential ½(θ − θ_n)ᵀK_n(θ − θ_n) with joint damping D_n: K_n and
+/// D_n n×n column-major (N·m/rad, N·m·s/rad; K_n SPD, D_n symmetric positive
+/// semidefinite), posture θ_n (n values, rad), blended over `blend_time` s. On error
+/// nothing changes. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_nullspace(
+    controller: *mut FlexbaseController,
+    stiffness: *const f64,
+    stiffness_len: usize,
+    damping: *const f64,
+    damping_len: usize,
+    posture: *const f64,
+    posture_len: usize,
+    blend_time: f64,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            match (
+                slice(stiffness, stiffness_len),
+                slice(damping, damping_len),
+                slice(posture, posture_len),
+            ) {
+                (Some(k), Some(d), Some(p)) => h.set_nullspace(k, d, p, blend_time),
+                _ => h.fail_null("stiffness, damping or posture is null"),
+            }
+        })
+    }
+}
+
+/// Forgets the dynamic state: warm start, the rate limit's previous torque, the fault
+/// history and any blend in progress (the stored target stays). Call before the first
+/// step of a new activation. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_reset(
+    controller: *mut FlexbaseController,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            h.reset();
+            FlexbaseStatus::Ok
+        })
+    }
+}
+
+/// Writes the target with zero task error at arm angles `theta` with zero base deflection
+/// (`target_len` values): the seed for [`flexbase_controller_set_target`] at activation.
+/// Not real-time (it allocates once); does not change the stored target.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_target_at(
+    controller: *mut FlexbaseController,
+    theta: *const f64,
+    theta_len: usize,
+    target_out: *mut f64,
+    target_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            match (slice(theta, theta_len), slice_mut(target_out, target_len)) {
+                (Some(theta), Some(out)) => h.target_at(theta, out),
+                _ => h.fail_null("theta or target_out is null"),
+            }
+        })
+    }
+}
+
+/// Writes the base deflection the last step's law was evaluated at (m, rad;
+/// [`flexbase_controller_base_dof`] values). Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_base_estimate(
+    controller: *mut FlexbaseController,
+    out: *mut f64,
+    len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice_mut(out, len) {
+            Some(out) => h.base_estimate(out),
+            None => h.fail_null("out is null"),
+        })
+    }
+}
+
+/// For a handle made from a scenario: writes the scenario's initial configuration `q0`
+/// and velocity `q̇0` (all DoF, base first: [`flexbase_controller_base_dof`] +
+/// [`flexbase_controller_arm_dof`] values each). [`FlexbaseStatus::Unsupported`] for a
+/// handle made from URDF, or when the scenario starts `from_scenario`.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_scenario_initial_state(
+    controller: *mut FlexbaseController,
+    q: *mut f64,
+    q_len: usize,
+    q_dot: *mut f64,
+    q_dot_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match (slice_mut(q, q_len), slice_mut(q_dot, q_dot_len)) {
+            (Some(q), Some(q_dot)) => h.scenario_initial_state(q, q_dot),
+            _ => h.fail_null("q or q_dot is null"),
+        })
+    }
+}
+
+/// For a handle made from a scenario: writes the scenario's target signal at time `t` (s)
+/// into `target_out` (`target_len` values, task coordinates), as flexbase's simulator
+/// samples it. [`FlexbaseStatus::Unsupported`] for a handle made from URDF.
+/// Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_scenario_target(
+    controller: *mut FlexbaseController,
+    t: f64,
+    target_out: *mut f64,
+    target_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice_mut(target_out, target_len) {
+            Some(out) => h.scenario_target(t, out),
+            None => h.fail_null("target_out is null"),
+        })
+    }
+}
+
+macro_rules! dimension {
+    ($(#[$doc:meta])* $name:ident, $field:ident) => {
+        $(#[$doc])*
+        ///
+        /// # Safety
+        /// `controller` is null (gives 0) or a live handle.
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(controller: *const FlexbaseController) -> usize {
+            if controller.is_null() {
+                return 0;
+            }
+            // SAFETY: a live handle (the caller's contract); only read.
+            unsafe { &*controller }.dims().$field
+        }
+    };
+}
+
+dimension!(
+    /// The number of arm joints n (the length of θ, θ̇ and τ); 0 for a null handle.
+    flexbase_controller_arm_dof,
+    arm_dof
+);
+dimension!(
+    /// The number of base DoF m (the length of a base deflection); 0 for a null handle.
+    flexbase_controller_base_dof,
+    base_dof
+);
+dimension!(
+    /// The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose.
+    flexbase_controller_task_dim,
+    task_dim
+);
+dimension!(
+    /// The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
+    /// (x, y, z, qw, qx, qy, qz).
+    flexbase_controller_target_len,
+    target_len
+);
