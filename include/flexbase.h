@@ -432,6 +432,40 @@ FlexbaseStatus flexbase_controller_scenario_target(FlexbaseController *controlle
                                                    double *target_out,
                                                    size_t target_len);
 
+/**
+ * The number of arm joints n (the length of θ, θ̇ and τ); 0 for a null handle.
+ *
+ * # Safety
+ * `controller` is null (gives 0) or a live handle.
+ */
+size_t flexbase_controller_arm_dof(const FlexbaseController *controller);
+
+/**
+ * The number of base DoF m (the length of a base deflection); 0 for a null handle.
+ *
+ * # Safety
+ * `controller` is null (gives 0) or a live handle.
+ */
+size_t flexbase_controller_base_dof(const FlexbaseController *controller);
+
+/**
+ * The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose; 0 for a null
+ * handle.
+ *
+ * # Safety
+ * `controller` is null (gives 0) or a live handle.
+ */
+size_t flexbase_controller_task_dim(const FlexbaseController *controller);
+
+/**
+ * The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
+ * (x, y, z, qw, qx, qy, qz); 0 for a null handle.
+ *
+ * # Safety
+ * `controller` is null (gives 0) or a live handle.
+ */
+size_t flexbase_controller_target_len(const FlexbaseController *controller);
+
 #ifdef __cplusplus
 }  // extern "C"
 #endif  // __cplusplus

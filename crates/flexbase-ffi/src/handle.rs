@@ -6,7 +6,9 @@ use std::fmt::Display;
 use std::path::{Path, PathBuf};
 
 use flexbase::controller::{ControlError, Controller, EstimateStatus, TaskPotential};
-use flexbase::scenario::{ModelRef, RawController, RawModelRef, ScenarioError, ScenarioSpec};
+use flexbase::scenario::{
+    ModelRef, RawController, RawModelRef, Scenario, ScenarioError, ScenarioSpec,
+};
 use flexbase::sim::Signal;
 use flexbase::{builtin, io, Model};
 use nalgebra::DVector;
@@ -101,6 +103,15 @@ fn load_model(spec: &ScenarioSpec, dir: Option<&str>) -> Result<Model, (Flexbase
     }
 }
 
+/// Validates `spec`, loading its model relative to `dir`.
+pub(crate) fn build_scenario(
+    spec: &ScenarioSpec,
+    dir: Option<&str>,
+) -> Result<Scenario, (FlexbaseStatus, String)> {
+    let model = load_model(spec, dir)?;
+    spec.build(model).map_err(scenario_error)
+}
+
 fn scenario_error(e: ScenarioError) -> (FlexbaseStatus, String) {
     config_error(format!("scenario: {e}"))
 }
@@ -109,8 +120,7 @@ impl FlexbaseController {
     /// From a scenario file's text; `dir` resolves its relative model paths.
     pub fn from_scenario(text: &str, dir: Option<&str>) -> Creation {
         let spec = ScenarioSpec::from_toml_str(text).map_err(scenario_error)?;
-        let model = load_model(&spec, dir)?;
-        let scenario = spec.build(model).map_err(scenario_error)?;
+        let scenario = build_scenario(&spec, dir)?;
         let initial = match scenario.from_scenario {
             Some(_) => None,
             None => Some((scenario.q0.as_slice().to_vec(), scenario.q_dot0.as_slice().to_vec())),

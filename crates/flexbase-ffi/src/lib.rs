@@ -36,6 +36,19 @@ pub use handle::FlexbaseController;
 
 use error_buffer::{set_thread_error, thread_error_ptr};
 
+/// For Rust callers (the reference runs of `examples/`): validates a parsed scenario
+/// file, reading its model files relative to `dir` exactly as
+/// [`flexbase_controller_new_from_scenario`] does.
+///
+/// # Errors
+/// The message of an unreadable model file or an invalid scenario.
+pub fn build_scenario(
+    spec: &flexbase::scenario::ScenarioSpec,
+    dir: Option<&str>,
+) -> Result<flexbase::scenario::Scenario, String> {
+    handle::build_scenario(spec, dir).map_err(|(_, message)| message)
+}
+
 /// The result of every fallible call.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -666,41 +679,64 @@ pub unsafe extern "C" fn flexbase_controller_scenario_target(
     }
 }
 
-macro_rules! dimension {
-    ($(#[$doc:meta])* $name:ident, $field:ident) => {
-        $(#[$doc])*
-        ///
-        /// # Safety
-        /// `controller` is null (gives 0) or a live handle.
-        #[no_mangle]
-        pub unsafe extern "C" fn $name(controller: *const FlexbaseController) -> usize {
-            if controller.is_null() {
-                return 0;
-            }
-            // SAFETY: a live handle (the caller's contract); only read.
-            unsafe { &*controller }.dims().$field
-        }
-    };
+/// The number of arm joints n (the length of θ, θ̇ and τ); 0 for a null handle.
+///
+/// # Safety
+/// `controller` is null (gives 0) or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_arm_dof(
+    controller: *const FlexbaseController,
+) -> usize {
+    if controller.is_null() {
+        return 0;
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    unsafe { &*controller }.dims().arm_dof
 }
 
-dimension!(
-    /// The number of arm joints n (the length of θ, θ̇ and τ); 0 for a null handle.
-    flexbase_controller_arm_dof,
-    arm_dof
-);
-dimension!(
-    /// The number of base DoF m (the length of a base deflection); 0 for a null handle.
-    flexbase_controller_base_dof,
-    base_dof
-);
-dimension!(
-    /// The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose.
-    flexbase_controller_task_dim,
-    task_dim
-);
-dimension!(
-    /// The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
-    /// (x, y, z, qw, qx, qy, qz).
-    flexbase_controller_target_len,
-    target_len
-);
+/// The number of base DoF m (the length of a base deflection); 0 for a null handle.
+///
+/// # Safety
+/// `controller` is null (gives 0) or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_base_dof(
+    controller: *const FlexbaseController,
+) -> usize {
+    if controller.is_null() {
+        return 0;
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    unsafe { &*controller }.dims().base_dof
+}
+
+/// The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose; 0 for a null
+/// handle.
+///
+/// # Safety
+/// `controller` is null (gives 0) or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_task_dim(
+    controller: *const FlexbaseController,
+) -> usize {
+    if controller.is_null() {
+        return 0;
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    unsafe { &*controller }.dims().task_dim
+}
+
+/// The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
+/// (x, y, z, qw, qx, qy, qz); 0 for a null handle.
+///
+/// # Safety
+/// `controller` is null (gives 0) or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_target_len(
+    controller: *const FlexbaseController,
+) -> usize {
+    if controller.is_null() {
+        return 0;
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    unsafe { &*controller }.dims().target_len
+}
