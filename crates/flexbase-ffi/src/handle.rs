@@ -112,6 +112,33 @@ pub(crate) fn build_scenario(
     spec.build(model).map_err(scenario_error)
 }
 
+/// A controller from URDF and overlay text and a `[controller]` table's text.
+pub(crate) fn controller_from_urdf(
+    urdf: &str,
+    overlay: Option<&str>,
+    controller_toml: &str,
+) -> Result<Controller, (FlexbaseStatus, String)> {
+    let model =
+        io::model_from_urdf_str(urdf, overlay).map_err(|e| config_error(format!("URDF: {e}")))?;
+    let raw: RawController = toml::from_str(controller_toml)
+        .map_err(|e| config_error(format!("controller settings: {e}")))?;
+    let spec = ScenarioSpec {
+        name: "flexbase-ffi".into(),
+        description: None,
+        model: RawModelRef { builtin: None, file: None, overlay: None },
+        plant: None,
+        controller: raw,
+        initial: Default::default(),
+        simulation: Default::default(),
+        target: Default::default(),
+        wrench: Default::default(),
+        output: Default::default(),
+    };
+    let scenario =
+        spec.build(model).map_err(|e| config_error(format!("controller settings: {e}")))?;
+    Ok(scenario.controller)
+}
+
 fn scenario_error(e: ScenarioError) -> (FlexbaseStatus, String) {
     config_error(format!("scenario: {e}"))
 }
@@ -135,25 +162,7 @@ impl FlexbaseController {
 
     /// From URDF and overlay text and a `[controller]` table's text.
     pub fn from_urdf(urdf: &str, overlay: Option<&str>, controller_toml: &str) -> Creation {
-        let model = io::model_from_urdf_str(urdf, overlay)
-            .map_err(|e| config_error(format!("URDF: {e}")))?;
-        let raw: RawController = toml::from_str(controller_toml)
-            .map_err(|e| config_error(format!("controller settings: {e}")))?;
-        let spec = ScenarioSpec {
-            name: "flexbase-ffi".into(),
-            description: None,
-            model: RawModelRef { builtin: None, file: None, overlay: None },
-            plant: None,
-            controller: raw,
-            initial: Default::default(),
-            simulation: Default::default(),
-            target: Default::default(),
-            wrench: Default::default(),
-            output: Default::default(),
-        };
-        let scenario =
-            spec.build(model).map_err(|e| config_error(format!("controller settings: {e}")))?;
-        let mut controller = scenario.controller;
+        let mut controller = controller_from_urdf(urdf, overlay, controller_toml)?;
         let n = controller.model().arm_dof();
         let stored = controller.target_at(&DVector::zeros(n));
         Ok(Self::with(controller, stored, None))

@@ -49,6 +49,19 @@ pub fn build_scenario(
     handle::build_scenario(spec, dir).map_err(|(_, message)| message)
 }
 
+/// For Rust callers (the benchmark's Rust side): the controller that
+/// [`flexbase_controller_new_from_urdf`] wraps, from the same three texts.
+///
+/// # Errors
+/// The message of invalid URDF, overlay or controller settings.
+pub fn controller_from_urdf(
+    urdf: &str,
+    overlay: Option<&str>,
+    controller_toml: &str,
+) -> Result<flexbase::controller::Controller, String> {
+    handle::controller_from_urdf(urdf, overlay, controller_toml).map_err(|(_, message)| message)
+}
+
 /// The result of every fallible call.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
