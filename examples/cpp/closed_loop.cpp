@@ -14,9 +14,8 @@
 // 1 ms: the torque is held over the step, a zero-order hold). The final state is compared
 // with flexbase's own simulator run with the same hold (`[simulation] control = "sampled"`,
 // control_rate = 1000), read from the file that crates/flexbase-ffi/examples/reference_run.rs
-// writes (--reference FILE). Tolerances (see check_agreement):
-//   paper: 1e-9 m (tool) and 1e-9 rad/m (q), the bound; measured 1e-13-ish.
-//   panda: PANDA_TOOL_TOL on the tool and PANDA_BASE_TOL on the base; see below.
+// writes (--reference FILE). Tolerances: 1e-9 (m, rad) on the tool, the base and the arm
+// angles of both systems (PAPER_TOL, PANDA_TOL: justified and measured values below).
 //
 // Exits 1 when a check fails, 2 on bad arguments or files. Usage:
 //   closed_loop --reference FILE [--repo DIR] [--paper-duration S] [--panda-duration S]
@@ -38,21 +37,32 @@
 
 namespace {
 
-// Agreement with flexbase's simulator under the same 1 ms hold. Paper: the bound.
+// Agreement with flexbase's simulator under the same 1 ms hold. Paper: the bound;
+// measured 5e-16 m (tool), 4e-16 rad (q) after 30 s.
 constexpr double PAPER_TOL = 1e-9;  // m (tool), rad (q)
-// Panda: two RK4 integrations of the same equations whose dynamics are computed by
-// different algorithms (MuJoCo: composite rigid body + LDLᵀ; flexbase: ABA), so they
-// differ by rounding (~1e-15 relative per step). The 7-DoF arm's self-motion under the
-// 6-D pose task is neither stiff nor damped (README): a rounding difference in the
-// null-space velocity is not restored and grows linearly with time, moving the joints
-// (not the tool, which the task holds). The tool and base are compared against these:
-constexpr double PANDA_TOOL_TOL = 1e-9;  // m
-constexpr double PANDA_BASE_TOL = 1e-9;  // m, rad
-// Fault run: the tool may move at most this far from its pre-fault position while the
-// fault policy acts (NaN samples, then stale samples), and must be back within
-// FAULT_RECOVERED of it at the end.
-constexpr double FAULT_MAX_EXCURSION = 5e-3;  // m
-constexpr double FAULT_RECOVERED = 1e-4;      // m
+// Panda: the same bound on the tool (m), the base (m, rad) and the arm angles (rad).
+// Justified: both sides integrate the same equations with classic RK4 at 1 ms and the same
+// hold; the models agree to rounding (make_panda_mjcf.py: mass matrix and bias forces of
+// MuJoCo's own URDF import within 5e-14 relative) and the dynamics algorithms differ
+// (MuJoCo: composite rigid body + LDLᵀ; flexbase: ABA), so the two runs differ by rounding,
+// ~1e-16 relative per step. The tool and the base are held by stiff, damped loops, which
+// do not let such differences grow (measured 5e-16 m and 1.5e-17 after 20 s). The arm's
+// self-motion under the 6-D pose task is neither stiff nor damped (README), so a rounding
+// difference in the null-space velocity is not restored and grows with time: measured
+// 5.3e-13 rad after 20 s, three orders below the bound. A longer run (or a faster drift)
+// could reach it; the tool and the base would still agree.
+constexpr double PANDA_TOL = 1e-9;
+
+// Fault run, at rest with the target held: 10 NaN samples (the default policy holds the last
+// good torque for 20 cycles) and 100 cycles without a fresh sample (20 held, then 80 ms of
+// the 0.5 s ramp to gravity compensation at the last good estimate, which at rest differs
+// from the held torque only by the small task and damping terms). The arm must not drop:
+// the tool stays within FAULT_MAX_EXCURSION of its pre-fault position throughout
+// (measured: 9e-7 m; the `zero` policy, run for contrast, drops it 9.8e-2 m and must exceed
+// the bound, or the check would prove nothing), and is back
+// within FAULT_RECOVERED of it 2.4 s after the last fault (measured 3e-7 m).
+constexpr double FAULT_MAX_EXCURSION = 1e-4;  // m
+constexpr double FAULT_RECOVERED = 1e-5;      // m
 
 struct Args {
   std::string repo = FLEXBASE_SOURCE_DIR;
@@ -250,8 +260,8 @@ void print_vector(const char* label, const double* v, std::size_t n) {
   std::printf("\n");
 }
 
-// Prints the final state beside flexbase's and returns whether the tool and the base agree
-// within the tolerances (and q, when q_tol > 0).
+// Prints the final state beside flexbase's and returns whether the tool, the base and the
+// arm angles agree within the tolerances.
 bool check_agreement(const char* label, const RunResult& r,
                      const std::map<std::string, std::vector<double>>& ref, std::size_t nb,
                      double tool_tol, double base_tol, double q_tol) {
@@ -273,13 +283,9 @@ bool check_agreement(const char* label, const RunResult& r,
   const double base_diff = max_abs_diff(r.q, q->second, 0, nb);
   const double arm_diff = max_abs_diff(r.q, q->second, nb, r.q.size());
   std::printf("  |tool difference| %.2e m (tolerance %.0e), max |x_b difference| %.2e "
-              "(tolerance %.0e), max |θ difference| %.2e rad%s\n",
-              tool_diff, tool_tol, base_diff, base_tol, arm_diff,
-              q_tol > 0 ? " (tolerance 1e-9)" : " (not asserted: undamped self-motion)");
-  bool ok = tool_diff <= tool_tol && base_diff <= base_tol;
-  if (q_tol > 0) ok = ok && arm_diff <= q_tol;
-  if (!r.ok) ok = false;
-  return ok;
+              "(tolerance %.0e), max |θ difference| %.2e rad (tolerance %.0e)\n",
+              tool_diff, tool_tol, base_diff, base_tol, arm_diff, q_tol);
+  return r.ok && tool_diff <= tool_tol && base_diff <= base_tol && arm_diff <= q_tol;
 }
 
 }  // namespace
@@ -310,8 +316,7 @@ int main(int argc, char** argv) {
                   args.panda_duration);
       const RunResult r = run(m.model, c, args.panda_duration, nullptr);
       std::printf("  %ld steps in %.2f s of CPU time\n", r.steps, r.wall_s);
-      if (!check_agreement("panda", r, reference, c.base_dof(), PANDA_TOOL_TOL, PANDA_BASE_TOL,
-                           0.0)) {
+      if (!check_agreement("panda", r, reference, c.base_dof(), PANDA_TOL, PANDA_TOL, PANDA_TOL)) {
         failures.push_back("panda: MuJoCo and flexbase disagree");
       }
 
@@ -324,18 +329,34 @@ int main(int argc, char** argv) {
       plan.stale_end = 3600;
       const RunResult f = run(m.model, c, 6.0, &plan);
       const double final_offset = distance(f.tool, f.tool_before_fault);
-      std::printf("  tool: largest distance from its pre-fault position %.3e m (allowed %.0e), "
-                  "at the end %.3e m (allowed %.0e); torques finite: %s; fault actions "
-                  "reported (bit mask): 0x%x\n",
+      const int wanted = 1 << FLEXBASE_FAULT_ACTION_HOLD | 1 << FLEXBASE_FAULT_ACTION_RAMP_TO_GRAVITY |
+                         1 << FLEXBASE_FAULT_ACTION_RECOVERING;
+      std::printf("  default policy (hold, then ramp to gravity): tool's largest distance from its "
+                  "pre-fault position %.3e m (allowed %.0e), at the end %.3e m (allowed %.0e); "
+                  "torques finite: %s; hold, ramp and recovery reported: %s\n",
                   f.max_excursion, FAULT_MAX_EXCURSION, final_offset, FAULT_RECOVERED,
-                  f.torques_finite ? "yes" : "NO", static_cast<unsigned>(f.fault_actions_seen));
+                  f.torques_finite ? "yes" : "NO", (f.fault_actions_seen & wanted) == wanted ? "yes" : "NO");
       if (!f.ok) failures.push_back("fault run: a step returned an unexpected status");
       if (!f.torques_finite) failures.push_back("fault run: a torque was not finite");
+      if ((f.fault_actions_seen & wanted) != wanted) {
+        failures.push_back("fault run: the policy did not report hold, ramp and recovery");
+      }
       if (!(f.max_excursion <= FAULT_MAX_EXCURSION)) {
         failures.push_back("fault run: the tool moved too far (the arm dropped)");
       }
       if (!(final_offset <= FAULT_RECOVERED)) {
         failures.push_back("fault run: the tool did not return to its pose (no recovery)");
+      }
+      // The same run with the `zero` policy (for robots with brakes): the arm drops.
+      const std::string scenario = args.repo + "/scenarios/panda6_reach_proposed.toml";
+      auto zero = flexbase::Controller::from_scenario(
+          flexbase::Controller::read_file(scenario) +
+              "\n[controller.realtime]\nfault_policy = \"zero\"\n",
+          args.repo + "/scenarios");
+      const RunResult z = run(m.model, zero, 6.0, &plan);
+      std::printf("  `zero` policy, for contrast: largest distance %.3e m\n", z.max_excursion);
+      if (!(z.max_excursion > FAULT_MAX_EXCURSION)) {
+        failures.push_back("fault run: the zero policy did not drop the arm, so the check proves nothing");
       }
     }
   } catch (const flexbase::Error& e) {

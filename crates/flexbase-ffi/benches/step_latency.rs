@@ -1,4 +1,4 @@
-//! Step latency of the controller through the Rust API, the baseline of the C ABI's
+//! Step latency of the controller through the Rust API (`Controller::step_into`), the baseline of the C ABI's
 //! (examples/cpp/bench_step.cpp): the same two controllers, the same 1000 cycling samples
 //! θ_k = θ0 + 0.01 sin(0.001 k (i + 1)), θ̇_k = 0.1 cos(0.001 k (i + 1)), the same
 //! zero-error target at θ0, 10⁴ warm-up calls, then 10⁶ calls each timed with
@@ -19,25 +19,27 @@ const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 
 fn bench(name: &str, controller: &mut Controller, theta0: &[f64], calls: usize) {
     let n = theta0.len();
-    let samples: Vec<(DVector<f64>, DVector<f64>)> = (0..1000)
+    let samples: Vec<(Vec<f64>, Vec<f64>)> = (0..1000)
         .map(|k| {
             let phase = |i: usize| 0.001 * k as f64 * (i + 1) as f64;
             (
-                DVector::from_fn(n, |i, _| theta0[i] + 0.01 * phase(i).sin()),
-                DVector::from_fn(n, |i, _| 0.1 * phase(i).cos()),
+                (0..n).map(|i| theta0[i] + 0.01 * phase(i).sin()).collect(),
+                (0..n).map(|i| 0.1 * phase(i).cos()).collect(),
             )
         })
         .collect();
     let target = controller.target_at(&DVector::from_column_slice(theta0));
+    controller.set_target(&target, 0.0).expect("the target");
+    let mut tau = vec![0.0; n];
     for k in 0..10_000 {
         let (theta, theta_dot) = &samples[k % 1000];
-        controller.step(theta, theta_dot, &target, None).expect("a warm-up step");
+        controller.step_into(1e-3, theta, theta_dot, None, None, &mut tau).expect("a warm-up step");
     }
     let mut ns = vec![0u64; calls];
     for (k, slot) in ns.iter_mut().enumerate() {
         let (theta, theta_dot) = &samples[k % 1000];
         let t0 = Instant::now();
-        let ok = controller.step(theta, theta_dot, &target, None).is_ok();
+        let ok = controller.step_into(1e-3, theta, theta_dot, None, None, &mut tau).is_ok();
         *slot = t0.elapsed().as_nanos() as u64;
         assert!(ok, "{name}: a step failed");
     }

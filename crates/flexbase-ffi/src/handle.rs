@@ -5,7 +5,10 @@ use std::ffi::c_char;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 
-use flexbase::controller::{ControlError, Controller, EstimateStatus, TaskPotential};
+use flexbase::controller::realtime::{FaultAction, StepError, StepInfo};
+use flexbase::controller::{
+    ControlError, Controller, ControllerConfigError, EstimateStatus, TaskPotential,
+};
 use flexbase::scenario::{
     ModelRef, RawController, RawModelRef, Scenario, ScenarioError, ScenarioSpec,
 };
@@ -45,11 +48,6 @@ struct ScenarioData {
 pub struct FlexbaseController {
     controller: Controller,
     dims: Dims,
-    theta: DVector<f64>,
-    theta_dot: DVector<f64>,
-    base: DVector<f64>,
-    /// The stored target (task coordinates).
-    target: Vec<f64>,
     /// The last torque written to a caller (held on a caught panic).
     last_tau: Vec<f64>,
     scenario: Option<ScenarioData>,
@@ -156,19 +154,20 @@ impl FlexbaseController {
         let mut stored = vec![0.0; target.len()];
         let mut rate = vec![0.0; target.len()];
         target.eval(0.0, &mut stored, &mut rate);
+        let mut controller = scenario.controller;
+        // The scenario's target at t = 0 is the stored target until the caller sets one.
+        controller.set_target(&stored, 0.0).map_err(config_error)?;
         let data = ScenarioData { initial, target, target_rate: rate };
-        Ok(Self::with(scenario.controller, stored, Some(data)))
+        Ok(Self::with(controller, Some(data)))
     }
 
     /// From URDF and overlay text and a `[controller]` table's text.
     pub fn from_urdf(urdf: &str, overlay: Option<&str>, controller_toml: &str) -> Creation {
-        let mut controller = controller_from_urdf(urdf, overlay, controller_toml)?;
-        let n = controller.model().arm_dof();
-        let stored = controller.target_at(&DVector::zeros(n));
-        Ok(Self::with(controller, stored, None))
+        let controller = controller_from_urdf(urdf, overlay, controller_toml)?;
+        Ok(Self::with(controller, None))
     }
 
-    fn with(controller: Controller, target: Vec<f64>, scenario: Option<ScenarioData>) -> Self {
+    fn with(controller: Controller, scenario: Option<ScenarioData>) -> Self {
         let model = controller.model();
         let (n, m) = (model.arm_dof(), model.base_dof());
         let task = controller.task();
@@ -176,10 +175,6 @@ impl FlexbaseController {
             Dims { arm_dof: n, base_dof: m, task_dim: task.dim(), target_len: task.target_len() };
         Self {
             dims,
-            theta: DVector::zeros(n),
-            theta_dot: DVector::zeros(n),
-            base: DVector::zeros(m),
-            target,
             last_tau: vec![0.0; n],
             scenario,
             error: MessageBuffer::default(),
@@ -242,114 +237,80 @@ impl FlexbaseController {
         base: Option<&[f64]>,
         tau: &mut [f64],
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
-        let mut info = FlexbaseStepInfo::default();
-        let d = self.dims;
-        if let Err(s) = self.check_len("tau_out", tau.len(), d.arm_dof) {
-            return (s, info);
-        }
-        // `dt` is unused until the real-time API lands.
-        let _ = dt;
-        let lengths = self
-            .check_len("theta", theta.len(), d.arm_dof)
-            .and_then(|_| self.check_len("theta_dot", theta_dot.len(), d.arm_dof))
-            .and_then(|_| match target {
-                Some(t) => self.check_len("target", t.len(), d.target_len),
-                None => Ok(()),
-            })
-            .and_then(|_| match base {
-                Some(b) => self.check_len("base_deflection", b.len(), d.base_dof),
-                None => Ok(()),
-            });
-        if let Err(s) = lengths {
-            tau.copy_from_slice(&self.last_tau);
-            return (s, info);
-        }
-        self.theta.copy_from_slice(theta);
-        self.theta_dot.copy_from_slice(theta_dot);
-        if let Some(t) = target {
-            self.target.copy_from_slice(t);
-        }
-        if let Some(b) = base {
-            self.base.copy_from_slice(b);
-        }
-        let base = base.map(|_| &self.base);
-        let result =
-            self.controller.step(&self.theta, &self.theta_dot, &self.target, base).map(|_| ());
-        let out = self.controller.output();
-        tau.copy_from_slice(out.tau.as_slice());
-        self.last_tau.copy_from_slice(tau);
-        let diag = &out.diagnostics;
-        info.estimate_status = estimate_status(diag.status) as u8;
-        info.iterations = diag.iterations.min(u32::MAX as usize) as u32;
-        info.converged = diag.converged;
-        info.saturated = out.saturated;
-        match result {
-            Ok(_) => {
-                self.error.clear();
-                info.fault_action = FlexbaseFaultAction::None as u8;
-                (FlexbaseStatus::Ok, info)
-            }
-            Err(e) => {
-                info.fault_action = FlexbaseFaultAction::Zero as u8;
-                info.fault_cycles = 1;
-                (self.control_error(&e), info)
-            }
-        }
+        let result = self.controller.step_into(dt, theta, theta_dot, target, base, tau);
+        self.finish_step(result, tau)
     }
 
-    fn control_error(&mut self, e: &ControlError) -> FlexbaseStatus {
-        let status = match e {
-            ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
-            ControlError::NonFiniteInput { .. } => FlexbaseStatus::NonFiniteInput,
-            ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
-            _ => FlexbaseStatus::NonFiniteOutput,
-        };
-        self.fail(status, e)
-    }
-
-    /// A cycle without a sample.
+    /// A cycle without a sample: the fault policy (its `NoSample` error is the expected
+    /// outcome, `Ok` in C).
     pub fn step_without_sample(
         &mut self,
         dt: f64,
         tau: &mut [f64],
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
-        let _ = dt;
-        let info = FlexbaseStepInfo::default();
-        if let Err(s) = self.check_len("tau_out", tau.len(), self.dims.arm_dof) {
-            return (s, info);
+        let result = match self.controller.step_without_sample(dt, tau) {
+            Err(StepError { error: ControlError::NoSample, info }) => Ok(info),
+            other => other,
+        };
+        self.finish_step(result, tau)
+    }
+
+    fn finish_step(
+        &mut self,
+        result: Result<StepInfo, StepError>,
+        tau: &[f64],
+    ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        match result {
+            Ok(info) => {
+                self.last_tau.copy_from_slice(tau);
+                self.error.clear();
+                (FlexbaseStatus::Ok, step_info(&info))
+            }
+            Err(StepError { error, info }) => {
+                let tau_written =
+                    !matches!(error, ControlError::WrongLength { input: "tau_out", .. });
+                if tau_written {
+                    self.last_tau.copy_from_slice(tau);
+                }
+                let status = match error {
+                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    ControlError::NonFiniteInput { .. } => FlexbaseStatus::NonFiniteInput,
+                    ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
+                    ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
+                    ControlError::NoTarget => FlexbaseStatus::NoTarget,
+                    _ => FlexbaseStatus::Fault,
+                };
+                self.error
+                    .set(format_args!("{error} (fault policy: {})", info.fault_action.name()));
+                (status, step_info(&info))
+            }
         }
-        tau.copy_from_slice(&self.last_tau);
-        (self.fail(FlexbaseStatus::Unsupported, "step_without_sample: not yet available"), info)
     }
 
     /// Sets the stored target.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> FlexbaseStatus {
-        let _ = blend_time;
-        if let Err(s) = self.check_len("target", target.len(), self.dims.target_len) {
-            return s;
+        match self.controller.set_target(target, blend_time) {
+            Ok(()) => self.ok(),
+            Err(e) => {
+                let status = match e {
+                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    _ => FlexbaseStatus::NonFiniteInput,
+                };
+                self.fail(status, e)
+            }
         }
-        if target.iter().any(|v| !v.is_finite()) || !self.controller.task().target_is_valid(target)
-        {
-            return self.fail(
-                FlexbaseStatus::NonFiniteInput,
-                "target is not finite (or not a valid target)",
-            );
-        }
-        self.target.copy_from_slice(target);
-        self.error.clear();
-        FlexbaseStatus::Ok
     }
 
     /// Sets K_d.
     pub fn set_task_stiffness(&mut self, stiffness: &[f64], blend_time: f64) -> FlexbaseStatus {
-        let _ = (stiffness, blend_time);
-        self.fail(FlexbaseStatus::Unsupported, "set_task_stiffness: not yet available")
+        let result = self.controller.set_task_stiffness(stiffness, blend_time);
+        self.config_result(result)
     }
 
     /// Sets D_d.
     pub fn set_task_damping(&mut self, damping: &[f64], blend_time: f64) -> FlexbaseStatus {
-        let _ = (damping, blend_time);
-        self.fail(FlexbaseStatus::Unsupported, "set_task_damping: not yet available")
+        let result = self.controller.set_task_damping(damping, blend_time);
+        self.config_result(result)
     }
 
     /// Sets the null-space potential.
@@ -360,8 +321,27 @@ impl FlexbaseController {
         posture: &[f64],
         blend_time: f64,
     ) -> FlexbaseStatus {
-        let _ = (stiffness, damping, posture, blend_time);
-        self.fail(FlexbaseStatus::Unsupported, "set_nullspace: not yet available")
+        let result = self.controller.set_nullspace(stiffness, damping, posture, blend_time);
+        self.config_result(result)
+    }
+
+    fn config_result(&mut self, result: Result<(), ControllerConfigError>) -> FlexbaseStatus {
+        match result {
+            Ok(()) => self.ok(),
+            Err(e) => {
+                let status = match e {
+                    ControllerConfigError::WrongSize { .. }
+                    | ControllerConfigError::WrongLimitLength { .. } => FlexbaseStatus::WrongLength,
+                    _ => FlexbaseStatus::InvalidGain,
+                };
+                self.fail(status, e)
+            }
+        }
+    }
+
+    fn ok(&mut self) -> FlexbaseStatus {
+        self.error.clear();
+        FlexbaseStatus::Ok
     }
 
     /// Forgets the dynamic state.
@@ -442,6 +422,32 @@ impl FlexbaseController {
                 FlexbaseStatus::Ok
             }
         }
+    }
+}
+
+fn step_info(i: &StepInfo) -> FlexbaseStepInfo {
+    FlexbaseStepInfo {
+        fault_action: fault_action(i.fault_action) as u8,
+        fault_cycles: i.fault_cycles,
+        overrun: i.overrun,
+        estimate_status: estimate_status(i.status) as u8,
+        iterations: i.iterations.min(u32::MAX as usize) as u32,
+        converged: i.converged,
+        saturated: i.saturated,
+        fallback_weight: i.fallback_weight,
+        in_fallback: i.in_fallback,
+        blending: i.blending,
+    }
+}
+
+fn fault_action(a: FaultAction) -> FlexbaseFaultAction {
+    match a {
+        FaultAction::None => FlexbaseFaultAction::None,
+        FaultAction::Hold => FlexbaseFaultAction::Hold,
+        FaultAction::RampToGravity => FlexbaseFaultAction::RampToGravity,
+        FaultAction::Gravity => FlexbaseFaultAction::Gravity,
+        FaultAction::Zero => FlexbaseFaultAction::Zero,
+        FaultAction::Recovering => FlexbaseFaultAction::Recovering,
     }
 }
 

@@ -93,6 +93,12 @@ pub enum FlexbaseStatus {
     /// A panic was caught (a bug in flexbase): the handle is poisoned and every later
     /// call on it returns this; free it. `tau_out` holds the last torque written.
     Panic = 10,
+    /// A step without a target before any was stored
+    /// ([`flexbase_controller_set_target`]): the fault policy's torque is in `tau_out`.
+    NoTarget = 11,
+    /// Another fault of the sample (the message says which): the fault policy's torque is
+    /// in `tau_out`.
+    Fault = 12,
 }
 
 /// The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never
@@ -172,8 +178,9 @@ fn create(
 /// its `[model]`, `[controller]` (with `[controller.model]` overrides) and `[initial]`
 /// sections make the controller; its `[initial]` state and `[target]` signal stay
 /// readable ([`flexbase_controller_scenario_initial_state`],
-/// [`flexbase_controller_scenario_target`]) for simulations. The simulation and plant
-/// sections are validated but unused.
+/// [`flexbase_controller_scenario_target`]) for simulations, and the target at t = 0 is
+/// the stored target. `[controller.realtime]` configures the fault policy and the torque
+/// output. The simulation and plant sections are validated but unused.
 ///
 /// `base_dir` is the directory the scenario's relative `model.file` and `model.overlay`
 /// paths are resolved against (null: the current directory); those files are read here.
@@ -208,7 +215,11 @@ pub unsafe extern "C" fn flexbase_controller_new_from_scenario(
 /// as the TOML text of a scenario's `[controller]` table without its header, e.g.
 /// `task = "pose"`, `stiffness = [1500, 1500, 1500, 100, 100, 100]`,
 /// `damping = [...]`, `iterations = 5`, optional `[nullspace]`, `[model]` overrides
-/// (the payload the controller assumes). No file is read.
+/// (the payload the controller assumes) and `[realtime]` (fault policy, hold cycles, ramp
+/// time, recovery time, overrun factor, fall-back blend and hysteresis, torque output,
+/// e.g. `torque_output = "without_fixed_base_gravity"` for libfranka). No file is read.
+/// The handle has no stored target: pass one to the first step or call
+/// [`flexbase_controller_set_target`] first (else [`FlexbaseStatus::NoTarget`]).
 ///
 /// On success `*out` is a new handle; on failure `*out` is null and
 /// [`flexbase_last_error`] says why.
@@ -344,8 +355,13 @@ pub struct FlexbaseStepInfo {
     pub converged: bool,
     /// A torque magnitude or rate limit was active on some joint.
     pub saturated: bool,
-    /// The continuous fall-back weight: 0 = the law at the estimate x̄, 1 = at x̄ = 0.
+    /// The continuous fall-back's progress: in fall-back the cross-fade towards x̄ = 0
+    /// (1: the law at x̄ = 0); leaving it, what remains of the cross-fade back (0: the law
+    /// at the estimate x̄_b, the paper's).
     pub fallback_weight: f64,
+    /// In fall-back: the estimate did not contract, or its step ratio has not yet dropped
+    /// below `divergence_ratio − fallback_hysteresis`.
+    pub in_fallback: bool,
     /// A gain or target blend is in progress.
     pub blending: bool,
 }
