@@ -7,8 +7,8 @@
 #   find_package(flexbase CONFIG REQUIRED)     # -Dflexbase_DIR=<repo>/cmake
 #   target_link_libraries(my_target PRIVATE flexbase::flexbase)
 #
-# which gives the headers (include/flexbase.h, include/flexbase.hpp; C++17 for the
-# wrapper) and the library. Options (cache variables, set before find_package or with -D):
+# which gives the headers (include/flexbase.h, C; include/flexbase.hpp, C++17: set
+# CMAKE_CXX_STANDARD 17 or later) and the library. Options (cache variables, set before find_package or with -D):
 #   FLEXBASE_LIBRARY_DIR  where libflexbase_ffi.{so,a} are (default <repo>/target/release;
 #                         e.g. <repo>/target/debug for a debug build)
 #   FLEXBASE_STATIC       link libflexbase_ffi.a instead of the shared library (OFF)
@@ -60,8 +60,7 @@ if(NOT TARGET flexbase::flexbase)
   endif()
   set_target_properties(flexbase::flexbase PROPERTIES
     IMPORTED_LOCATION "${_flexbase_lib}"
-    INTERFACE_INCLUDE_DIRECTORIES "${flexbase_INCLUDE_DIR}"
-    INTERFACE_COMPILE_FEATURES cxx_std_17)
+    INTERFACE_INCLUDE_DIRECTORIES "${flexbase_INCLUDE_DIR}")
 endif()
 set(flexbase_LIBRARY "${_flexbase_lib}")
 set(flexbase_FOUND TRUE)

@@ -1,5 +1,5 @@
-# The C++ closed loop of flexbase on MuJoCo's C library (closed_loop.cpp) and the C ABI
-# step-latency benchmark (bench_step.cpp), built as any C++ project using flexbase would:
+# The C++ closed loop of flexbase on MuJoCo's C library (closed_loop.cpp), the C ABI
+# step-latency benchmark (bench_step.cpp) and a plain-C smoke test (c_smoke.c), built as any C++ project using flexbase would:
 # find_package(flexbase CONFIG) + target_link_libraries(... flexbase::flexbase).
 #
 #   cargo build --release -p flexbase-ffi
@@ -8,9 +8,9 @@
 #         -DMUJOCO_DIR=$(python3 -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))")
 #   cmake --build build/cpp
 #
-# .ci/cpp does exactly this and runs both programs (see README, "C and C++").
+# .ci/cpp does exactly this and runs the programs (see README, "C and C++").
 cmake_minimum_required(VERSION 3.16)
-project(flexbase_cpp_examples LANGUAGES CXX)
+project(flexbase_cpp_examples LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -23,6 +23,13 @@ find_package(flexbase 0.1 CONFIG REQUIRED)
 
 get_filename_component(FLEXBASE_REPO "${CMAKE_CURRENT_SOURCE_DIR}/../.." ABSOLUTE)
 set(warnings -Wall -Wextra -Werror)
+
+# The C ABI from plain C: the header compiles as C11 and the library links (shared, or
+# static with -DFLEXBASE_STATIC=ON).
+add_executable(c_smoke c_smoke.c)
+set_target_properties(c_smoke PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(c_smoke PRIVATE ${warnings} -pedantic)
+target_link_libraries(c_smoke PRIVATE flexbase::flexbase m)
 
 # The step benchmark needs only flexbase.
 add_executable(bench_step bench_step.cpp)
