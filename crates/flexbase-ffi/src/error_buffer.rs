@@ -95,7 +95,7 @@ mod tests {
         let mut b = MessageBuffer::default();
         let long: String = "θ".repeat(MESSAGE_CAPACITY);
         b.set(format_args!("{long}"));
-        assert!(b.as_str().len() <= MESSAGE_CAPACITY - 1);
+        assert!(b.as_str().len() < MESSAGE_CAPACITY);
         assert!(b.as_str().chars().all(|c| c == 'θ'));
         assert_eq!(b.bytes[b.len], 0);
         b.set(format_args!("short {}", 1));

@@ -769,3 +769,35 @@ pub unsafe extern "C" fn flexbase_controller_target_len(
     // SAFETY: a live handle (the caller's contract); only read.
     unsafe { &*controller }.dims().target_len
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A panic inside a guarded call becomes `Panic` and poisons the handle: every later
+    /// call on it returns `Panic` without running.
+    #[test]
+    fn a_caught_panic_poisons_the_handle() {
+        assert_eq!(guarded(|| panic!("test panic")), FlexbaseStatus::Panic);
+        let spec = flexbase::scenario::PAPER_SIM1;
+        let handle = FlexbaseController::from_scenario(spec, None).unwrap();
+        let raw = Box::into_raw(Box::new(handle));
+        // SAFETY: a live handle from Box::into_raw, freed below.
+        unsafe {
+            let s = with_handle(raw, |_| panic!("test panic"));
+            assert_eq!(s, FlexbaseStatus::Panic);
+            let mut ran = false;
+            let s = with_handle(raw, |_| {
+                ran = true;
+                FlexbaseStatus::Ok
+            });
+            assert_eq!(s, FlexbaseStatus::Panic);
+            assert!(!ran);
+            assert!(CStr::from_ptr(flexbase_controller_last_error(raw))
+                .to_str()
+                .unwrap()
+                .contains("poisoned"));
+            flexbase_controller_free(raw);
+        }
+    }
+}

@@ -1,5 +1,5 @@
 //! The committed header `include/flexbase.h` is what cbindgen generates from this crate.
-//! To regenerate it: `FLEXBASE_REGENERATE_HEADER=1 cargo test -p flexbase-ffi --test header`.
+//! To regenerate it: `FLEXBASE_REGENERATE_HEADER=1 cargo test -p flexbase-ffi --test abi header`.
 
 use std::path::Path;
 
@@ -29,6 +29,6 @@ fn committed_header_is_current() {
     assert!(
         committed == fresh,
         "include/flexbase.h is stale (or missing): regenerate it with\n  \
-         FLEXBASE_REGENERATE_HEADER=1 cargo test -p flexbase-ffi --test header\nand commit it"
+         FLEXBASE_REGENERATE_HEADER=1 cargo test -p flexbase-ffi --test abi header\nand commit it"
     );
 }

@@ -1,0 +1,330 @@
+//! The `extern "C"` functions, called as C calls them.
+
+use std::ffi::{c_char, CStr, CString};
+use std::ptr::{null, null_mut};
+
+use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
+use flexbase_ffi::*;
+
+const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+
+fn text(s: &str) -> CString {
+    CString::new(s).unwrap()
+}
+
+fn message(p: *const c_char) -> String {
+    // SAFETY: the library returns NUL-terminated strings.
+    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+}
+
+/// A handle from scenario text, or the failure's status and thread message.
+fn from_scenario(
+    toml: &str,
+    dir: Option<&str>,
+) -> Result<*mut FlexbaseController, (FlexbaseStatus, String)> {
+    let (t, d) = (text(toml), dir.map(text));
+    let mut out = null_mut();
+    // SAFETY: valid strings and out pointer.
+    let s = unsafe {
+        flexbase_controller_new_from_scenario(
+            t.as_ptr(),
+            d.as_ref().map_or(null(), |d| d.as_ptr()),
+            &mut out,
+        )
+    };
+    if s == FlexbaseStatus::Ok {
+        assert!(!out.is_null());
+        Ok(out)
+    } else {
+        assert!(out.is_null());
+        Err((s, message(flexbase_last_error())))
+    }
+}
+
+fn step(
+    h: *mut FlexbaseController,
+    theta: &[f64],
+    theta_dot: &[f64],
+    target: Option<&[f64]>,
+    tau: &mut [f64],
+) -> (FlexbaseStatus, FlexbaseStepInfo) {
+    let mut info = FlexbaseStepInfo::default();
+    let (tp, tl) = target.map_or((null(), 0), |t| (t.as_ptr(), t.len()));
+    // SAFETY: live handle, slices with their lengths.
+    let s = unsafe {
+        flexbase_controller_step(
+            h,
+            1e-3,
+            theta.as_ptr(),
+            theta.len(),
+            theta_dot.as_ptr(),
+            theta_dot.len(),
+            tp,
+            tl,
+            null(),
+            0,
+            tau.as_mut_ptr(),
+            tau.len(),
+            &mut info,
+        )
+    };
+    (s, info)
+}
+
+fn last_error(h: *mut FlexbaseController) -> String {
+    // SAFETY: live handle.
+    message(unsafe { flexbase_controller_last_error(h) })
+}
+
+const THETA0: [f64; 3] = [-0.493617, 1.739343, 1.895866];
+
+/// `flexbase_version` is the crate's version, and the CMake package's version file says
+/// the same.
+#[test]
+fn version_matches_cargo_and_cmake() {
+    assert_eq!(message(flexbase_version()), env!("CARGO_PKG_VERSION"));
+    let cmake = std::fs::read_to_string(format!("{REPO}/cmake/flexbaseConfigVersion.cmake"))
+        .expect("cmake/flexbaseConfigVersion.cmake");
+    let wanted = format!("set(PACKAGE_VERSION \"{}\")", env!("CARGO_PKG_VERSION"));
+    assert!(cmake.contains(&wanted), "cmake/flexbaseConfigVersion.cmake must contain {wanted}");
+}
+
+/// Through the C ABI a step writes exactly the torque of `Controller::step_into` on the
+/// same controller (bit-identical), over a sequence of states and a target change.
+#[test]
+fn c_step_equals_the_rust_step() {
+    let h = from_scenario(PAPER_SIM1, None).unwrap();
+    let spec = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap();
+    let scenario = build_scenario(&spec, None).unwrap();
+    let mut rust = scenario.controller;
+    let mut target = [0.0; 3];
+    // SAFETY: live handle, 3 doubles.
+    assert_eq!(
+        unsafe { flexbase_controller_scenario_target(h, 0.0, target.as_mut_ptr(), 3) },
+        FlexbaseStatus::Ok
+    );
+    rust.set_target(&target, 0.0).unwrap();
+    let (mut tau_c, mut tau_rust) = ([0.0; 3], [0.0; 3]);
+    for k in 0..50 {
+        let s = k as f64 * 0.01;
+        let theta = [THETA0[0] + 0.1 * s, THETA0[1] - 0.05 * s.sin(), THETA0[2] + 0.02 * s];
+        let theta_dot = [0.3 * s.cos(), -0.2, 0.1 * s];
+        // From cycle 20 on, a target passed with the step (stored on both sides).
+        let given = (k >= 20).then_some([target[0] + 0.1, target[1], target[2]]);
+        let (status, info) =
+            step(h, &theta, &theta_dot, given.as_ref().map(|t| &t[..]), &mut tau_c);
+        let rust_info = rust
+            .step_into(
+                1e-3,
+                &theta,
+                &theta_dot,
+                given.as_ref().map(|t| &t[..]),
+                None,
+                &mut tau_rust,
+            )
+            .unwrap();
+        assert_eq!(status, FlexbaseStatus::Ok, "{}", last_error(h));
+        assert_eq!(tau_c, tau_rust, "cycle {k}");
+        assert_eq!(info.iterations as usize, rust_info.iterations);
+        assert_eq!(info.converged, rust_info.converged);
+        assert_eq!(info.fault_action, FlexbaseFaultAction::None as u8);
+    }
+    let mut estimate = [f64::NAN];
+    // SAFETY: live handle, 1 double.
+    assert_eq!(
+        unsafe { flexbase_controller_base_estimate(h, estimate.as_mut_ptr(), 1) },
+        FlexbaseStatus::Ok
+    );
+    assert_eq!(estimate[0], rust.output().base_estimate[0]);
+    // SAFETY: a handle from `new`, freed once.
+    unsafe { flexbase_controller_free(h) };
+}
+
+/// Creation failures: a status, no handle, and a thread message naming the culprit.
+#[test]
+fn creation_failures_are_statuses_with_messages() {
+    let bad = PAPER_SIM1.replace("stiffness = [100.0, 100.0, 50.0]", "stiffness = [100.0, 100.0]");
+    let (s, m) = from_scenario(&bad, None).unwrap_err();
+    assert_eq!(s, FlexbaseStatus::InvalidConfig);
+    assert!(m.contains("controller.stiffness") && m.contains("got 2"), "{m}");
+    let (s, m) = from_scenario("name = ", None).unwrap_err();
+    assert_eq!(s, FlexbaseStatus::InvalidConfig, "{m}");
+    // A scenario with a model file: found relative to base_dir, not without it.
+    let panda =
+        std::fs::read_to_string(format!("{REPO}/scenarios/panda6_reach_proposed.toml")).unwrap();
+    let (s, m) = from_scenario(&panda, Some("/nonexistent")).unwrap_err();
+    assert_eq!(s, FlexbaseStatus::InvalidText);
+    assert!(m.contains("cannot read model file") && m.contains("panda_mobile_6dof.urdf"), "{m}");
+    let h = from_scenario(&panda, Some(&format!("{REPO}/scenarios"))).unwrap();
+    // SAFETY: live handle.
+    unsafe {
+        assert_eq!(flexbase_controller_arm_dof(h), 7);
+        assert_eq!(flexbase_controller_base_dof(h), 6);
+        assert_eq!(flexbase_controller_task_dim(h), 6);
+        assert_eq!(flexbase_controller_target_len(h), 7);
+        flexbase_controller_free(h);
+    }
+    // Null pointers and invalid UTF-8.
+    let mut out = null_mut();
+    // SAFETY: null is what is being tested; out is valid.
+    let s = unsafe { flexbase_controller_new_from_scenario(null(), null(), &mut out) };
+    assert_eq!(s, FlexbaseStatus::NullPointer);
+    assert!(message(flexbase_last_error()).contains("scenario_toml"));
+    let t = text(PAPER_SIM1);
+    // SAFETY: a null out pointer is refused before any write.
+    let s = unsafe { flexbase_controller_new_from_scenario(t.as_ptr(), null(), null_mut()) };
+    assert_eq!(s, FlexbaseStatus::NullPointer);
+    let invalid = [b'n', 0xff, 0xfe, 0];
+    // SAFETY: a NUL-terminated byte string.
+    let s =
+        unsafe { flexbase_controller_new_from_scenario(invalid.as_ptr().cast(), null(), &mut out) };
+    assert_eq!(s, FlexbaseStatus::InvalidText);
+    assert!(message(flexbase_last_error()).contains("UTF-8"));
+}
+
+/// A handle from URDF text: the controller settings are checked, a step before any target
+/// is `NoTarget` with a finite (zero, no good cycle yet) torque, and `target_at` seeds it.
+#[test]
+fn urdf_handle_needs_a_target() {
+    let read = |p: &str| std::fs::read_to_string(format!("{REPO}/{p}")).unwrap();
+    let (urdf, overlay) =
+        (text(&read("models/bench_6p7.urdf")), text(&read("models/bench_6p7.overlay.toml")));
+    let mut h = null_mut();
+    let bad = text("task = \"pose\"\nstiffness = [1.0]\ndamping = [1.0, 1, 1, 1, 1, 1]\n");
+    // SAFETY: valid strings and out pointer.
+    let s = unsafe {
+        flexbase_controller_new_from_urdf(urdf.as_ptr(), overlay.as_ptr(), bad.as_ptr(), &mut h)
+    };
+    assert_eq!(s, FlexbaseStatus::InvalidConfig);
+    assert!(message(flexbase_last_error()).contains("controller.stiffness"));
+    let good = text(
+        "task = \"pose\"\nstiffness = [1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0]\n\
+         damping = [60.0, 60.0, 60.0, 6.0, 6.0, 6.0]\niterations = 5\n\
+         [realtime]\ntorque_output = \"without_fixed_base_gravity\"\n",
+    );
+    // SAFETY: as above.
+    let s = unsafe {
+        flexbase_controller_new_from_urdf(urdf.as_ptr(), overlay.as_ptr(), good.as_ptr(), &mut h)
+    };
+    assert_eq!(s, FlexbaseStatus::Ok, "{}", message(flexbase_last_error()));
+    let theta = [0.3, 0.7, 0.1, -1.1, -0.2, 0.8, 0.4];
+    let mut tau = [f64::NAN; 7];
+    let (s, info) = step(h, &theta, &[0.0; 7], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::NoTarget);
+    assert_eq!(info.fault_action, FlexbaseFaultAction::Zero as u8);
+    assert!(tau.iter().all(|t| t.is_finite()));
+    assert!(last_error(h).contains("no target"), "{}", last_error(h));
+    let mut target = [0.0; 7];
+    // SAFETY: live handle, slices with their lengths.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_target_at(h, theta.as_ptr(), 7, target.as_mut_ptr(), 7),
+            FlexbaseStatus::Ok
+        );
+        assert_eq!(flexbase_controller_set_target(h, target.as_ptr(), 7, 0.0), FlexbaseStatus::Ok);
+    }
+    let (s, _) = step(h, &theta, &[0.0; 7], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok, "{}", last_error(h));
+    assert!(last_error(h).is_empty());
+    // SAFETY: a handle made from URDF has no scenario data.
+    let s = unsafe { flexbase_controller_scenario_target(h, 0.0, target.as_mut_ptr(), 7) };
+    assert_eq!(s, FlexbaseStatus::Unsupported);
+    // SAFETY: freed once.
+    unsafe { flexbase_controller_free(h) };
+}
+
+/// Bad samples and bad setter values: statuses with messages naming the input, the fault
+/// policy's finite torque in `tau_out`, and a rejected gain changes nothing.
+#[test]
+fn bad_inputs_are_statuses_and_never_nan() {
+    let h = from_scenario(PAPER_SIM1, None).unwrap();
+    let mut tau = [0.0; 3];
+    let (s, _) = step(h, &THETA0, &[0.0; 3], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    let good = tau;
+    // A NaN sample: the last good torque is held.
+    let (s, info) = step(h, &[THETA0[0], f64::NAN, THETA0[2]], &[0.0; 3], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::NonFiniteInput);
+    assert_eq!(info.fault_action, FlexbaseFaultAction::Hold as u8);
+    assert_eq!(info.fault_cycles, 1);
+    assert_eq!(tau, good);
+    assert!(last_error(h).contains("theta"), "{}", last_error(h));
+    // No sample: Ok, still holding.
+    let mut info = FlexbaseStepInfo::default();
+    // SAFETY: live handle, 3 doubles.
+    let s =
+        unsafe { flexbase_controller_step_without_sample(h, 1e-3, tau.as_mut_ptr(), 3, &mut info) };
+    assert_eq!(s, FlexbaseStatus::Ok);
+    assert_eq!((info.fault_action, info.fault_cycles), (FlexbaseFaultAction::Hold as u8, 2));
+    assert_eq!(tau, good);
+    // Wrong lengths name the input; a wrong tau_out length leaves it unwritten.
+    let (s, _) = step(h, &THETA0[..2], &[0.0; 3], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::WrongLength);
+    assert!(last_error(h).contains("theta has 2 entries, expected 3"), "{}", last_error(h));
+    let mut short = [7.0; 2];
+    let (s, _) = step(h, &THETA0, &[0.0; 3], None, &mut short);
+    assert_eq!(s, FlexbaseStatus::WrongLength);
+    assert_eq!(short, [7.0; 2]);
+    // Null pointers.
+    let mut info = FlexbaseStepInfo::default();
+    // SAFETY: nulls are what is tested; the lengths say they should not be.
+    let s = unsafe {
+        flexbase_controller_step(
+            h,
+            1e-3,
+            null(),
+            3,
+            THETA0.as_ptr(),
+            3,
+            null(),
+            0,
+            null(),
+            0,
+            tau.as_mut_ptr(),
+            3,
+            &mut info,
+        )
+    };
+    assert_eq!(s, FlexbaseStatus::NullPointer);
+    // SAFETY: a null handle is refused.
+    unsafe {
+        assert_eq!(flexbase_controller_reset(null_mut()), FlexbaseStatus::NullPointer);
+        assert_eq!(flexbase_controller_arm_dof(null()), 0);
+        assert!(message(flexbase_controller_last_error(null())).contains("null"));
+        flexbase_controller_free(null_mut());
+    }
+    // A stiffness that is not SPD is refused and changes nothing.
+    let not_spd = [100.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 50.0];
+    let wrong_size = [100.0; 4];
+    // SAFETY: live handle, slices with their lengths.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_set_task_stiffness(h, not_spd.as_ptr(), 9, 0.0),
+            FlexbaseStatus::InvalidGain
+        );
+        assert!(last_error(h).contains("positive definite"), "{}", last_error(h));
+        assert_eq!(
+            flexbase_controller_set_task_damping(h, wrong_size.as_ptr(), 4, 0.0),
+            FlexbaseStatus::WrongLength
+        );
+        let bad_target = [f64::NAN, 0.0, 0.0];
+        assert_eq!(
+            flexbase_controller_set_target(h, bad_target.as_ptr(), 3, 0.0),
+            FlexbaseStatus::NonFiniteInput
+        );
+        assert_eq!(flexbase_controller_reset(h), FlexbaseStatus::Ok);
+    }
+    let (s, _) = step(h, &THETA0, &[0.0; 3], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    assert_eq!(tau, good, "rejected setter values changed the controller");
+    // A valid stiffness, blended: the next step reports the blend.
+    let stiffer = [200.0, 0.0, 0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 80.0];
+    // SAFETY: live handle, 9 doubles.
+    let s = unsafe { flexbase_controller_set_task_stiffness(h, stiffer.as_ptr(), 9, 0.5) };
+    assert_eq!(s, FlexbaseStatus::Ok);
+    let (s, info) = step(h, &THETA0, &[0.0; 3], None, &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    assert!(info.blending);
+    // SAFETY: freed once.
+    unsafe { flexbase_controller_free(h) };
+}
