@@ -8,7 +8,8 @@
  * on the same handle at once; it may move between threads between calls. Different
  * handles share nothing and may be used concurrently. flexbase_last_error() is per thread.
  *
- * Real time: only flexbase_controller_new_* (and flexbase_controller_target_at) allocate;
+ * Real time: only flexbase_controller_new_* and the set-up calls flexbase_controller_target_at
+ * and flexbase_controller_target_at_rest allocate;
  * step, step_without_sample, the setters, reset and the accessors do not, and no call
  * lets a panic cross the boundary (it becomes FLEXBASE_STATUS_PANIC).
  *
@@ -413,6 +414,26 @@ FlexbaseStatus flexbase_controller_target_at(FlexbaseController *controller,
                                              size_t theta_len,
                                              double *target_out,
                                              size_t target_len);
+
+/**
+ * Writes the target that holds the arm where it is, at rest, at arm angles `theta`
+ * (`target_len` values): the tool pose at the estimated base deflection, `f(x̄_b, θ)`,
+ * iterated to its fixed point (with zero task error the estimate is the base's sag under
+ * gravity). The seed for [`flexbase_controller_set_target`] at activation: with the
+ * proposed controller the zero-deflection pose of [`flexbase_controller_target_at`] would
+ * make the tool move by the sag (about 1 cm on the Panda's platform). Not real-time (it
+ * allocates and runs up to 50 control steps); resets the dynamic state
+ * ([`flexbase_controller_reset`]) and keeps the stored target, or stores the result when
+ * there was none.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`].
+ */
+FlexbaseStatus flexbase_controller_target_at_rest(FlexbaseController *controller,
+                                                  const double *theta,
+                                                  size_t theta_len,
+                                                  double *target_out,
+                                                  size_t target_len);
 
 /**
  * Writes the base deflection the last step's law was evaluated at (m, rad;

@@ -160,6 +160,14 @@ class Controller {
                                         out.size()));
     return out;
   }
+  /// The target that holds the arm where it is at rest: the tool pose at the estimated base
+  /// deflection (the seed at activation; set-up: allocates, resets). Throws Error.
+  std::vector<double> target_at_rest(const std::vector<double>& theta) {
+    std::vector<double> out(target_len());
+    check(flexbase_controller_target_at_rest(handle_, theta.data(), theta.size(), out.data(),
+                                             out.size()));
+    return out;
+  }
   /// The scenario's initial (q0, q̇0), base first (set-up; allocates). Throws Error.
   std::pair<std::vector<double>, std::vector<double>> scenario_initial_state() {
     const std::size_t nv = base_dof() + arm_dof();

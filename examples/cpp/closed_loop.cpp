@@ -53,14 +53,14 @@ constexpr double PAPER_TOL = 1e-9;  // m (tool), rad (q)
 // could reach it; the tool and the base would still agree.
 constexpr double PANDA_TOL = 1e-9;
 
-// Fault run, at rest with the target held: 10 NaN samples (the default policy holds the last
+// Fault run, at rest (the target held at target_at_rest of the initial angles): 10 NaN samples (the default policy holds the last
 // good torque for 20 cycles) and 100 cycles without a fresh sample (20 held, then 80 ms of
 // the 0.5 s ramp to gravity compensation at the last good estimate, which at rest differs
 // from the held torque only by the small task and damping terms). The arm must not drop:
 // the tool stays within FAULT_MAX_EXCURSION of its pre-fault position throughout
-// (measured: 9e-7 m; the `zero` policy, run for contrast, drops it 9.8e-2 m and must exceed
+// (measured: 2.7e-7 m; the `zero` policy, run for contrast, drops it 9.8e-2 m and must exceed
 // the bound, or the check would prove nothing), and is back
-// within FAULT_RECOVERED of it 2.4 s after the last fault (measured 3e-7 m).
+// within FAULT_RECOVERED of it 2.4 s after the last fault (measured 1e-7 m).
 constexpr double FAULT_MAX_EXCURSION = 1e-4;  // m
 constexpr double FAULT_RECOVERED = 1e-5;      // m
 
@@ -184,8 +184,11 @@ RunResult run(const mjModel* m, flexbase::Controller& c, double duration, const 
   const long steps = std::lround(duration / h);
   c.reset();
   if (plan) {
-    c.scenario_target(0.0, target.data());
-    if (c.set_target(target.data(), 0.0) != FLEXBASE_STATUS_OK) {
+    // As a ros2_control on_activate (docs/realtime.md): reset, then hold the arm where it
+    // is, at the tool pose of the estimated base sag.
+    const std::vector<double> theta0(d->qpos + nb, d->qpos + nb + n);
+    const std::vector<double> hold = c.target_at_rest(theta0);
+    if (c.set_target(hold.data(), 0.0) != FLEXBASE_STATUS_OK) {
       std::fprintf(stderr, "set_target: %s\n", c.last_error());
       r.ok = false;
     }
@@ -320,7 +323,7 @@ int main(int argc, char** argv) {
         failures.push_back("panda: MuJoCo and flexbase disagree");
       }
 
-      std::printf("\n(c) fault injection on the Panda at rest (target held): 10 NaN samples at "
+      std::printf("\n(c) fault injection on the Panda at rest (target: target_at_rest at the start): 10 NaN samples at "
                   "t = 3.0 s, 100 stale samples (no fresh sample) at t = 3.5 s, 6 s in all\n");
       FaultPlan plan;
       plan.nan_begin = 3000;

@@ -368,6 +368,58 @@ impl FlexbaseController {
         FlexbaseStatus::Ok
     }
 
+    /// The target that holds the arm where it is at rest: the tool pose at the estimated
+    /// deflection, `f(x̄_b, θ)`, iterated to the fixed point `t = f(x̄_b(θ, t), θ)` (with
+    /// zero task error the estimate is the sag under gravity alone). Allocates; resets the
+    /// dynamic state afterwards and keeps the stored target (or stores the result when
+    /// there was none).
+    pub fn target_at_rest(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
+        let d = self.dims;
+        if let Err(s) = self
+            .check_len("theta", theta.len(), d.arm_dof)
+            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))
+        {
+            return s;
+        }
+        if theta.iter().any(|v| !v.is_finite()) {
+            return self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite");
+        }
+        let stored = self.controller.stored_target().map(<[f64]>::to_vec);
+        let model = self.controller.model().clone();
+        let mut data = flexbase::Data::new(&model);
+        let mut q = DVector::zeros(d.base_dof + d.arm_dof);
+        q.rows_mut(d.base_dof, d.arm_dof).copy_from_slice(theta);
+        let mut target = self.controller.target_at(&DVector::from_column_slice(theta));
+        let (zeros, mut tau) = (vec![0.0; d.arm_dof], vec![0.0; d.arm_dof]);
+        let mut result = FlexbaseStatus::Ok;
+        // The map t ↦ f(x̄_b(θ, t), θ) contracts as the estimate does; 50 passes reach
+        // rounding for any base the estimate handles.
+        for _ in 0..50 {
+            if let Err(e) =
+                self.controller.step_into(1e-3, theta, &zeros, Some(&target), None, &mut tau)
+            {
+                result = self.fail(FlexbaseStatus::NonFiniteOutput, e);
+                break;
+            }
+            let x = &self.controller.output().base_estimate;
+            q.rows_mut(0, d.base_dof).copy_from(x);
+            flexbase::forward_kinematics(&model, &mut data, &q);
+            let previous = target.clone();
+            self.controller.task().target_at(&data, &mut target);
+            if previous.iter().zip(&target).all(|(a, b)| (a - b).abs() <= 1e-15 * (1.0 + a.abs())) {
+                break;
+            }
+        }
+        self.controller.reset();
+        // The stored target as it was; without one, the result (what a caller seeds with).
+        let _ = self.controller.set_target(stored.as_deref().unwrap_or(&target), 0.0);
+        if result == FlexbaseStatus::Ok {
+            out.copy_from_slice(&target);
+            self.error.clear();
+        }
+        result
+    }
+
     /// The last step's base deflection.
     pub fn base_estimate(&mut self, out: &mut [f64]) -> FlexbaseStatus {
         if let Err(s) = self.check_len("out", out.len(), self.dims.base_dof) {

@@ -641,6 +641,37 @@ pub unsafe extern "C" fn flexbase_controller_target_at(
     }
 }
 
+/// Writes the target that holds the arm where it is, at rest, at arm angles `theta`
+/// (`target_len` values): the tool pose at the estimated base deflection, `f(x̄_b, θ)`,
+/// iterated to its fixed point (with zero task error the estimate is the base's sag under
+/// gravity). The seed for [`flexbase_controller_set_target`] at activation: with the
+/// proposed controller the zero-deflection pose of [`flexbase_controller_target_at`] would
+/// make the tool move by the sag (about 1 cm on the Panda's platform). Not real-time (it
+/// allocates and runs up to 50 control steps); resets the dynamic state
+/// ([`flexbase_controller_reset`]) and keeps the stored target, or stores the result when
+/// there was none.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_target_at_rest(
+    controller: *mut FlexbaseController,
+    theta: *const f64,
+    theta_len: usize,
+    target_out: *mut f64,
+    target_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            match (slice(theta, theta_len), slice_mut(target_out, target_len)) {
+                (Some(theta), Some(out)) => h.target_at_rest(theta, out),
+                _ => h.fail_null("theta or target_out is null"),
+            }
+        })
+    }
+}
+
 /// Writes the base deflection the last step's law was evaluated at (m, rad;
 /// [`flexbase_controller_base_dof`] values). Allocation-free.
 ///

@@ -328,3 +328,52 @@ fn bad_inputs_are_statuses_and_never_nan() {
     // SAFETY: freed once.
     unsafe { flexbase_controller_free(h) };
 }
+
+/// `target_at_rest` is the fixed point `t = f(x̄_b(θ, t), θ)`: a step at that target and θ
+/// estimates a deflection at which the tool pose is the target again (1e-12), and it differs
+/// from the zero-deflection `target_at` by the platform's sag (more than a millimetre).
+#[test]
+fn target_at_rest_is_the_pose_at_the_estimate() {
+    use flexbase::controller::TaskPotential;
+    let path = format!("{REPO}/scenarios/panda6_reach_proposed.toml");
+    let toml = std::fs::read_to_string(&path).unwrap();
+    let dir = format!("{REPO}/scenarios");
+    let h = from_scenario(&toml, Some(&dir)).unwrap();
+    let pi = std::f64::consts::PI;
+    let theta = [0.1, -pi / 4.0, 0.05, -3.0 * pi / 4.0, 0.0, pi / 2.0, pi / 4.0];
+    let (mut at_rest, mut at_zero) = ([0.0; 7], [0.0; 7]);
+    // SAFETY: live handle, slices with their lengths.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_target_at_rest(h, theta.as_ptr(), 7, at_rest.as_mut_ptr(), 7),
+            FlexbaseStatus::Ok,
+            "{}",
+            last_error(h)
+        );
+        assert_eq!(
+            flexbase_controller_target_at(h, theta.as_ptr(), 7, at_zero.as_mut_ptr(), 7),
+            FlexbaseStatus::Ok
+        );
+    }
+    let sag = ((0..3).map(|i| (at_rest[i] - at_zero[i]).powi(2)).sum::<f64>()).sqrt();
+    assert!(sag > 1e-3, "the sag moved the tool only {sag} m");
+    let mut tau = [0.0; 7];
+    let (s, _) = step(h, &theta, &[0.0; 7], Some(&at_rest), &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    let mut x = [0.0; 6];
+    // SAFETY: live handle, 6 doubles.
+    unsafe { flexbase_controller_base_estimate(h, x.as_mut_ptr(), 6) };
+    let spec = ScenarioSpec::from_toml_str(&toml).unwrap();
+    let scenario = build_scenario(&spec, Some(&dir)).unwrap();
+    let model = scenario.controller.model().clone();
+    let mut data = flexbase::Data::new(&model);
+    let q: Vec<f64> = x.iter().chain(theta.iter()).copied().collect();
+    flexbase::forward_kinematics(&model, &mut data, &nalgebra::DVector::from_vec(q));
+    let mut pose = [0.0; 7];
+    scenario.controller.task().target_at(&data, &mut pose);
+    for i in 0..7 {
+        assert!((pose[i] - at_rest[i]).abs() < 1e-12, "{i}: {} vs {}", pose[i], at_rest[i]);
+    }
+    // SAFETY: freed once.
+    unsafe { flexbase_controller_free(h) };
+}
