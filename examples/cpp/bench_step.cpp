@@ -14,8 +14,12 @@
 // Usage: bench_step [--calls N] [--repo DIR]. Prints one line per system:
 //   <system>: median … p99 … p99.9 … max … ns (N calls)
 //
-// Measured (2026-12-16, this 2-core VM shared with other builds; see docs/realtime.md):
-//   filled in from the run recorded there.
+// Measured (2026-12-16, three alternating runs with the Rust side on this shared 2-core VM;
+// docs/realtime.md has the whole table), median / p99 ns:
+//   bench_6p7   C ABI 3,687-3,807 / 4,598-4,839   Rust 3,667-3,818 / 4,689-4,859
+//   panda_6dof  C ABI 3,767-3,827 / 4,809-4,979   Rust 3,696-3,877 / 4,689-4,989
+// Overhead of the C ABI on the median: -2.8 % to +3.5 % run by run (goal <= 5 %); p99.9 and
+// max (15 us-0.7 ms, 9-56 ms on both sides) are this non-RT VM's preemptions.
 
 #include <time.h>
 

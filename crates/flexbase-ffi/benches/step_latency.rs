@@ -6,8 +6,16 @@
 //!
 //! `cargo bench -p flexbase-ffi --bench step_latency [-- --calls N]`
 //!
-//! Measured: see docs/realtime.md ("Step latency"), which records this run beside the
-//! C++ one.
+//! Measured (2026-12-16, three alternating runs with the C++ side on this shared 2-core
+//! VM; docs/realtime.md, "Step latency", has the whole table), median / p99 ns:
+//!
+//! | system | Rust API | C ABI |
+//! |---|---|---|
+//! | bench_6p7 | 3,667–3,818 / 4,689–4,859 | 3,687–3,807 / 4,598–4,839 |
+//! | panda_6dof | 3,696–3,877 / 4,689–4,989 | 3,767–3,827 / 4,809–4,979 |
+//!
+//! The C ABI's overhead on the median: −2.8 % to +3.5 % run by run (goal ≤ 5 %); p99.9
+//! and max (15 µs–0.7 ms, 9–56 ms on both sides) are this non-RT VM's preemptions.
 
 use std::time::Instant;
 
