@@ -206,6 +206,13 @@ impl FlexbaseController {
         ));
     }
 
+    /// Writes the last torque written to a caller into `tau` (when the lengths match).
+    pub fn write_last_torque(&self, tau: &mut [f64]) {
+        if tau.len() == self.last_tau.len() {
+            tau.copy_from_slice(&self.last_tau);
+        }
+    }
+
     /// Records a null-pointer error.
     pub fn fail_null(&mut self, message: &str) -> FlexbaseStatus {
         self.error.set(format_args!("{message}"));

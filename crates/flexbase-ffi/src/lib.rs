@@ -313,6 +313,28 @@ unsafe fn with_handle(
     }
 }
 
+/// After a caught panic (or on a poisoned handle), writes the last torque the handle wrote
+/// into `tau_out`, so the caller commands a hold rather than a half-written buffer.
+///
+/// # Safety
+/// `controller` is null or a live handle; `tau_out` null or `tau_len` writable doubles.
+unsafe fn hold_after_panic(
+    status: FlexbaseStatus,
+    controller: *mut FlexbaseController,
+    tau_out: *mut f64,
+    tau_len: usize,
+) -> FlexbaseStatus {
+    if status == FlexbaseStatus::Panic && !controller.is_null() {
+        // SAFETY: the caller's contract for both pointers.
+        if let Some(tau) = unsafe { slice_mut(tau_out, tau_len) } {
+            // SAFETY: a live handle, exclusively ours for the call.
+            let handle = unsafe { &*controller };
+            let _ = catch_unwind(AssertUnwindSafe(|| handle.write_last_torque(tau)));
+        }
+    }
+    status
+}
+
 /// A read-only slice from a pointer and a length (null with length 0 is the empty slice).
 ///
 /// # Safety
@@ -440,7 +462,7 @@ pub unsafe extern "C" fn flexbase_controller_step(
     info: *mut FlexbaseStepInfo,
 ) -> FlexbaseStatus {
     // SAFETY: the caller's contract for the handle.
-    unsafe {
+    let status = unsafe {
         with_handle(controller, |h| {
             // SAFETY: the caller's contract for each pointer and length.
             let (Some(theta), Some(theta_dot), Some(tau)) = (
@@ -463,7 +485,9 @@ pub unsafe extern "C" fn flexbase_controller_step(
             }
             status
         })
-    }
+    };
+    // SAFETY: as above.
+    unsafe { hold_after_panic(status, controller, tau_out, tau_len) }
 }
 
 /// A cycle without a fresh sample (lost or stale): runs the fault policy (hold the last
@@ -482,7 +506,7 @@ pub unsafe extern "C" fn flexbase_controller_step_without_sample(
     info: *mut FlexbaseStepInfo,
 ) -> FlexbaseStatus {
     // SAFETY: the caller's contract.
-    unsafe {
+    let status = unsafe {
         with_handle(controller, |h| {
             // SAFETY: the caller's contract.
             let Some(tau) = slice_mut(tau_out, tau_len) else {
@@ -495,7 +519,9 @@ pub unsafe extern "C" fn flexbase_controller_step_without_sample(
             }
             status
         })
-    }
+    };
+    // SAFETY: as above.
+    unsafe { hold_after_panic(status, controller, tau_out, tau_len) }
 }
 
 /// Sets the stored task target (`target_len` values in task coordinates, see
@@ -828,6 +854,43 @@ mod tests {
                 .to_str()
                 .unwrap()
                 .contains("poisoned"));
+            flexbase_controller_free(raw);
+        }
+    }
+
+    /// On a poisoned handle a step writes the last torque it wrote (a hold), not nothing.
+    #[test]
+    fn a_poisoned_step_holds_the_last_torque() {
+        let spec = flexbase::scenario::PAPER_SIM1;
+        let raw = Box::into_raw(Box::new(FlexbaseController::from_scenario(spec, None).unwrap()));
+        let theta = [-0.493617, 1.739343, 1.895866];
+        let (mut tau, mut held) = ([0.0; 3], [f64::NAN; 3]);
+        let step = |tau: &mut [f64; 3]| {
+            // SAFETY: a live handle and slices with their lengths.
+            unsafe {
+                flexbase_controller_step(
+                    raw,
+                    1e-3,
+                    theta.as_ptr(),
+                    3,
+                    [0.0; 3].as_ptr(),
+                    3,
+                    std::ptr::null(),
+                    0,
+                    std::ptr::null(),
+                    0,
+                    tau.as_mut_ptr(),
+                    3,
+                    std::ptr::null_mut(),
+                )
+            }
+        };
+        assert_eq!(step(&mut tau), FlexbaseStatus::Ok);
+        // SAFETY: a live handle; freed below.
+        unsafe {
+            assert_eq!(with_handle(raw, |_| panic!("test panic")), FlexbaseStatus::Panic);
+            assert_eq!(step(&mut held), FlexbaseStatus::Panic);
+            assert_eq!(held, tau);
             flexbase_controller_free(raw);
         }
     }
