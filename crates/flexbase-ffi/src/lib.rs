@@ -285,7 +285,9 @@ pub unsafe extern "C" fn flexbase_controller_last_error(
         return c"the controller handle is null".as_ptr();
     }
     // SAFETY: a live handle (the caller's contract); only read.
-    unsafe { &*controller }.last_error_ptr()
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.last_error_ptr()))
+        .unwrap_or(c"flexbase panicked reading the error (a bug)".as_ptr())
 }
 
 /// Evaluates `f` on the handle behind `controller` with null check and panic guard.
@@ -777,7 +779,8 @@ pub unsafe extern "C" fn flexbase_controller_arm_dof(
         return 0;
     }
     // SAFETY: a live handle (the caller's contract); only read.
-    unsafe { &*controller }.dims().arm_dof
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.dims().arm_dof)).unwrap_or(0)
 }
 
 /// The number of base DoF m (the length of a base deflection); 0 for a null handle.
@@ -792,7 +795,8 @@ pub unsafe extern "C" fn flexbase_controller_base_dof(
         return 0;
     }
     // SAFETY: a live handle (the caller's contract); only read.
-    unsafe { &*controller }.dims().base_dof
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.dims().base_dof)).unwrap_or(0)
 }
 
 /// The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose; 0 for a null
@@ -808,7 +812,8 @@ pub unsafe extern "C" fn flexbase_controller_task_dim(
         return 0;
     }
     // SAFETY: a live handle (the caller's contract); only read.
-    unsafe { &*controller }.dims().task_dim
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.dims().task_dim)).unwrap_or(0)
 }
 
 /// The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
@@ -824,7 +829,8 @@ pub unsafe extern "C" fn flexbase_controller_target_len(
         return 0;
     }
     // SAFETY: a live handle (the caller's contract); only read.
-    unsafe { &*controller }.dims().target_len
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.dims().target_len)).unwrap_or(0)
 }
 
 #[cfg(test)]
