@@ -20,10 +20,11 @@ use crate::model::{JointKind, Model};
 /// How many iterations the estimator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Iterations {
-    /// Exactly N iterations (the paper: 3 and 5); N = 0 is the reference controller.
+    /// Exactly N iterations (the paper: 3 and 5), even when the iterate stops moving at the
+    /// rounding level; N = 0 is the reference controller.
     Fixed(usize),
     /// Iterate until the a-posteriori error bound is at most `tolerance` (√J, K_b metric),
-    /// but at most `max_iterations` times.
+    /// or the step reaches the rounding level, but at most `max_iterations` times.
     Tolerance {
         /// Bound on `‖x̄ − x_exact‖_K` (√J).
         tolerance: f64,
@@ -545,9 +546,9 @@ impl Controller {
             if at_rounding {
                 d.error_bound = Some(step);
             }
-            // Past the rounding level more iterations cannot move x: stop early even in
-            // fixed-N mode (the result equals the N-step one to rounding).
-            let done = if fixed { k == cap || at_rounding } else { d.converged || k == cap };
+            // A fixed N means exactly N passes (its cost and its x̄ are then what was asked
+            // for, even past the rounding level); stopping early is tolerance mode's.
+            let done = if fixed { k == cap } else { d.converged || k == cap };
             if done {
                 d.status = EstimateStatus::Evaluated;
                 return d;

@@ -60,6 +60,10 @@ use crate::jacobian::frame_jacobian_columns;
 use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
 use crate::model::Model;
 
+/// `cos 85°`: a pose error whose quaternion scalar is below this turns by more than 170°
+/// ([`ControlOutput::target_near_half_turn`]).
+pub const NEAR_HALF_TURN_SCALAR: f64 = 0.087_155_742_747_658_14;
+
 /// Which base deflection the control law is evaluated at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Variant {
@@ -365,6 +369,11 @@ pub struct ControlOutput {
     pub base_next: DVector<f64>,
     /// Task error e(x̄, θ) (r).
     pub task_error: DVector<f64>,
+    /// The pose task's rotation error exceeds 170° (`η < cos 85°`): the restoring moment
+    /// weakens towards 180°, where it vanishes and the direction to turn is undefined (an
+    /// unstable equilibrium of the potential). Move the target in smaller steps, or blend it
+    /// ([`Controller::set_target`]). Always false for the planar and position tasks.
+    pub target_near_half_turn: bool,
     /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15),
     /// minus `V_n(θ)` with a null-space potential.
     pub potential_v0: f64,
@@ -597,6 +606,7 @@ impl Controller {
                 base_estimate: DVector::zeros(m),
                 base_next: DVector::zeros(m),
                 task_error: DVector::zeros(r),
+                target_near_half_turn: false,
                 potential_v0: 0.0,
                 task_potential: 0.0,
                 diagnostics: EstimatorDiagnostics::default(),
@@ -998,6 +1008,7 @@ impl Controller {
         o.base_estimate.copy_from(&self.x);
         o.base_next.copy_from(&self.x_new);
         o.task_error.copy_from(&self.eval.error);
+        o.target_near_half_turn = self.eval.orientation_scalar < NEAR_HALF_TURN_SCALAR;
         o.task_potential = self.eval.potential;
         // V_0 = ½ xᵀK_b x + V_g(x, θ) − V_c(x, θ)
         let k = self.model.base_stiffness();

@@ -158,6 +158,8 @@ pub struct StepInfo {
     pub in_fallback: bool,
     /// A gain or target blend is in progress.
     pub blending: bool,
+    /// The pose task's rotation error exceeds 170° ([`super::ControlOutput::target_near_half_turn`]).
+    pub target_near_half_turn: bool,
 }
 
 /// A step whose sample could not be used: why, and what was commanded instead (the torque
@@ -581,6 +583,7 @@ impl Controller {
             fallback_weight: self.rt.fallback_weight,
             in_fallback: self.rt.fallback_active,
             blending: self.rt.blending(),
+            target_near_half_turn: self.output.target_near_half_turn,
         }
     }
 
@@ -644,6 +647,7 @@ impl Controller {
             fallback_weight: rt.fallback_weight,
             in_fallback: rt.fallback_active,
             blending: rt.blending(),
+            target_near_half_turn: false,
         }
     }
 

@@ -23,6 +23,10 @@ pub struct TaskEvaluation {
     pub potential: f64,
     /// Gradient `(∂V_c/∂q)ᵀ` over all DoF (N·m, N): base entries `∂V_c/∂x_b`, then arm.
     pub gradient: DVector<f64>,
+    /// The pose task's `η = cos(ϑ/2) ≥ 0`, the scalar part of the relative rotation's unit
+    /// quaternion (ϑ the rotation error angle), kept from the rotation itself: rebuilt as
+    /// `√(1 − |ε|²)` it loses its relative precision near ϑ = 180°. 1 for other tasks.
+    pub orientation_scalar: f64,
 }
 
 impl TaskEvaluation {
@@ -33,6 +37,7 @@ impl TaskEvaluation {
             jacobian: DMatrix::zeros(r, dof),
             potential: 0.0,
             gradient: DVector::zeros(dof),
+            orientation_scalar: 1.0,
         }
     }
 }
@@ -439,9 +444,8 @@ impl SpatialPoseTask {
         r0 * m_target
     }
     fn last_eta(&self, eval: &TaskEvaluation) -> f64 {
-        // η is not stored; recover it with the sign convention η ≥ 0 used in `evaluate`.
-        let eps = Vector3::new(eval.error[3], eval.error[4], eval.error[5]) * 0.5;
-        (1.0 - eps.norm_squared()).max(0.0).sqrt()
+        // Kept by `evaluate` (η ≥ 0): rebuilt from |ε| it would lose precision near 180°.
+        eval.orientation_scalar
     }
 }
 
@@ -494,6 +498,7 @@ impl TaskPotential for SpatialPoseTask {
             eval.error[i] = dp[i];
             eval.error[3 + i] = 2.0 * eps[i];
         }
+        eval.orientation_scalar = q.w;
         let jac = &data.jacobian;
         for c in 0..columns {
             for i in 0..6 {

@@ -526,3 +526,23 @@ fn estimate_passes_by_the_rigid_arm_shortcut_equal_the_direct_map() {
         }
     }
 }
+
+/// Regression (issue 15): asked for 300 iterations, the estimate stopped after 9–26 once the
+/// iterate reached the rounding level. A fixed N is exactly N; early stopping is tolerance
+/// mode's.
+#[test]
+fn a_fixed_iteration_count_runs_exactly_that_many_iterations() {
+    for n in [1, 3, 50, 300] {
+        let mut c = paper_controller(Variant::Proposed, Iterations::Fixed(n));
+        let target = c.target_at(&theta0());
+        let out = c.step(&theta0(), &DVector::zeros(3), &target, None).unwrap();
+        assert_eq!(out.diagnostics.iterations, n);
+    }
+    let mut c = paper_controller(
+        Variant::Proposed,
+        Iterations::Tolerance { tolerance: 1e-300, max_iterations: 300 },
+    );
+    let target = c.target_at(&theta0());
+    let out = c.step(&theta0(), &DVector::zeros(3), &target, None).unwrap();
+    assert!(out.diagnostics.iterations < 300, "tolerance mode stops at the rounding level");
+}

@@ -10,6 +10,7 @@ mod newton;
 mod nullspace;
 mod panda;
 mod planar;
+mod pose_half_turn;
 mod properties;
 mod realtime;
 mod simulation;

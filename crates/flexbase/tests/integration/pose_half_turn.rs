@@ -1,0 +1,146 @@
+//! The pose task near a half turn (issue 15): with the rotation error at π ± 10⁻⁶ rad the
+//! potential's gradient and Hessian match central differences, the quaternion scalar η keeps
+//! its relative precision, and the controller flags a target near 180°.
+
+use flexbase::controller::{
+    Controller, ControllerSettings, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
+};
+use flexbase::{forward_kinematics, frame_jacobian, Data, Model};
+use nalgebra::{DMatrix, DVector, Matrix3, Unit, UnitQuaternion, Vector3};
+
+use crate::common::Rng;
+
+fn bench_6p7() -> Model {
+    flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/bench_6p7.urdf"),
+        Some(include_str!("../../../../models/bench_6p7.overlay.toml")),
+    )
+    .unwrap()
+}
+
+fn pose_task(model: &Model) -> SpatialPoseTask {
+    SpatialPoseTask {
+        frame: model.frame_index("tool").unwrap(),
+        translational_stiffness: Matrix3::from_diagonal(&Vector3::new(1000.0, 800.0, 1200.0)),
+        // Anisotropic, so that the moment ε × K_o ε does not vanish at the half turn.
+        rotational_stiffness: Matrix3::from_diagonal(&Vector3::new(100.0, 60.0, 80.0)),
+        damping: DMatrix::identity(6, 6) * 10.0,
+    }
+}
+
+/// A target 5 cm from the tool at `q`, turned so that the tool's rotation relative to it is
+/// `angle` about `axis`.
+fn target_turned(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    axis: Vector3<f64>,
+    angle: f64,
+) -> Vec<f64> {
+    let frame = model.frame_index("tool").unwrap();
+    forward_kinematics(model, data, q);
+    let tool = data.frame_placement(frame);
+    let relative = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), angle);
+    let r0 = tool.rotation * relative.inverse();
+    let p = tool.translation.vector + Vector3::new(0.03, -0.02, 0.04);
+    let q0 = r0.into_inner();
+    vec![p[0], p[1], p[2], q0.w, q0.i, q0.j, q0.k]
+}
+
+fn evaluate(
+    model: &Model,
+    task: &SpatialPoseTask,
+    data: &mut Data,
+    eval: &mut TaskEvaluation,
+    q: &DVector<f64>,
+    target: &[f64],
+) -> f64 {
+    forward_kinematics(model, data, q);
+    frame_jacobian(model, data, task.frame);
+    task.evaluate(data, target, eval);
+    eval.potential
+}
+
+#[test]
+fn near_a_half_turn_gradient_hessian_and_eta_are_accurate() {
+    let model = bench_6p7();
+    let task = pose_task(&model);
+    let nv = model.dof();
+    let mut data = Data::new(&model);
+    let mut eval = TaskEvaluation::new(6, nv);
+    let mut rng = Rng::new(1501);
+    for (k, delta) in [-1e-6, 1e-6, 0.0, -1e-6, 1e-6].into_iter().enumerate() {
+        let q0 = rng.vector(nv, -0.5, 0.5);
+        let axis = rng.unit_vector();
+        let angle = std::f64::consts::PI + delta;
+        let target = target_turned(&model, &mut data, &q0, axis, angle);
+        evaluate(&model, &task, &mut data, &mut eval, &q0, &target);
+        // η = |cos(ϑ/2)| to its relative precision (the rebuilt √(1 − |ε|²) is off by ~5·10⁻⁴
+        // of itself here).
+        let eta = (angle / 2.0).cos().abs();
+        if delta != 0.0 {
+            let rel = (eval.orientation_scalar - eta).abs() / eta;
+            assert!(rel < 1e-8, "case {k}: η {} vs {eta} ({rel:e})", eval.orientation_scalar);
+        } else {
+            assert!(eval.orientation_scalar < 1e-12);
+        }
+        let gradient = eval.gradient.clone();
+        let mut hessian = DMatrix::zeros(nv, nv);
+        task.potential_hessian(&data, &target, &eval, nv, &mut hessian);
+        let h = 1e-6;
+        for j in 0..nv {
+            let mut qp = q0.clone();
+            qp[j] += h;
+            let vp = evaluate(&model, &task, &mut data, &mut eval, &qp, &target);
+            let gp = eval.gradient.clone();
+            qp[j] -= 2.0 * h;
+            let vm = evaluate(&model, &task, &mut data, &mut eval, &qp, &target);
+            let gm = eval.gradient.clone();
+            let fd = (vp - vm) / (2.0 * h);
+            let scale = gradient.amax().max(1.0);
+            assert!(
+                (fd - gradient[j]).abs() < 1e-6 * scale,
+                "case {k}, dof {j}: gradient {} vs {fd}",
+                gradient[j]
+            );
+            let column = (gp - gm) / (2.0 * h);
+            let hscale = hessian.amax().max(1.0);
+            for i in 0..nv {
+                assert!(
+                    (column[i] - hessian[(i, j)]).abs() < 1e-5 * hscale,
+                    "case {k}: H[{i},{j}] {} vs {}",
+                    hessian[(i, j)],
+                    column[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_target_near_a_half_turn_is_flagged() {
+    let model = bench_6p7();
+    let task = Task::Pose(pose_task(&model));
+    let mut c = Controller::new(model.clone(), task, ControllerSettings::default()).unwrap();
+    let mut data = Data::new(&model);
+    let theta = DVector::from_element(7, 0.3);
+    let mut q = DVector::zeros(model.dof());
+    q.rows_mut(model.base_dof(), 7).copy_from(&theta);
+    for (degrees, flagged) in
+        [(0.0, false), (90.0, false), (169.0, false), (172.0, true), (180.0, true)]
+    {
+        let target = target_turned(
+            &model,
+            &mut data,
+            &q,
+            Vector3::new(0.3, -1.0, 0.5),
+            f64::to_radians(degrees),
+        );
+        let out = c.step(&theta, &DVector::zeros(7), &target, None).unwrap();
+        assert_eq!(out.target_near_half_turn, flagged, "{degrees}°");
+        let mut tau = [0.0; 7];
+        let info =
+            c.step_into(1e-3, theta.as_slice(), &[0.0; 7], Some(&target), None, &mut tau).unwrap();
+        assert_eq!(info.target_near_half_turn, flagged, "{degrees}°");
+    }
+}
