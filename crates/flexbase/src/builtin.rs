@@ -64,5 +64,6 @@ pub fn paper_task(model: &Model) -> crate::controller::PlanarPoseTask {
         tool_axis: Vector3::x(),
         stiffness: DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![100.0, 100.0, 50.0])),
         damping: DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![20.0, 20.0, 10.0])),
+        angle_center: 0.0,
     }
 }

@@ -811,6 +811,7 @@ fn build_controller(
                 tool_axis: axis("controller.plane.tool_axis", plane.tool_axis, Vector3::x())?,
                 stiffness: raw.stiffness.to_matrix("controller.stiffness", 3)?,
                 damping: raw.damping.to_matrix("controller.damping", 3)?,
+                angle_center: 0.0,
             })
         }
         "position" => Task::Position(PositionTask {

@@ -40,6 +40,7 @@ pub fn control_setup(name: &str, model: Model, iterations: usize) -> ControlSetu
             tool_axis: Vector3::x(),
             stiffness: diag(&[100.0, 100.0, 50.0]),
             damping: diag(&[20.0, 20.0, 10.0]),
+            angle_center: 0.0,
         }),
         _ => Task::Pose(SpatialPoseTask {
             frame,

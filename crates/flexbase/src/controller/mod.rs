@@ -658,10 +658,14 @@ impl Controller {
     /// Forgets the warm-start state (the next cycle starts from 0) and the previous torque
     /// of the rate limit (the next cycle is not rate-limited).
     ///
-    /// Also forgets the fault history (the next faulty cycle before a good one commands
+    /// Also forgets the fault history, the planar task's winding (its angle error is
+    /// wrapped into (−π, π] again; see [`PlanarPoseTask`]) (the next faulty cycle before a good one commands
     /// zero torque), the fall-back state and any recovery blend; gain and target blends in
     /// progress keep going, and the stored target stays.
     pub fn reset(&mut self) {
+        if let Task::Planar(task) = &mut self.task {
+            task.angle_center = 0.0;
+        }
         self.warm.fill(0.0);
         self.has_last_tau = false;
         self.rt.reset();
@@ -839,6 +843,12 @@ impl Controller {
         self.output.diagnostics = diag;
         if self.output.tau.iter().any(|t| !t.is_finite()) || !self.output.potential_v0.is_finite() {
             return Err(ControlError::NonFiniteOutput);
+        }
+        if let Task::Planar(task) = &mut self.task {
+            // Follow the winding: the next cycle wraps its angle error about this one once
+            // it leaves (−π/2, π/2), so the law is continuous through ±π ([`PlanarPoseTask`]).
+            let e = self.output.task_error[2];
+            task.angle_center = if e.abs() > std::f64::consts::FRAC_PI_2 { e } else { 0.0 };
         }
         self.apply_limits(dt);
         if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {

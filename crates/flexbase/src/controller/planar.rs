@@ -176,12 +176,13 @@ impl PlanarPath {
     /// The task error (m, m, rad) at the in-plane placements in `data.aba.planar` (those
     /// [`crate::aba_accelerations`] leaves for this path's model), as
     /// [`PlanarPoseTask`] computes it from the 3-D placements. Needs `applies`.
-    pub(crate) fn task_error(&self, data: &Data, target: &[f64], error: &mut [f64]) {
+    /// `center` is the task's [`PlanarPoseTask::angle_center`].
+    pub(crate) fn task_error(&self, data: &Data, target: &[f64], center: f64, error: &mut [f64]) {
         let carrier = &data.aba.planar.joints[self.body];
         let tool = carrier.position + rotate(carrier.turn, &self.offset);
         let r = rotate(carrier.turn, &self.axis);
         let angle = crate::math::atan2(self.task[1].dot(&r), self.task[0].dot(&r));
-        write_error(&self.task, &tool, angle, target, error);
+        write_error(&self.task, &tool, angle, center, target, error);
     }
 }
 
@@ -211,25 +212,21 @@ fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
 }
 
-/// The task error `(uᵀp − x₀, wᵀp − y₀, angle − φ₀ wrapped into (−π, π])` of a task
-/// frame at `tool` with task angle `angle` (as [`PlanarPoseTask`] computes it).
+/// The task error `(uᵀp − x₀, wᵀp − y₀, angle − φ₀ wrapped into (c − π, c + π])` of a task
+/// frame at `tool` with task angle `angle` and wrap centre `center` (as [`PlanarPoseTask`]
+/// computes it).
 #[inline(always)]
 fn write_error(
     task: &[Vector2<f64>; 2],
     tool: &Vector2<f64>,
     angle: f64,
+    center: f64,
     target: &[f64],
     error: &mut [f64],
 ) {
-    let tau = std::f64::consts::TAU;
-    let d = angle - target[2];
-    let mut wrapped = d - tau * (d / tau).round();
-    if wrapped <= -std::f64::consts::PI {
-        wrapped += tau;
-    }
     error[0] = task[0].dot(tool) - target[0];
     error[1] = task[1].dot(tool) - target[1];
-    error[2] = wrapped;
+    error[2] = super::task::wrap_angle_about(angle - target[2], center);
 }
 
 /// One task Jacobian column (rows u, w, angle) of a plane velocity `lin` and angle rate.
@@ -345,7 +342,8 @@ impl super::Controller {
                 };
             }
         }
-        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        let center = task.angle_center;
+        write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
         planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         if full {
             self.gravity_potential = -g.dot(&total) + path.potential_offset;
@@ -428,7 +426,8 @@ impl super::Controller {
         }
         path.tool = tool;
         let columns = if full { nv } else { m };
-        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        let center = task.angle_center;
+        write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
         planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         self.full_evaluation = full;
         for i in 0..m {

@@ -109,10 +109,13 @@ pub trait TaskPotential {
 ///
 /// With orthonormal in-plane axes `u`, `w` (world) and normal `n = u × w`:
 /// `f = (uᵀp, wᵀp, φ)`, `φ = atan2(wᵀr, uᵀr)`, `r = R·a` the tool's in-plane reference
-/// axis `a`. The angle error is the angle of the relative rotation,
-/// `atan2(sin(φ−φ₀), cos(φ−φ₀))`, so the potential is smooth for errors below π and never
-/// wrapped inside. Stiffness `K_d` and damping `D_d` act on `(uᵀp, wᵀp, φ)`:
-/// N/m, N/m, N·m/rad and N·s/m, N·s/m, N·m·s/rad.
+/// axis `a`. The angle error is the angle of the relative rotation, wrapped into
+/// `(c − π, c + π]` about the centre `c` = [`PlanarPoseTask::angle_center`]: with `c = 0`
+/// it is `atan2(sin(φ−φ₀), cos(φ−φ₀))`. The [`super::Controller`] moves `c` to the last
+/// cycle's error once that exceeds π/2, so the error follows the winding: continuous
+/// through ±π (no torque jump of 2πK_φ there), at the price that a target turned by a
+/// whole turn is unwound, not ignored. Stiffness `K_d` and damping `D_d` act on
+/// `(uᵀp, wᵀp, φ)`: N/m, N/m, N·m/rad and N·s/m, N·s/m, N·m·s/rad.
 #[derive(Clone, Debug)]
 pub struct PlanarPoseTask {
     /// Tool frame index.
@@ -127,6 +130,21 @@ pub struct PlanarPoseTask {
     pub stiffness: DMatrix<f64>,
     /// Damping D_d (3×3, SPD).
     pub damping: DMatrix<f64>,
+    /// The centre `c` (rad) of the interval `(c − π, c + π]` the angle error is wrapped
+    /// into; 0 for a new task (the controller keeps it, see above).
+    pub angle_center: f64,
+}
+
+/// `d` wrapped into `(c − π, c + π]`: with `c = 0` into (−π, π].
+#[inline(always)]
+pub(crate) fn wrap_angle_about(d: f64, c: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let d = d - c;
+    let mut wrapped = d - tau * (d / tau).round();
+    if wrapped <= -std::f64::consts::PI {
+        wrapped += tau;
+    }
+    wrapped + c
 }
 
 /// For `V_c = ½ eᵀKe`: the potential (only on a full evaluation, `columns` = all DoF) and
@@ -267,14 +285,9 @@ impl TaskPotential for PlanarPoseTask {
         let p = data.frame_positions[self.frame];
         let r = data.frame_rotations[self.frame] * self.tool_axis;
         let (a, b) = (self.axis_u.dot(&r), self.axis_w.dot(&r));
-        // The relative rotation angle from the target direction to (a, b), in (−π, π]:
-        // the same as atan2(sin(φ − φ₀), cos(φ − φ₀)) without a sin/cos per pass.
-        let tau = std::f64::consts::TAU;
-        let d = crate::math::atan2(b, a) - target[2];
-        let mut angle = d - tau * (d / tau).round();
-        if angle <= -std::f64::consts::PI {
-            angle += tau;
-        }
+        // The relative rotation angle from the target direction to (a, b), in (c − π, c + π]:
+        // with c = 0 the same as atan2(sin(φ − φ₀), cos(φ − φ₀)) without a sin/cos per pass.
+        let angle = wrap_angle_about(crate::math::atan2(b, a) - target[2], self.angle_center);
         eval.error[0] = self.axis_u.dot(&p) - target[0];
         eval.error[1] = self.axis_w.dot(&p) - target[1];
         eval.error[2] = angle;

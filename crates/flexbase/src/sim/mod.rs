@@ -607,7 +607,11 @@ impl Simulation {
         // evaluation was at it); the task error there is what a tool tracker would measure.
         if self.state_in_plane {
             let error = self.true_error.error.as_mut_slice();
-            self.plant_in_plane.task_error(&self.plant_data, &self.target[..tl], error);
+            let center = match self.controller.task() {
+                crate::controller::Task::Planar(t) => t.angle_center,
+                _ => 0.0,
+            };
+            self.plant_in_plane.task_error(&self.plant_data, &self.target[..tl], center, error);
         } else {
             self.controller.task().evaluate_columns(
                 &self.plant_data,

@@ -392,6 +392,7 @@ fn planar_controller_case(
             &[300.0, 40.0, 5.0, 40.0, 200.0, -3.0, 5.0, -3.0, 30.0],
         ),
         damping: DMatrix::from_row_slice(3, 3, &[20.0, 2.0, 0.0, 2.0, 15.0, 1.0, 0.0, 1.0, 4.0]),
+        angle_center: 0.0,
     });
     (model, task)
 }
@@ -431,6 +432,7 @@ fn planar_controller_cases() -> Vec<(Task, Model)> {
         tool_axis: Vector3::x(),
         stiffness: DMatrix::from_diagonal(&DVector::from_vec(vec![400.0, 400.0, 40.0])),
         damping: DMatrix::identity(3, 3) * 10.0,
+        angle_center: 0.0,
     });
     let mut cases =
         vec![(Task::Planar(flexbase::builtin::paper_task(&paper)), paper), (b13_task, b13)];

@@ -144,3 +144,72 @@ fn a_target_near_a_half_turn_is_flagged() {
         assert_eq!(info.target_near_half_turn, flagged, "{degrees}°");
     }
 }
+
+/// The planar task through an angle error of ±π (issue 15): wrapped into (−π, π] the error
+/// jumped by 2π there and τ by about 2π·K_φ. The controller follows the winding, so across
+/// π − 10⁻⁹ → π + 10⁻⁹ the error and τ are continuous; the planar fast path and the 3-D
+/// evaluation give the same error and gradient there; `reset` forgets the winding.
+#[test]
+fn the_planar_angle_error_is_continuous_through_pi_on_both_paths() {
+    use flexbase::builtin::{self, PAPER_INITIAL_POSTURE};
+    let model = builtin::paper_model();
+    let task = builtin::paper_task(&model);
+    let k_angle = task.stiffness[(2, 2)];
+    let mut c =
+        Controller::new(model.clone(), Task::Planar(task), ControllerSettings::default()).unwrap();
+    let theta = DVector::from_row_slice(&PAPER_INITIAL_POSTURE);
+    let zero = DVector::zeros(3);
+    let at_rest = c.target_at(&theta);
+    let pi = std::f64::consts::PI;
+    // The target angle for a wanted error (the base sags a little, so the error is close).
+    let target_for = |error: f64| vec![at_rest[0], at_rest[1], at_rest[2] - error];
+    let mut previous: Option<(f64, DVector<f64>)> = None;
+    for wanted in
+        [pi - 0.3, pi - 0.1, pi - 1e-3, pi - 1e-9, pi + 1e-9, pi + 1e-3, pi + 0.1, pi + 0.3]
+    {
+        let target = target_for(wanted);
+        let out = c.step(&theta, &zero, &target, None).unwrap().clone();
+        let e = out.task_error[2];
+        assert!((e - wanted).abs() < 0.02, "wanted {wanted}, error {e}");
+        // The 3-D evaluation with the same wrap centre, at the controller's x̄.
+        let Task::Planar(planar) = c.task() else { unreachable!() };
+        let mut q = DVector::zeros(model.dof());
+        q[0] = out.base_estimate[0];
+        q.rows_mut(1, 3).copy_from(&theta);
+        let mut data = Data::new(&model);
+        forward_kinematics(&model, &mut data, &q);
+        frame_jacobian(&model, &mut data, planar.frame);
+        let mut eval = TaskEvaluation::new(3, model.dof());
+        let mut shifted = planar.clone();
+        // The centre the step used is the one before this step's update.
+        shifted.angle_center =
+            previous.as_ref().map_or(0.0, |(e, _)| if e.abs() > pi / 2.0 { *e } else { 0.0 });
+        shifted.evaluate(&data, &target, &mut eval);
+        assert!((eval.error[2] - e).abs() < 1e-12, "3-D error {} vs {e}", eval.error[2]);
+        for j in 1..4 {
+            let fast = -out.tau_stiffness[j - 1];
+            assert!(
+                (eval.gradient[j] - fast).abs() < 1e-10,
+                "gradient {j}: {} vs {fast}",
+                eval.gradient[j]
+            );
+        }
+        if let Some((e_prev, tau_prev)) = &previous {
+            // Continuous: the change is that of the wanted error, never 2π.
+            assert!((e - e_prev).abs() < 0.25, "{e_prev} → {e}");
+            let step = (wanted - e_prev).abs().max(1e-9);
+            assert!(
+                (&out.tau - tau_prev).amax() < 2.0 * k_angle * step + 1e-6,
+                "τ jumped at {wanted}"
+            );
+        }
+        previous = Some((e, out.tau.clone()));
+    }
+    // Without the winding (a reset before the step) the error past π is wrapped to −π + …:
+    // the 2π·K_φ jump that the winding removes.
+    let tau_wound = previous.unwrap().1;
+    c.reset();
+    let out = c.step(&theta, &zero, &target_for(pi + 0.3), None).unwrap();
+    assert!(out.task_error[2] < -pi + 0.4, "{}", out.task_error[2]);
+    assert!((&out.tau - &tau_wound).amax() > k_angle * 5.0);
+}
