@@ -2,13 +2,14 @@
 //!
 //! ```text
 //! V = ½ q̇ᵀ M q̇ + V_k(x_b) + V_g(x_b, θ) − V_0(x̄, θ)
-//! V̇ = P_arm + P_base + P_port + P_target + P_estimate
+//! V̇ = P_arm + P_base + P_port + P_target + P_estimate + P_hold
 //! ```
 //!
 //! with `P_arm = θ̇ᵀτ_d = −θ̇ᵀJ_mᵀD_dJ_mθ̇`, `P_base = −ẋ_bᵀD_bẋ_b`, `P_port = q̇ᵀτ_ext`,
 //! `P_target = ∂V_c/∂f₀ · ḟ₀` (for the planar task `−ḟ₀ᵀK_d e`) and the estimate term
 //! `P_estimate = −(x̄ − T(x̄))ᵀ K_b dx̄/dt` (the finite-N correction; zero for an exact
-//! fixed point and for the reference variant). The identity is exact along any trajectory
+//! fixed point and for the reference variant), and `P_hold = θ̇ᵀ(τ_applied − τ_law)` when the
+//! applied torque is not the law's at the same instant (zero-order hold, torque limits). The identity is exact along any trajectory
 //! when the controller's model equals the plant's, for the fixed point and for the Newton
 //! estimate alike: both give x̄ as a smooth function of θ and f₀, and `∂V_0/∂x_b =
 //! (K_b(x̄ − T(x̄)))ᵀ` whatever produced x̄.
@@ -37,13 +38,37 @@ pub struct PowerTerms {
     pub moving_target: f64,
     /// Finite-N (estimate) correction `−(x̄ − T(x̄))ᵀK_b dx̄/dt`.
     pub finite_n: f64,
+    /// Hold and limiter power `θ̇ᵀ(τ_applied − τ_law)`: what the applied torque differs from
+    /// the law's unlimited `τ_g + τ_c + τ_d` at the same instant (the zero-order hold of
+    /// sampled control, torque rate and magnitude limits). Exactly 0 in continuous control
+    /// without limits.
+    pub hold: f64,
 }
 
 impl PowerTerms {
     /// The sum of all terms (W): the rate of the storage function.
     pub fn total(&self) -> f64 {
-        self.arm_damping + self.base_damping + self.port + self.moving_target + self.finite_n
+        self.arm_damping
+            + self.base_damping
+            + self.port
+            + self.moving_target
+            + self.finite_n
+            + self.hold
     }
+}
+
+/// The hold and limiter power `θ̇ᵀ(τ_applied − (τ_g + τ_c + τ_d))` (W) for arm rates
+/// `theta_dot` (rad/s, m/s), the applied arm torques and the law's output at the same state
+/// ([`PowerTerms::hold`]).
+pub fn hold_power(theta_dot: &[f64], applied: &[f64], law: &ControlOutput) -> f64 {
+    let (g, c, d) =
+        (law.tau_gravity.as_slice(), law.tau_stiffness.as_slice(), law.tau_damping.as_slice());
+    let mut p = 0.0;
+    for i in 0..theta_dot.len() {
+        // Summed as the law sums τ, so that an unlimited τ gives exactly 0.
+        p += theta_dot[i] * (applied[i] - (g[i] + c[i] + d[i]));
+    }
+    p
 }
 
 /// The storage function `V` (J) of the closed loop at plant state `(q, q̇)`, with the

@@ -16,7 +16,7 @@ pub mod trace;
 
 use nalgebra::DVector;
 
-use crate::controller::energy::{storage_function_after_kinematics, PowerTerms};
+use crate::controller::energy::{hold_power, storage_function_after_kinematics, PowerTerms};
 use crate::controller::planar::PlanarPath;
 use crate::controller::{ControlError, Controller, TaskPotential};
 use crate::data::Data;
@@ -45,8 +45,9 @@ pub enum ControlMode {
     /// At every integrator stage (continuous time, as the paper's analysis assumes). The
     /// energy audit closes to integration accuracy.
     Continuous,
-    /// Sampled at `rate` (Hz) with zero-order hold, as on a real robot. The audit's
-    /// balance then holds only approximately.
+    /// Sampled at `rate` (Hz) with zero-order hold, as on a real robot. The audit then
+    /// evaluates the law afresh at every stage (a copy of the controller, never applied)
+    /// and integrates the hold power `θ̇ᵀ(τ_held − τ_law)`, so it closes as well.
     Sampled {
         /// Control rate (Hz).
         rate: f64,
@@ -144,7 +145,7 @@ pub struct Simulation {
     q: DVector<f64>,
     q_dot: DVector<f64>,
     /// ∫ power terms dt (J), integrated with the state.
-    energy: [f64; 5],
+    energy: [f64; POWER_TERMS],
     /// Storage function at t = 0 (J).
     storage_initial: f64,
     // Scratch.
@@ -152,7 +153,7 @@ pub struct Simulation {
     stage_v: DVector<f64>,
     k_q: [DVector<f64>; 4],
     k_v: [DVector<f64>; 4],
-    k_e: [[f64; 5]; 4],
+    k_e: [[f64; POWER_TERMS]; 4],
     tau_full: DVector<f64>,
     tau_ext: DVector<f64>,
     theta: DVector<f64>,
@@ -180,6 +181,9 @@ pub struct Simulation {
     /// error is then read from the in-plane placements).
     state_in_plane: bool,
     trace: Trace,
+    /// Sampled control with the audit: a copy of the controller that evaluates the law at
+    /// every stage for the audit only (never applied); `None` otherwise.
+    audit_controller: Option<Box<Controller>>,
 }
 
 /// The quantities of one evaluation of the closed-loop vector field.
@@ -272,13 +276,13 @@ impl Simulation {
             plant_data: Data::new(&plant),
             inputs,
             time: 0.0,
-            energy: [0.0; 5],
+            energy: [0.0; POWER_TERMS],
             storage_initial: 0.0,
             stage_q: z(),
             stage_v: z(),
             k_q: [z(), z(), z(), z()],
             k_v: [z(), z(), z(), z()],
-            k_e: [[0.0; 5]; 4],
+            k_e: [[0.0; POWER_TERMS]; 4],
             tau_full: z(),
             tau_ext: z(),
             theta: DVector::zeros(n),
@@ -302,6 +306,12 @@ impl Simulation {
             q: q0,
             q_dot: q_dot0,
             plant,
+            // Sampled control with the audit: the law is evaluated afresh at every stage by
+            // a copy, so that the storage function and the power terms belong to the stage's
+            // state while the applied torque stays the held one (see `field`).
+            audit_controller: (settings.energy_audit
+                && matches!(settings.control, ControlMode::Sampled { .. }))
+            .then(|| Box::new(controller.clone())),
             controller,
             settings,
         };
@@ -447,14 +457,35 @@ impl Simulation {
         }
         let mut sample = FieldSample::default();
         if audit {
+            // The law at this instant: the controller's own evaluation in continuous control;
+            // under sampled control a fresh one by the audit copy (the applied torque is the
+            // held one). The storage function and the power terms are then those of this
+            // state, and `hold` carries the applied torque's difference from the law.
+            let law = match self.audit_controller.as_deref_mut() {
+                Some(audit_controller) => {
+                    self.theta.as_mut_slice().copy_from_slice(&q.as_slice()[m..m + n]);
+                    self.theta_dot.as_mut_slice().copy_from_slice(&v.as_slice()[m..m + n]);
+                    self.base_true.as_mut_slice().copy_from_slice(&q.as_slice()[..m]);
+                    audit_controller
+                        .step(
+                            &self.theta,
+                            &self.theta_dot,
+                            &self.target[..tl],
+                            Some(&self.base_true),
+                        )
+                        .map_err(|source| SimulationError::Control { time: t, source })?;
+                    audit_controller
+                }
+                None => &mut self.controller,
+            };
             sample.storage = storage_function_after_kinematics(
                 &self.plant,
                 &mut self.plant_data,
                 q,
                 v,
-                self.controller.output(),
+                law.output(),
             );
-            sample.powers = self.controller.power_terms(
+            sample.powers = law.power_terms(
                 &self.plant,
                 q,
                 v,
@@ -463,6 +494,8 @@ impl Simulation {
                 &self.target_rate[..tl],
                 &mut self.rate_scratch,
             );
+            sample.powers.hold =
+                hold_power(&v.as_slice()[m..m + n], self.held_tau.as_slice(), law.output());
         }
         if accelerations_only {
             aba_accelerations(&self.plant, &mut self.plant_data, q, v, &self.tau_full)
@@ -555,7 +588,7 @@ impl Simulation {
                 for (i, v) in self.q_dot.as_mut_slice()[..nv].iter_mut().enumerate() {
                     *v += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
                 }
-                for j in 0..5 {
+                for j in 0..POWER_TERMS {
                     self.energy[j] += h / 6.0
                         * (self.k_e[0][j]
                             + 2.0 * self.k_e[1][j]
@@ -568,7 +601,7 @@ impl Simulation {
                     self.q_dot[i] += h * self.k_v[0][i];
                     self.q[i] += h * self.q_dot[i];
                 }
-                for j in 0..5 {
+                for j in 0..POWER_TERMS {
                     self.energy[j] += h * self.k_e[0][j];
                 }
             }
@@ -642,10 +675,14 @@ enum Which {
     Stage,
 }
 
-fn powers_array(p: &PowerTerms) -> [f64; 5] {
-    [p.arm_damping, p.base_damping, p.port, p.moving_target, p.finite_n]
+fn powers_array(p: &PowerTerms) -> [f64; POWER_TERMS] {
+    [p.arm_damping, p.base_damping, p.port, p.moving_target, p.finite_n, p.hold]
 }
 
-/// Names of the five power terms, in the order of the energy integrals.
-pub const POWER_TERM_NAMES: [&str; 5] =
-    ["arm_damping", "base_damping", "port", "moving_target", "finite_n"];
+/// How many power terms the audit integrates.
+pub const POWER_TERMS: usize = 6;
+
+/// Names of the power terms, in the order of the energy integrals (`hold`: the zero-order
+/// hold's and the torque limiter's power, [`PowerTerms::hold`]).
+pub const POWER_TERM_NAMES: [&str; POWER_TERMS] =
+    ["arm_damping", "base_damping", "port", "moving_target", "finite_n", "hold"];

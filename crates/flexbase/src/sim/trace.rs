@@ -39,7 +39,7 @@ pub(crate) struct Row<'a> {
     pub target: &'a [f64],
     pub true_error: &'a DVector<f64>,
     pub storage: f64,
-    pub energy: &'a [f64; 5],
+    pub energy: &'a [f64; super::POWER_TERMS],
     pub residual: f64,
     pub variant: Variant,
 }
@@ -50,7 +50,7 @@ impl Trace {
     /// `error_*` (the task error at the plant's true state, e(x_b, θ)), `controller_error_*`
     /// (the error the controller sees at its estimate, e(x̄_b, θ)), `e_t`, `e_r` (from the
     /// true error), `iterations`, `estimate_residual`, `contraction`,
-    /// `storage`, `energy_<term>` (5 integrals), `energy_residual`.
+    /// `storage`, `energy_<term>` (6 integrals), `energy_residual`.
     pub fn new(plant: &Model, task: &Task, rows: usize) -> Self {
         let (nv, m, n, r) = (plant.dof(), plant.base_dof(), plant.arm_dof(), task.dim());
         let mut columns = Vec::new();

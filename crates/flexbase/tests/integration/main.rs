@@ -1,5 +1,6 @@
 //! The flexbase integration tests: one binary, one module per concern.
 
+mod audit;
 mod common;
 mod controller;
 mod fuzz_targets;
