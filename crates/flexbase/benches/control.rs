@@ -37,6 +37,24 @@
 //! | plant RK4 step, paper model (planar) | 7,049 | | |
 //! | closed-loop step, paper simulation 1 (`closed_loop`) | 14,037 | | |
 //!
+//! **Session of 2026-12-16 (issue 13, the real-time API; issue 15, the audit and the
+//! law's discontinuities).** The step now records the good cycle for the fault policy,
+//! checks the fall-back's cross-fade and the gain blends by flags, and follows the planar
+//! task's winding. Re-measured with the same commands against a build of the previous tree
+//! (6f913b1) on the same day:
+//!
+//! | call | before | after |
+//! |---|---:|---:|
+//! | control step, paper model, N = 3 | 5,176 | 5,328 (+2.9 %) |
+//! | control step, bench_1p3, N = 3 | 5,179 | 5,331 (+2.9 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,374 | 33,649 (+0.8 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 33,781 | 34,057 (+0.8 %) |
+//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,046 | 14,150 (+0.7 %) |
+//!
+//! The table below is the previous session's. With the energy audit under sampled control
+//! the law is now evaluated at every RK4 stage (so that the balance closes), which makes an
+//! audited sampled run dearer than before; the benches run without the audit.
+//!
 //! Where the instructions went this session (closed-loop step 20,258 → 14,037, control
 //! step on the paper model 10,078 → 5,167; same commands before and after):
 //!
