@@ -35,6 +35,7 @@ pub mod data;
 pub mod dynamics;
 pub mod error;
 pub mod gravity;
+pub mod identify;
 pub mod io;
 pub mod jacobian;
 pub mod kinematics;

@@ -5,6 +5,7 @@ mod controller;
 mod fuzz_targets;
 mod golden;
 mod hardening;
+mod identify;
 mod identities;
 mod newton;
 mod nullspace;

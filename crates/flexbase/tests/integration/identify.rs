@@ -1,0 +1,260 @@
+//! Identification of the base (issue 14): fits against synthetic data with a known plant
+//! `K_b` the identifier is not told, the implicit-function derivatives against central
+//! differences, and bad data against its typed errors.
+
+use flexbase::identify::base_fit::{self, BaseFitSettings};
+use flexbase::identify::equilibrium::StaticEquilibrium;
+use flexbase::identify::parameters::{StiffnessParameters, StiffnessStructure};
+use flexbase::identify::synth::{self, PostureSampling};
+use flexbase::identify::tool_fit::{self, ToolFitSettings, ToolProblem};
+use flexbase::identify::{IdentifyError, StaticPosture, StiffnessFit};
+use flexbase::Model;
+use nalgebra::{DMatrix, DVector, Vector6};
+
+use crate::common::{panda_mobile_3dof, panda_mobile_6dof};
+
+/// IMU / motion-capture noise: 0.1 mm (prismatic), 0.1 mrad (revolute).
+fn sensor_noise(model: &Model) -> Vec<f64> {
+    model.joints()[..model.base_dof()].iter().map(|_| 1e-4).collect()
+}
+
+fn plant_with(model: &Model, k: DMatrix<f64>) -> Model {
+    model.with_base(k, model.base_damping().clone()).unwrap()
+}
+
+/// Every estimated entry within `sigmas` standard deviations of the truth.
+fn assert_within(
+    fit: &StiffnessFit,
+    params: &StiffnessParameters,
+    truth: &DMatrix<f64>,
+    sigmas: f64,
+) {
+    for (k, e) in fit.parameters.iter().enumerate() {
+        let (i, j) = params.entry(k);
+        let err = (e.value - truth[(i, j)]).abs();
+        assert!(
+            err <= sigmas * e.std,
+            "{}: {} vs truth {} (std {})",
+            e.name,
+            e.value,
+            truth[(i, j)],
+            e.std
+        );
+        assert!(e.lower_95 < e.value && e.value < e.upper_95);
+    }
+}
+
+#[test]
+fn noiseless_base_deflections_give_the_plant_stiffness_exactly() {
+    for (model, coupling) in [(flexbase::builtin::paper_model(), 0.0), (panda_mobile_3dof(), 0.2)] {
+        let truth = synth::perturbed_stiffness(model.base_stiffness(), 7, coupling);
+        let plant = plant_with(&model, truth.clone());
+        let postures = synth::random_postures(&model, 12, 3, &PostureSampling::default());
+        let m = model.base_dof();
+        let y = synth::base_deflections(&plant, &postures, &vec![0.0; m], &DVector::zeros(m), 1)
+            .unwrap();
+        let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+        let settings = BaseFitSettings { noise: sensor_noise(&model), ..Default::default() };
+        let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+        let rel = (&fit.stiffness - &truth).norm() / truth.norm();
+        assert!(rel < 1e-9, "{}: relative error {rel:e}", model.name());
+        assert!(fit.residual_rms < 1e-6);
+    }
+}
+
+#[test]
+fn panda_3dof_with_coupling_noise_and_heave_offset_is_recovered_within_its_intervals() {
+    let model = panda_mobile_3dof();
+    let truth = synth::perturbed_stiffness(model.base_stiffness(), 11, 0.2);
+    assert!(truth[(0, 2)].abs() > 0.0, "off-diagonal coupling in the plant");
+    let plant = plant_with(&model, truth.clone());
+    // Known vertical pulls at the tool (0, 100, 200 N) vary the heave load: without them,
+    // heave's zero and stiffness are one unknown.
+    let mut postures = synth::random_postures(&model, 24, 5, &PostureSampling::default());
+    for (i, p) in postures.iter_mut().enumerate() {
+        p.wrench[2] = -100.0 * (i % 3) as f64;
+    }
+    let offset = DVector::from_vec(vec![0.0123, 0.0, 0.0]);
+    let noise = sensor_noise(&model);
+    let y = synth::base_deflections(&plant, &postures, &noise, &offset, 9).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let settings = BaseFitSettings { noise, offsets: vec![0], ..Default::default() };
+    let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+    assert_within(&fit, &params, &truth, 4.0);
+    let o = &fit.offsets[0];
+    assert!((o.value - 0.0123).abs() < 4.0 * o.std, "offset {} ± {}", o.value, o.std);
+    assert!(
+        (0.5..2.0).contains(&fit.covariance.reduced_chi2),
+        "χ² {}",
+        fit.covariance.reduced_chi2
+    );
+}
+
+#[test]
+fn constant_heave_load_makes_offset_and_stiffness_inseparable_and_says_so() {
+    let model = panda_mobile_3dof();
+    let postures = synth::random_postures(&model, 20, 5, &PostureSampling::default());
+    let noise = sensor_noise(&model);
+    let y = synth::base_deflections(&model, &postures, &noise, &DVector::zeros(3), 2).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Diagonal, &[]);
+    let settings = BaseFitSettings { noise, offsets: vec![0], ..Default::default() };
+    let err = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, IdentifyError::RankDeficient { .. } | IdentifyError::Unobservable { .. }),
+        "{text}"
+    );
+    assert!(text.contains("K[base_z,base_z]") && text.contains("sensor zero"), "{text}");
+    assert!(text.contains("the same in every posture"), "{text}");
+}
+
+#[test]
+fn gravity_alone_does_not_identify_surge_sway_and_yaw_of_the_6dof_base() {
+    let model = panda_mobile_6dof();
+    let postures = synth::random_postures(&model, 20, 8, &PostureSampling::default());
+    let noise = sensor_noise(&model);
+    let y = synth::base_deflections(&model, &postures, &noise, &DVector::zeros(6), 4).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Diagonal, &[]);
+    let settings = BaseFitSettings { noise: noise.clone(), ..Default::default() };
+    let err = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap_err();
+    let text = err.to_string();
+    for joint in ["base_x", "base_y"] {
+        assert!(text.contains(&format!("K[{joint},{joint}]")), "{text}");
+        assert!(text.contains(&format!("no posture loads {joint}")), "{text}");
+    }
+    // Held fixed, the rest is identified.
+    let fixed = StiffnessParameters::new(&model, StiffnessStructure::Full, &[0, 1, 5]);
+    let fit = base_fit::fit(&model, &fixed, &postures, &y, &settings).unwrap();
+    assert_eq!(fit.parameters.len(), 6);
+    assert_within(&fit, &fixed, model.base_stiffness(), 4.0);
+}
+
+#[test]
+fn a_known_horizontal_force_makes_surge_and_sway_identifiable() {
+    let model = panda_mobile_6dof();
+    let truth = synth::perturbed_stiffness(model.base_stiffness(), 21, 0.0);
+    let plant = plant_with(&model, truth.clone());
+    let mut postures = synth::random_postures(&model, 30, 8, &PostureSampling::default());
+    for (i, p) in postures.iter_mut().enumerate() {
+        // A pull at the tool, 40 N horizontally, turning around with the posture index.
+        let a = i as f64 * 0.9;
+        p.wrench = Vector6::new(40.0 * a.cos(), 40.0 * a.sin(), 0.0, 0.0, 0.0, 0.0);
+    }
+    let noise = sensor_noise(&model);
+    let y = synth::base_deflections(&plant, &postures, &noise, &DVector::zeros(6), 6).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Diagonal, &[]);
+    let settings = BaseFitSettings { noise, ..Default::default() };
+    let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+    assert_within(&fit, &params, &truth, 4.0);
+}
+
+#[test]
+fn bad_static_data_gets_typed_errors() {
+    let model = flexbase::builtin::paper_model();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let settings = BaseFitSettings { noise: vec![1e-4], ..Default::default() };
+    let postures = synth::random_postures(&model, 4, 1, &PostureSampling::default());
+    let y = synth::base_deflections(&model, &postures, &[1e-4], &DVector::zeros(1), 1).unwrap();
+    // One posture, one equation, one unknown: no residual degrees of freedom.
+    let err = base_fit::fit(&model, &params, &postures[..1], &y[..1], &settings).unwrap_err();
+    assert!(matches!(err, IdentifyError::TooFewPostures { postures: 1, .. }), "{err}");
+    let mut bad = y.clone();
+    bad[2][0] = f64::NAN;
+    let err = base_fit::fit(&model, &params, &postures, &bad, &settings).unwrap_err();
+    assert!(matches!(err, IdentifyError::NonFinite { posture: 2, .. }), "{err}");
+    // Deflections of the wrong sign: the base would have to push the arm over.
+    let flipped: Vec<DVector<f64>> = y.iter().map(|v| -v).collect();
+    let err = base_fit::fit(&model, &params, &postures, &flipped, &settings).unwrap_err();
+    assert!(matches!(err, IdentifyError::NotPositiveDefinite { .. }), "{err}");
+    // The arm at one posture only, repeated: a rank-deficient design for two unknowns.
+    let same = vec![postures[0].clone(); 5];
+    let ys = vec![y[0].clone(); 5];
+    let settings = BaseFitSettings { noise: vec![1e-4], offsets: vec![0], ..Default::default() };
+    let err = base_fit::fit(&model, &params, &same, &ys, &settings).unwrap_err();
+    assert!(matches!(err, IdentifyError::RankDeficient { .. }), "{err}");
+}
+
+/// The tool-pose residual's Jacobian by the implicit-function theorem against central
+/// differences of the residual itself, with a wrench, rotations and a tracker offset.
+#[test]
+fn tool_pose_jacobian_matches_central_differences() {
+    let model = panda_mobile_3dof();
+    let truth = synth::perturbed_stiffness(model.base_stiffness(), 3, 0.2);
+    let plant = plant_with(&model, truth);
+    let mut postures = synth::random_postures(&model, 4, 2, &PostureSampling::default());
+    postures[1].wrench = Vector6::new(15.0, -10.0, -20.0, 1.0, 2.0, -0.5);
+    let measured = synth::tool_poses(&plant, &postures, 1e-4, Some(1e-4), 3).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let settings = ToolFitSettings { tracker_offset: true, ..Default::default() };
+    let mut problem = ToolProblem::new(&model, &params, &postures, &measured, &settings).unwrap();
+    let mut u = DVector::zeros(problem.unknowns());
+    u.rows_mut(0, 6).copy_from(&params.values(model.base_stiffness()));
+    u.rows_mut(6, 3).copy_from(&DVector::from_vec(vec![0.001, -0.002, 0.0005]));
+    let (_, jac, _) = problem.evaluate(&u, true).unwrap();
+    for k in 0..u.len() {
+        let h = if k < 6 { 1e-5 * params.scale(k) } else { 1e-7 };
+        let (mut up, mut down) = (u.clone(), u.clone());
+        up[k] += h;
+        down[k] -= h;
+        let (rp, _, _) = problem.evaluate(&up, false).unwrap();
+        let (rm, _, _) = problem.evaluate(&down, false).unwrap();
+        let fd = (rp - rm) / (2.0 * h);
+        let err = (&fd - jac.column(k)).norm();
+        assert!(
+            err <= 1e-5 * fd.norm().max(1e-9) + 1e-7,
+            "unknown {k}: |fd − ift| = {err:e} of {:e}",
+            fd.norm()
+        );
+    }
+}
+
+#[test]
+fn tool_poses_identify_the_panda_3dof_base() {
+    let model = panda_mobile_3dof();
+    let truth = synth::perturbed_stiffness(model.base_stiffness(), 13, 0.2);
+    let plant = plant_with(&model, truth.clone());
+    let sampling = PostureSampling { payloads: vec![0.0, 3.0], ..Default::default() };
+    let postures = synth::random_postures(&model, 20, 4, &sampling);
+    let measured = synth::tool_poses(&plant, &postures, 1e-4, Some(1e-4), 5).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let fit =
+        tool_fit::fit(&model, &params, &postures, &measured, &ToolFitSettings::default()).unwrap();
+    assert_within(&fit, &params, &truth, 4.0);
+    // Noiseless poses give the plant exactly.
+    let exact = synth::tool_poses(&plant, &postures, 0.0, Some(0.0), 5).unwrap();
+    let fit =
+        tool_fit::fit(&model, &params, &postures, &exact, &ToolFitSettings::default()).unwrap();
+    assert!((&fit.stiffness - &truth).norm() < 1e-7 * truth.norm(), "{} vs {truth}", fit.stiffness);
+}
+
+#[test]
+fn equilibrium_balances_the_base_and_its_sensitivity_matches_differences() {
+    let model = panda_mobile_3dof();
+    let k = synth::perturbed_stiffness(model.base_stiffness(), 1, 0.2);
+    let mut eq = StaticEquilibrium::new(&model, model.tool_frame().unwrap());
+    let theta = DVector::from_vec(vec![0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5]);
+    let w = Vector6::new(5.0, 3.0, -30.0, 0.5, -0.2, 0.1);
+    let x = eq.solve(&k, &theta, &w).unwrap();
+    let r = &k * &x - eq.base_load(&x, &theta, &w);
+    assert!(r.norm() < 1e-9, "residual {r}");
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let s = eq.sensitivity(&k, &params, &x, &theta, &w).unwrap();
+    let p = params.values(&k);
+    for c in 0..params.len() {
+        let h = 1e-4 * params.scale(c);
+        let (mut up, mut down) = (p.clone(), p.clone());
+        up[c] += h;
+        down[c] -= h;
+        let xp = eq.solve(&params.matrix(&up), &theta, &w).unwrap();
+        let xm = eq.solve(&params.matrix(&down), &theta, &w).unwrap();
+        let fd = (xp - xm) / (2.0 * h);
+        assert!(
+            (&fd - s.column(c)).norm() <= 1e-6 * fd.norm() + 1e-14,
+            "{c}: {fd} vs {}",
+            s.column(c)
+        );
+    }
+    // The posture convention: the same equilibrium as a StaticPosture carries it.
+    let posture = StaticPosture::new(theta.clone(), w);
+    assert_eq!(eq.solve(&k, &posture.theta, &posture.wrench).unwrap(), x);
+}
