@@ -9,6 +9,7 @@
 mod check;
 mod failure;
 mod figures;
+mod identify;
 mod inspect;
 mod model_arg;
 mod paper;
@@ -50,6 +51,8 @@ enum Command {
     /// Run a scenario over a grid of parameter values in parallel; write sweep.csv,
     /// sweep.json and a figure of the steady-state error.
     Sweep(sweep::SweepArgs),
+    /// Identify the base's K_b from measurements (or make synthetic ones): fit, synth.
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -73,5 +76,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Paper(args) => paper::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Identify(args) => identify::run(&args),
     }
 }

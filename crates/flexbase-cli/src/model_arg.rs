@@ -28,16 +28,22 @@ impl ModelArgs {
     /// Reads, parses, overlays and builds the model; every error is bad input and names
     /// the file.
     pub fn load(&self) -> Result<Model, Failure> {
+        let spec = self.spec_with_overlay()?;
+        spec.build().input_context(|| match &self.overlay {
+            None => format!("model `{}`", self.model),
+            Some(o) => format!("model `{}` with overlay `{}`", self.model, o.display()),
+        })
+    }
+
+    /// The model's description with the overlay applied, not yet built.
+    pub fn spec_with_overlay(&self) -> Result<ModelSpec, Failure> {
         let mut spec = self.spec()?;
         if let Some(path) = &self.overlay {
             let text = read(path, "overlay")?;
             io::apply_overlay(&mut spec, &text)
                 .input_context(|| format!("overlay file `{}`", path.display()))?;
         }
-        spec.build().input_context(|| match &self.overlay {
-            None => format!("model `{}`", self.model),
-            Some(o) => format!("model `{}` with overlay `{}`", self.model, o.display()),
-        })
+        Ok(spec)
     }
 
     fn spec(&self) -> Result<ModelSpec, Failure> {

@@ -154,7 +154,6 @@ pub fn analyze(
     let sigma = &svd.singular_values;
     let sigma_max = sigma.max();
     let dof = n - p;
-    let s = s2.sqrt();
     let name_of = |v: &DVector<f64>| {
         let mut text = describe_direction(v, names);
         let lead = v.iamax();
