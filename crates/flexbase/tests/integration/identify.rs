@@ -258,3 +258,132 @@ fn equilibrium_balances_the_base_and_its_sensitivity_matches_differences() {
     let posture = StaticPosture::new(theta.clone(), w);
     assert_eq!(eq.solve(&k, &posture.theta, &posture.wrench).unwrap(), x);
 }
+
+/// The closed loop: the proposed controller given the identified K_b against the one given
+/// the plant's own, on `scenario_text` built on `plant`; returns (matched, identified)
+/// final e_t (m).
+fn closed_loop_errors(scenario_text: &str, plant: &Model, identified: &DMatrix<f64>) -> (f64, f64) {
+    use flexbase::controller::Controller;
+    use flexbase::scenario::ScenarioSpec;
+    let run = |k: Option<&DMatrix<f64>>| {
+        let mut s =
+            ScenarioSpec::from_toml_str(scenario_text).unwrap().build(plant.clone()).unwrap();
+        if let Some(k) = k {
+            let c = &s.controller;
+            let model = c.model().with_base(k.clone(), c.model().base_damping().clone()).unwrap();
+            s.controller = Controller::new(model, c.task().clone(), c.settings().clone()).unwrap();
+        }
+        s.settings.record_every = 100;
+        let mut sim = s.into_simulation().unwrap();
+        sim.run(|_, _| {}).unwrap();
+        sim.trace().last("e_t").unwrap()
+    };
+    (run(None), run(Some(identified)))
+}
+
+/// Postures with known downward pulls at the tool (0, `step`, 2·`step` N in turn).
+fn postures_with_pulls(model: &Model, count: usize, seed: u64, step: f64) -> Vec<StaticPosture> {
+    let mut postures = synth::random_postures(model, count, seed, &PostureSampling::default());
+    let down = model.gravity().normalize();
+    for (i, p) in postures.iter_mut().enumerate() {
+        let f = down * step * (i % 3) as f64;
+        p.wrench[0] += f.x;
+        p.wrench[1] += f.y;
+        p.wrench[2] += f.z;
+    }
+    postures
+}
+
+#[test]
+fn the_identified_paper_base_closes_the_loop_within_twice_the_matched_error() {
+    let model = flexbase::builtin::paper_model();
+    // The plant 25 % softer than the model: the sweep's mismatch case.
+    let truth = DMatrix::from_element(1, 1, 7500.0);
+    let plant = plant_with(&model, truth.clone());
+    let postures = postures_with_pulls(&model, 40, 17, 50.0);
+    let y = synth::base_deflections(&plant, &postures, &[1e-4], &DVector::zeros(1), 23).unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let settings = BaseFitSettings { noise: vec![1e-4], ..Default::default() };
+    let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+    let (matched, identified) =
+        closed_loop_errors(flexbase::scenario::PAPER_SIM1, &plant, &fit.stiffness);
+    let (_, nominal) =
+        closed_loop_errors(flexbase::scenario::PAPER_SIM1, &plant, model.base_stiffness());
+    eprintln!(
+        "paper: K_b {} ± {} (truth 7500); e_t matched {matched:e}, identified {identified:e}, nominal {nominal:e}",
+        fit.parameters[0].value, fit.parameters[0].std
+    );
+    assert!(identified <= 2.0 * matched, "identified {identified:e} vs matched {matched:e}");
+    assert!(nominal > 10.0 * matched, "the nominal K_b must matter here: {nominal:e}");
+}
+
+#[test]
+fn the_identified_panda_3dof_base_closes_the_reach_within_twice_the_matched_error() {
+    let model = panda_mobile_3dof();
+    let truth = synth::perturbed_stiffness(model.base_stiffness(), 31, 0.2);
+    let plant = plant_with(&model, truth.clone());
+    let postures = postures_with_pulls(&model, 40, 19, 100.0);
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let text = include_str!("../../../../scenarios/panda3_reach_proposed.toml");
+    // Motion capture on the platform (0.1 mm, 0.1 mrad) with a known zero.
+    let noise = sensor_noise(&model);
+    let y = synth::base_deflections(&plant, &postures, &noise, &DVector::zeros(3), 29).unwrap();
+    let settings = BaseFitSettings { noise, ..Default::default() };
+    let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+    let (matched, identified) = closed_loop_errors(text, &plant, &fit.stiffness);
+    eprintln!("panda3 reach, base deflection: e_t matched {matched:e}, identified {identified:e}");
+    assert!(identified <= 2.0 * matched, "identified {identified:e} vs matched {matched:e}");
+}
+
+/// Coverage in CI, cheap: 40 seeded noise draws on the paper system and on the Panda's
+/// 3-DoF base (with an unknown heave zero); every 95 % interval must hold the truth in at
+/// least 80 % of them (the 200-draw study, `examples/identify_coverage.rs`, gives 90–98 %).
+#[test]
+fn intervals_cover_the_truth_over_seeded_noise_draws() {
+    let cases: Vec<(Model, DMatrix<f64>, Vec<usize>, DVector<f64>, f64)> = vec![
+        (
+            flexbase::builtin::paper_model(),
+            DMatrix::from_element(1, 1, 7500.0),
+            vec![],
+            DVector::zeros(1),
+            50.0,
+        ),
+        {
+            let model = panda_mobile_3dof();
+            let truth = synth::perturbed_stiffness(model.base_stiffness(), 11, 0.2);
+            (model, truth, vec![0], DVector::from_vec(vec![0.0123, 0.0, 0.0]), 100.0)
+        },
+    ];
+    for (model, truth, offsets, offset, pull) in cases {
+        let plant = plant_with(&model, truth.clone());
+        let postures = postures_with_pulls(&model, 20, 5, pull);
+        let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+        let noise = sensor_noise(&model);
+        let draws = 40;
+        let mut hits = vec![0; params.len()];
+        for seed in 0..draws {
+            let y =
+                synth::base_deflections(&plant, &postures, &noise, &offset, 500 + seed).unwrap();
+            let settings = BaseFitSettings {
+                noise: noise.clone(),
+                offsets: offsets.clone(),
+                ..Default::default()
+            };
+            let fit = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap();
+            for (k, e) in fit.parameters.iter().enumerate() {
+                let (i, j) = params.entry(k);
+                hits[k] += usize::from(e.lower_95 <= truth[(i, j)] && truth[(i, j)] <= e.upper_95);
+            }
+        }
+        for (k, h) in hits.iter().enumerate() {
+            let rate = *h as f64 / draws as f64;
+            assert!(
+                rate >= 0.8,
+                "{}: {} covered in {:.0} % of {draws} draws",
+                model.name(),
+                params.name(k),
+                100.0 * rate
+            );
+        }
+    }
+}
