@@ -963,3 +963,149 @@ fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
     assert!(doc["runs"][1]["error"].as_str().unwrap().contains("not finite"), "{}", doc["runs"][1]);
     assert!(dir.join("sweep_e_t.png").exists());
 }
+
+/// `identify synth` then `identify fit` on the paper system: the overlay written is
+/// loadable and holds the plant's K_b within its reported interval; the JSON has the
+/// documented keys; bad logs exit 2 naming the line and column.
+#[test]
+fn identify_synth_then_fit_recovers_the_plant_and_rejects_bad_logs() {
+    let dir = temp_dir("identify");
+    let log = dir.join("paper.csv");
+    let log_s = log.to_str().unwrap();
+    let out = flexbase(&[
+        "identify",
+        "synth",
+        "paper",
+        "--perturb",
+        "3",
+        "--postures",
+        "20",
+        "--vertical-forces",
+        "0,50,100",
+        "--out",
+        log_s,
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let truth_text = std::fs::read_to_string(dir.join("paper.plant.toml")).unwrap();
+    let truth: f64 = truth_text
+        .lines()
+        .find_map(|l| l.strip_prefix("stiffness = [["))
+        .and_then(|l| l.trim_end_matches("]]").parse().ok())
+        .expect("the plant overlay has a 1×1 stiffness");
+    let fit_dir = dir.join("fit");
+    let fit_s = fit_dir.to_str().unwrap();
+    let out = flexbase(&["identify", "fit", "paper", "--log", log_s, "--out", fit_s]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(fit_dir.join("identify.json")).unwrap())
+            .unwrap();
+    for key in [
+        "stiffness",
+        "damping",
+        "parameters",
+        "offsets",
+        "covariance",
+        "reduced_chi2",
+        "dof",
+        "postures",
+        "measurement",
+    ] {
+        assert!(doc.get(key).is_some(), "identify.json lacks `{key}`");
+    }
+    let p = &doc["parameters"][0];
+    let (lo, hi) = (p["lower_95"].as_f64().unwrap(), p["upper_95"].as_f64().unwrap());
+    assert!(lo <= truth && truth <= hi, "truth {truth} outside [{lo}, {hi}]");
+    assert_eq!(doc["postures"].as_array().unwrap().len(), 20);
+    for f in [
+        "identify.md",
+        "measured_vs_predicted_base_tilt.png",
+        "measured_vs_predicted_base_tilt.svg",
+    ] {
+        assert!(fit_dir.join(f).exists(), "{f} written");
+    }
+    // The overlay is ready to use: the model loads with it and has the identified K_b.
+    let overlay = fit_dir.join("identify.overlay.toml");
+    let json = json_ok(&["inspect", "paper", "--overlay", overlay.to_str().unwrap(), "--json"]);
+    assert!(json.get("dof").is_some());
+    assert!(std::fs::read_to_string(&overlay)
+        .unwrap()
+        .contains(&format!("{:?}", doc["stiffness"][0][0].as_f64().unwrap())));
+
+    // A NaN cell: its line (header = 1) and column.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
+    cells[3] = "NaN".into();
+    lines[3] = cells.join(",");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    fails_with_input_error(
+        &["identify", "fit", "paper", "--log", bad.to_str().unwrap(), "--out", fit_s],
+        &["line 4", "base_base_tilt [rad]", "not finite"],
+    );
+    // A wrong unit in the header.
+    let wrong = dir.join("unit.csv");
+    std::fs::write(&wrong, text.replacen("base_base_tilt [rad]", "base_base_tilt [deg]", 1))
+        .unwrap();
+    fails_with_input_error(
+        &["identify", "fit", "paper", "--log", wrong.to_str().unwrap(), "--out", fit_s],
+        &["line 1", "unit `deg`"],
+    );
+    // One posture: too few.
+    let one = dir.join("one.csv");
+    std::fs::write(&one, lines[..2].join("\n")).unwrap();
+    fails_with_input_error(
+        &["identify", "fit", "paper", "--log", one.to_str().unwrap(), "--out", fit_s],
+        &["too few postures"],
+    );
+}
+
+/// On the 6-DoF base, gravity alone leaves surge and sway unidentified: exit 2, naming
+/// them; with them held (`--fix`), the fit succeeds.
+#[test]
+fn identify_names_the_directions_gravity_does_not_load() {
+    let dir = temp_dir("identify6");
+    let log = dir.join("p6.csv");
+    let (urdf, overlay) =
+        (model_file("panda_mobile_6dof.urdf"), model_file("panda_mobile_6dof.overlay.toml"));
+    let out = flexbase(&[
+        "identify",
+        "synth",
+        &urdf,
+        "--overlay",
+        &overlay,
+        "--perturb",
+        "2",
+        "--coupling",
+        "0",
+        "--out",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let fit_dir = dir.join("fit");
+    let base = [
+        "identify",
+        "fit",
+        &urdf,
+        "--overlay",
+        &overlay,
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        fit_dir.to_str().unwrap(),
+        "--structure",
+        "diagonal",
+    ];
+    fails_with_input_error(
+        &base,
+        &["not identifiable", "no posture loads base_x", "no posture loads base_y"],
+    );
+    let mut fixed = base.to_vec();
+    fixed.extend(["--fix", "base_x,base_y,base_yaw"]);
+    let out = flexbase(&fixed);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    fails_with_input_error(
+        &[&base[..], &["--fix", "joint9"]].concat(),
+        &["--fix", "`joint9` is not a base joint"],
+    );
+}
