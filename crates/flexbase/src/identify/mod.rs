@@ -48,6 +48,7 @@
 
 pub mod base_fit;
 pub mod equilibrium;
+pub mod free_decay;
 pub mod log;
 pub mod parameters;
 pub mod synth;

@@ -52,6 +52,8 @@ pub struct StiffnessParameters {
     joints: Vec<String>,
     /// Base joint kinds (for units).
     kinds: Vec<JointKind>,
+    /// `K` for stiffness, `D` for damping (names and units).
+    symbol: char,
 }
 
 /// The unit of a stiffness entry between base coordinates of kinds `a` and `b`.
@@ -93,7 +95,17 @@ impl StiffnessParameters {
         }
         let joints = model.joints()[..m].iter().map(|j| j.name.clone()).collect();
         let kinds = model.joints()[..m].iter().map(|j| j.kind).collect();
-        Self { m, entries, nominal: model.base_stiffness().clone(), joints, kinds }
+        Self { m, entries, nominal: model.base_stiffness().clone(), joints, kinds, symbol: 'K' }
+    }
+
+    /// The same entries of the base damping `D_b` instead (nominal: the model's `D_b`),
+    /// named `D[a,b]` with units N·s/m, N·m·s/rad, N·s/rad.
+    #[track_caller]
+    pub fn damping(model: &Model, structure: StiffnessStructure, fixed: &[usize]) -> Self {
+        let mut p = Self::new(model, structure, fixed);
+        p.nominal = model.base_damping().clone();
+        p.symbol = 'D';
+        p
     }
 
     /// Number of parameters.
@@ -134,13 +146,22 @@ impl StiffnessParameters {
     /// `K[a,b]`, the name of parameter `k`.
     pub fn name(&self, k: usize) -> String {
         let (i, j) = self.entries[k];
-        format!("K[{},{}]", self.joints[i], self.joints[j])
+        format!("{}[{},{}]", self.symbol, self.joints[i], self.joints[j])
     }
 
     /// The unit of parameter `k` (`N/m`, `N*m/rad` or `N/rad`).
     pub fn unit(&self, k: usize) -> &'static str {
         let (i, j) = self.entries[k];
-        stiffness_unit(self.kinds[i], self.kinds[j])
+        let unit = stiffness_unit(self.kinds[i], self.kinds[j]);
+        if self.symbol == 'D' {
+            match unit {
+                "N/m" => "N*s/m",
+                "N*m/rad" => "N*m*s/rad",
+                _ => "N*s/rad",
+            }
+        } else {
+            unit
+        }
     }
 
     /// The parameter vector of the symmetric matrix `k_b`.
@@ -171,11 +192,17 @@ impl StiffnessParameters {
         out
     }
 
-    /// The natural scale of parameter `k`: `sqrt(K_nom[i,i]·K_nom[j,j])` (its unit). Relative
+    /// The natural scale of parameter `k`: `sqrt(K_nom[i,i]·K_nom[j,j])` (its unit; 1 when
+    /// the nominal diagonal is zero). Relative
     /// uncertainties and observability are judged in these units.
     pub fn scale(&self, k: usize) -> f64 {
         let (i, j) = self.entries[k];
-        (self.nominal[(i, i)].abs() * self.nominal[(j, j)].abs()).sqrt().max(f64::MIN_POSITIVE)
+        let s = (self.nominal[(i, i)].abs() * self.nominal[(j, j)].abs()).sqrt();
+        if s > 0.0 {
+            s
+        } else {
+            1.0
+        }
     }
 
     /// Whether base coordinate `j` appears in some parameter.

@@ -232,3 +232,65 @@ pub fn tool_poses(
         })
         .collect()
 }
+
+/// A ring-down of `plant`'s base with the arm locked at `theta`: from the static
+/// equilibrium, a push gives the base the rate `push` (m/s, rad/s per coordinate); the
+/// full nonlinear base dynamics `M_bb ẍ + h_b(q, q̇) + K_b x + D_b ẋ = 0` (θ̇ = 0; flexbase's
+/// CRBA and RNEA) are integrated by RK4 with steps of `dt / substeps`, and sampled every
+/// `dt` seconds for `duration` seconds with Gaussian noise `noise` (per coordinate).
+/// Returns the sample times (s) and deflections (m, rad).
+///
+/// # Errors
+/// No static equilibrium at `theta`, or a singular base mass matrix.
+pub fn free_decay(
+    plant: &Model,
+    theta: &DVector<f64>,
+    push: &DVector<f64>,
+    duration: f64,
+    dt: f64,
+    noise: &[f64],
+    seed: u64,
+) -> Result<(Vec<f64>, Vec<DVector<f64>>), String> {
+    let (m, n) = (plant.base_dof(), plant.arm_dof());
+    let frame = plant.tool_frame().unwrap_or(plant.frames().len() - 1);
+    let mut eq = StaticEquilibrium::new(plant, frame);
+    let x_eq = eq.solve(plant.base_stiffness(), theta, &Vector6::zeros())?;
+    let mut data = crate::Data::new(plant);
+    let (k, d) = (plant.base_stiffness().clone(), plant.base_damping().clone());
+    let mut accel = |x: &DVector<f64>, v: &DVector<f64>| -> Result<DVector<f64>, String> {
+        let mut q = DVector::zeros(m + n);
+        q.rows_mut(0, m).copy_from(x);
+        q.rows_mut(m, n).copy_from(theta);
+        let mut qd = DVector::zeros(m + n);
+        qd.rows_mut(0, m).copy_from(v);
+        let h = crate::nonlinear_effects(plant, &mut data, &q, &qd).rows(0, m).into_owned();
+        let mbb = crate::mass_matrix(plant, &mut data, &q).view((0, 0), (m, m)).into_owned();
+        let f = -(h + &k * x + &d * v);
+        mbb.cholesky()
+            .map(|c| c.solve(&f))
+            .ok_or_else(|| "the base mass matrix is singular".to_string())
+    };
+    let substeps = 10;
+    let h = dt / substeps as f64;
+    let samples = (duration / dt).floor() as usize + 1;
+    let mut rng = NoiseRng::new(seed);
+    let (mut x, mut v) = (x_eq, push.clone());
+    let mut times = Vec::with_capacity(samples);
+    let mut out = Vec::with_capacity(samples);
+    for s in 0..samples {
+        times.push(s as f64 * dt);
+        out.push(DVector::from_fn(m, |j, _| x[j] + noise[j] * rng.gaussian()));
+        for _ in 0..substeps {
+            let a1 = accel(&x, &v)?;
+            let (x2, v2) = (&x + &v * (h / 2.0), &v + &a1 * (h / 2.0));
+            let a2 = accel(&x2, &v2)?;
+            let (x3, v3) = (&x + &v2 * (h / 2.0), &v + &a2 * (h / 2.0));
+            let a3 = accel(&x3, &v3)?;
+            let (x4, v4) = (&x + &v3 * h, &v + &a3 * h);
+            let a4 = accel(&x4, &v4)?;
+            x += (&v + &v2 * 2.0 + &v3 * 2.0 + &v4) * (h / 6.0);
+            v += (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (h / 6.0);
+        }
+    }
+    Ok((times, out))
+}

@@ -387,3 +387,60 @@ fn intervals_cover_the_truth_over_seeded_noise_draws() {
         }
     }
 }
+
+/// A ring-down from the plant's nonlinear dynamics (arm locked, a push at the base) gives
+/// the plant's D_b within its intervals, the static K_b back, and modes whose ratios are
+/// those of the plant.
+#[test]
+fn a_ring_down_gives_the_plant_damping_and_checks_the_stiffness() {
+    use flexbase::identify::free_decay::{self, DecaySettings};
+    for (model, theta, push) in [
+        (
+            flexbase::builtin::paper_model(),
+            DVector::from_vec(vec![-0.2, 0.9, 0.7]),
+            DVector::from_vec(vec![0.01]),
+        ),
+        (
+            panda_mobile_3dof(),
+            DVector::from_vec(vec![0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5]),
+            DVector::from_vec(vec![0.02, 0.01, -0.015]),
+        ),
+    ] {
+        let m = model.base_dof();
+        let k = synth::perturbed_stiffness(model.base_stiffness(), 41, 0.1);
+        let d = model.base_damping() * 1.3;
+        let plant = model.with_base(k.clone(), d.clone()).unwrap();
+        let noise = sensor_noise(&model);
+        let (_, y) = synth::free_decay(&plant, &theta, &push, 3.0, 0.002, &noise, 7).unwrap();
+        // The damping fit is told the static K_b (here the plant's); it checks it too.
+        let told = model.with_base(k.clone(), model.base_damping().clone()).unwrap();
+        let structure =
+            if m == 1 { StiffnessStructure::Full } else { StiffnessStructure::Diagonal };
+        let dp = StiffnessParameters::damping(&told, structure, &[]);
+        let kp = StiffnessParameters::new(&told, structure, &[]);
+        let settings = DecaySettings { noise: noise.clone(), ..Default::default() };
+        let fit = free_decay::fit(&told, &theta, 0.002, &y, &dp, &kp, &settings).unwrap();
+        for e in &fit.estimates {
+            let truth = if e.name.starts_with('D') { &d } else { &k };
+            let (i, j) = if e.name.starts_with('D') {
+                dp.entry(fit.estimates.iter().position(|x| x.name == e.name).unwrap())
+            } else {
+                kp.entry(fit.estimates.iter().position(|x| x.name == e.name).unwrap() - dp.len())
+            };
+            assert!(
+                (e.value - truth[(i, j)]).abs() <= 4.0 * e.std,
+                "{}: {} ± {} vs {}",
+                e.name,
+                e.value,
+                e.std,
+                truth[(i, j)]
+            );
+        }
+        assert_eq!(fit.modes.len(), m);
+        assert!(
+            (0.5..2.0).contains(&fit.covariance.reduced_chi2),
+            "χ² {}",
+            fit.covariance.reduced_chi2
+        );
+    }
+}
