@@ -15,6 +15,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use flexbase::identify::base_fit::{self, BaseFitSettings};
+use flexbase::identify::free_decay::{self, DecayFit, DecaySettings};
 use flexbase::identify::log::{self, StaticLog};
 use flexbase::identify::parameters::{StiffnessParameters, StiffnessStructure};
 use flexbase::identify::synth::{self, PostureSampling};
@@ -98,6 +99,13 @@ struct FitArgs {
     /// Largest relative standard deviation of a reported stiffness direction.
     #[arg(long, default_value_t = flexbase::identify::uncertainty::DEFAULT_MAX_RELATIVE_STD, value_name = "R")]
     max_relative_std: f64,
+    /// A ring-down log (CSV: `time`, `base_<joint>`, `theta_<joint>`): fit D_b (with the
+    /// identified K_b) and check K_b against the modes.
+    #[arg(long, value_name = "FILE")]
+    decay: Option<PathBuf>,
+    /// Ring-down sensor noise, one value or one per base joint (m, rad); default 1e-4.
+    #[arg(long, value_name = "SIGMA[,…]")]
+    decay_noise: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -138,6 +146,16 @@ struct SynthArgs {
     /// Known vertical pulls at the tool (N, downwards), used in turn over the postures.
     #[arg(long, value_name = "F1,F2,…")]
     vertical_forces: Option<String>,
+    /// Also write a ring-down log `<stem>.decay.csv` at these arm angles (rad, m;
+    /// comma-separated), the base pushed to the rates `--push`.
+    #[arg(long, value_name = "T1,T2,…", allow_hyphen_values = true)]
+    decay_theta: Option<String>,
+    /// The push of the ring-down: base rates (m/s, rad/s), one per base joint.
+    #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
+    push: Option<String>,
+    /// The plant's D_b as the model's times this factor (ring-down).
+    #[arg(long, default_value_t = 1.0, value_name = "F")]
+    damping_scale: f64,
 }
 
 /// Runs `flexbase identify`.
@@ -274,17 +292,63 @@ fn fit(args: &FitArgs) -> Result<(), Failure> {
         }
     };
     let fit = result.input_context(|| format!("identifying K_b from `{}`", args.log.display()))?;
+    let decay = match &args.decay {
+        None => None,
+        Some(path) => Some(decay_fit(args, &model, &fit, structure, &fixed, path)?),
+    };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", args.out.display())))?;
-    let report = json_report(&model, &params, measure, &fit, &args.log);
+    let mut report = json_report(&model, &params, measure, &fit, &args.log);
+    let mut md = markdown_report(&model, &params, measure, &fit, &args.log);
+    let damping = match &decay {
+        None => model.base_damping().clone(),
+        Some((d, path, time)) => {
+            report["damping"] = json!(matrix_rows(&d.damping));
+            report["damping_source"] = json!(format!("ring-down `{}`", path.display()));
+            report["decay"] = json!({
+                "log": path.display().to_string(),
+                "estimates": d.estimates,
+                "stiffness": matrix_rows(&d.stiffness),
+                "equilibrium": d.equilibrium.as_slice(),
+                "modes": d.modes,
+                "reduced_chi2": d.covariance.reduced_chi2,
+                "residual_rms": d.residual_rms,
+                "iterations": d.iterations,
+            });
+            let _ = writeln!(md, "\n## Ring-down `{}`\n", path.display());
+            let _ = writeln!(
+                md,
+                "Reduced χ² {:.3}. Modes at the posture:\n",
+                d.covariance.reduced_chi2
+            );
+            for mo in &d.modes {
+                let _ = writeln!(
+                    md,
+                    "- {:.3} Hz, damping ratio {:.3}",
+                    mo.frequency_hz, mo.damping_ratio
+                );
+            }
+            let _ = writeln!(
+                md,
+                "\n| quantity | estimate | std | 95 % interval | unit |\n|---|---|---|---|---|"
+            );
+            for e in &d.estimates {
+                let _ = writeln!(
+                    md,
+                    "| `{}` | {:.6e} | {:.2e} | {:.6e} … {:.6e} | {} |",
+                    e.name, e.value, e.std, e.lower_95, e.upper_95, e.unit
+                );
+            }
+            let _ = writeln!(md, "\nThe `K` entries of the ring-down are a check of the static fit (M_bb ω²); the overlay keeps the static K_b and takes D_b from here.");
+            ring_down_figure(&args.out, &model, time, d)?;
+            d.damping.clone()
+        }
+    };
     write_json(&args.out.join("identify.json"), &report)?;
-    write(
-        &args.out.join("identify.md"),
-        &markdown_report(&model, &params, measure, &fit, &args.log),
-    )?;
+    write(&args.out.join("identify.md"), &md)?;
     write(
         &args.out.join("identify.overlay.toml"),
-        &overlay_fragment(&model, &fit.stiffness, model.base_damping(), &args.log),
+        &overlay_fragment(&model, &fit.stiffness, &damping, &args.log),
     )?;
     posture_figures(&args.out, &model, measure, &fit)?;
     println!(
@@ -300,6 +364,75 @@ fn fit(args: &FitArgs) -> Result<(), Failure> {
             "  {} = {:.6e} ± {:.2e} {} (95 %: {:.6e} … {:.6e})",
             e.name, e.value, e.std, e.unit, e.lower_95, e.upper_95
         );
+    }
+    Ok(())
+}
+
+/// The ring-down fit at the identified K_b: the fit, the log's path and its times.
+fn decay_fit(
+    args: &FitArgs,
+    model: &Model,
+    fit: &StiffnessFit,
+    structure: StiffnessStructure,
+    fixed: &[usize],
+    path: &Path,
+) -> Result<(DecayFit, PathBuf, Vec<f64>), Failure> {
+    let m = model.base_dof();
+    let text = read(path, "ring-down log")?;
+    let log = log::parse_decay_log(model, &text)
+        .input_context(|| format!("ring-down log `{}`", path.display()))?;
+    let Some(theta) = &log.theta else {
+        return Err(Failure::input(format!(
+            "ring-down log `{}`: needs the posture's `theta_<joint>` columns",
+            path.display()
+        )));
+    };
+    let noise = match &args.decay_noise {
+        None => vec![1e-4; m],
+        Some(t) => match numbers("--decay-noise", t)? {
+            v if v.len() == 1 => vec![v[0]; m],
+            v if v.len() == m => v,
+            v => {
+                return Err(Failure::input(format!(
+                    "--decay-noise: {} values; give one, or one per base joint ({m})",
+                    v.len()
+                )))
+            }
+        },
+    };
+    let told = model
+        .with_base(fit.stiffness.clone(), model.base_damping().clone())
+        .input_context(|| "the identified K_b")?;
+    let dp = StiffnessParameters::damping(&told, structure, fixed);
+    let kp = StiffnessParameters::new(&told, structure, fixed);
+    let dt = (log.time[log.time.len() - 1] - log.time[0]) / (log.time.len() - 1) as f64;
+    let settings = DecaySettings { noise, ..Default::default() };
+    let d = free_decay::fit(&told, theta, dt, &log.base, &dp, &kp, &settings)
+        .input_context(|| format!("fitting the ring-down `{}`", path.display()))?;
+    Ok((d, path.to_path_buf(), log.time))
+}
+
+/// The ring-down, measured (dashed) and fitted (solid), per base joint.
+fn ring_down_figure(out: &Path, model: &Model, time: &[f64], d: &DecayFit) -> Result<(), Failure> {
+    let m = model.base_dof();
+    for j in 0..m {
+        let joint = &model.joints()[j];
+        let unit = flexbase::identify::parameters::coordinate_unit(joint.kind);
+        let predicted: Vec<f64> = d.predicted.iter().map(|y| y[j]).collect();
+        let measured = d.measured.iter().map(|y| y[j]).collect::<Vec<f64>>();
+        figures::line_plot(
+            &out.join(format!("ring_down_{}", joint.name)),
+            &format!("{}: ring-down of {}", model.name(), joint.name),
+            "the measured base deflection (dashed) and the fitted linearised response (solid)",
+            "time [s]",
+            &format!("{} [{unit}]", joint.name),
+            &[
+                Series { label: "measured".into(), x: time, y: &measured, dashed: true },
+                Series { label: "fitted".into(), x: time, y: &predicted, dashed: false },
+            ],
+            false,
+        )
+        .map_err(|e| Failure::Run(e.context("writing the ring-down figure")))?;
     }
     Ok(())
 }
@@ -608,6 +741,56 @@ fn synth_log(args: &SynthArgs) -> Result<(), Failure> {
         log.postures.len(),
         truth.display()
     );
+    if let Some(text) = &args.decay_theta {
+        let theta = DVector::from_vec(numbers("--decay-theta", text)?);
+        if theta.len() != model.arm_dof() {
+            return Err(Failure::input(format!(
+                "--decay-theta: {} values, the arm has {}",
+                theta.len(),
+                model.arm_dof()
+            )));
+        }
+        let push = match &args.push {
+            Some(t) => DVector::from_vec(numbers("--push", t)?),
+            None => DVector::from_element(m, 0.01),
+        };
+        if push.len() != m {
+            return Err(Failure::input(format!("--push: {} values, the base has {m}", push.len())));
+        }
+        if !(args.damping_scale.is_finite() && args.damping_scale > 0.0) {
+            return Err(Failure::input(format!(
+                "--damping-scale: {} must be positive",
+                args.damping_scale
+            )));
+        }
+        let plant = plant
+            .with_base(plant.base_stiffness().clone(), plant.base_damping() * args.damping_scale)
+            .input_context(|| "--damping-scale")?;
+        let (time, base) = synth::free_decay(
+            &plant,
+            &theta,
+            &push,
+            3.0,
+            0.002,
+            &vec![args.noise; m],
+            args.seed ^ 0x5EED,
+        )
+        .map_err(|e| Failure::run(format!("the ring-down: {e}")))?;
+        let path = args.out.with_extension("decay.csv");
+        write(
+            &path,
+            &log::write_decay_log(&model, &log::DecayLog { time, base, theta: Some(theta) }),
+        )?;
+        write(
+            &truth,
+            &overlay_fragment(&model, plant.base_stiffness(), plant.base_damping(), &args.out)
+                .replace(
+                    "# Identified by `flexbase identify fit` from",
+                    "# The synthetic plant's base (the truth the fit is not told) for",
+                ),
+        )?;
+        println!("wrote the ring-down {} (3 s at 500 Hz)", path.display());
+    }
     Ok(())
 }
 

@@ -982,6 +982,9 @@ fn identify_synth_then_fit_recovers_the_plant_and_rejects_bad_logs() {
         "20",
         "--vertical-forces",
         "0,50,100",
+        "--decay-theta=-0.2,0.9,0.7",
+        "--push",
+        "0.05",
         "--out",
         log_s,
     ]);
@@ -994,7 +997,18 @@ fn identify_synth_then_fit_recovers_the_plant_and_rejects_bad_logs() {
         .expect("the plant overlay has a 1×1 stiffness");
     let fit_dir = dir.join("fit");
     let fit_s = fit_dir.to_str().unwrap();
-    let out = flexbase(&["identify", "fit", "paper", "--log", log_s, "--out", fit_s]);
+    let decay = dir.join("paper.decay.csv");
+    let out = flexbase(&[
+        "identify",
+        "fit",
+        "paper",
+        "--log",
+        log_s,
+        "--out",
+        fit_s,
+        "--decay",
+        decay.to_str().unwrap(),
+    ]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(fit_dir.join("identify.json")).unwrap())

@@ -75,6 +75,8 @@ pub struct DecayFit {
     pub modes: Vec<Mode>,
     /// The model's response at the samples (m, rad).
     pub predicted: Vec<DVector<f64>>,
+    /// The measured samples (m, rad).
+    pub measured: Vec<DVector<f64>>,
     /// Covariance of all unknowns (damping, stiffness, initial state, equilibrium).
     pub covariance: Covariance,
     /// Root-mean-square whitened residual.
@@ -410,6 +412,7 @@ pub fn fit(
     modes.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
     Ok(DecayFit {
         predicted: problem.response(&u),
+        measured: samples.to_vec(),
         damping: d,
         stiffness: k,
         estimates,
