@@ -44,6 +44,45 @@ enum IdentifyCommand {
     Fit(FitArgs),
     /// Write a synthetic static log from a plant the fit is not told.
     Synth(SynthArgs),
+    /// Propose N postures (D-optimal over random candidates within the joint limits, away
+    /// from singularities) for the chosen measurement; write them as a CSV to fill in.
+    Plan(PlanArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct PlanArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// The plan to write (CSV: `theta_<joint>` and wrench columns, one row per posture).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// The measurement the postures are for.
+    #[arg(long, value_enum, default_value = "base")]
+    measure: Measure,
+    /// Postures to propose.
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    postures: usize,
+    /// Random candidates to choose from.
+    #[arg(long, default_value_t = 300, value_name = "N")]
+    candidates: usize,
+    /// Seed of the candidates.
+    #[arg(long, default_value_t = 1, value_name = "SEED")]
+    seed: u64,
+    /// Sensor noise (m, rad), one standard deviation per coordinate.
+    #[arg(long, default_value_t = 1e-4, value_name = "SIGMA")]
+    noise: f64,
+    /// Tool measurement: the orientation is measured too.
+    #[arg(long)]
+    rotation: bool,
+    /// The estimated K_b: `full` or `diagonal`.
+    #[arg(long, default_value = "full", value_name = "full|diagonal")]
+    structure: String,
+    /// Base joints held at the model's stiffness, comma-separated.
+    #[arg(long, value_name = "J1,J2,…")]
+    fix: Option<String>,
+    /// Known vertical pulls at the tool (N), in turn over the candidates.
+    #[arg(long, value_name = "F1,F2,…")]
+    vertical_forces: Option<String>,
 }
 
 /// Which measurement a static log's fit uses.
@@ -163,6 +202,7 @@ pub fn run(args: &IdentifyArgs) -> Result<(), Failure> {
     match &args.command {
         IdentifyCommand::Fit(a) => fit(a),
         IdentifyCommand::Synth(a) => synth_log(a),
+        IdentifyCommand::Plan(a) => plan(a),
     }
 }
 
@@ -796,4 +836,84 @@ fn synth_log(args: &SynthArgs) -> Result<(), Failure> {
 
 fn spec_of(args: &ModelArgs) -> Result<flexbase::ModelSpec, Failure> {
     args.spec_with_overlay()
+}
+
+/// Adds the downward pulls `text` (N) in turn to the postures' wrenches.
+fn add_vertical_forces(
+    model: &Model,
+    postures: &mut [StaticPosture],
+    text: &str,
+) -> Result<(), Failure> {
+    let forces = numbers("--vertical-forces", text)?;
+    let down = model.gravity().normalize();
+    for (i, p) in postures.iter_mut().enumerate() {
+        let f = down * forces[i % forces.len()];
+        p.wrench[0] += f.x;
+        p.wrench[1] += f.y;
+        p.wrench[2] += f.z;
+    }
+    Ok(())
+}
+
+fn plan(args: &PlanArgs) -> Result<(), Failure> {
+    use flexbase::identify::design::{self, Measurement};
+    let model = args.model.load()?;
+    let m = model.base_dof();
+    if args.postures == 0 || args.candidates < args.postures {
+        return Err(Failure::input(format!(
+            "--postures {} and --candidates {}: need 1 ≤ postures ≤ candidates",
+            args.postures, args.candidates
+        )));
+    }
+    if !(args.noise.is_finite() && args.noise > 0.0) {
+        return Err(Failure::input(format!("--noise: {} must be positive", args.noise)));
+    }
+    let structure = StiffnessStructure::from_name(&args.structure).ok_or_else(|| {
+        Failure::input(format!("--structure: `{}`, expected `full` or `diagonal`", args.structure))
+    })?;
+    let fixed = base_joints(&model, "--fix", args.fix.as_deref())?;
+    let params = StiffnessParameters::new(&model, structure, &fixed);
+    let mut candidates =
+        synth::random_postures(&model, args.candidates, args.seed, &PostureSampling::default());
+    if let Some(text) = &args.vertical_forces {
+        add_vertical_forces(&model, &mut candidates, text)?;
+    }
+    let measurement = match args.measure {
+        Measure::Base => Measurement::Base { noise: vec![args.noise; m] },
+        Measure::Tool => Measurement::Tool {
+            position_noise: args.noise,
+            rotation_noise: args.rotation.then_some(args.noise),
+        },
+    };
+    let rows = design::information_rows(&model, &params, &candidates, &measurement)
+        .input_context(|| "the candidates")?;
+    let chosen = design::plan(&rows, args.postures).input_context(|| "the plan")?;
+    let random: Vec<usize> = (0..args.postures).collect();
+    let np = params.len();
+    let info =
+        random.iter().fold(DMatrix::zeros(np, np), |a, &i| a + rows[i].transpose() * &rows[i]);
+    let random_std: Vec<f64> = match info.cholesky() {
+        Some(c) => {
+            let inv = c.inverse();
+            (0..np).map(|k| inv[(k, k)].sqrt()).collect()
+        }
+        None => vec![f64::INFINITY; np],
+    };
+    let postures: Vec<StaticPosture> =
+        chosen.chosen.iter().map(|&i| candidates[i].clone()).collect();
+    let text = log::write_static_log(&model, &StaticLog { postures, base: None, tool: None });
+    write(&args.out, &text)?;
+    println!(
+        "{} postures chosen from {} candidates for the {} measurement (noise {:e}); predicted relative standard deviation, plan vs {} random postures:",
+        args.postures,
+        args.candidates,
+        args.measure.name(),
+        args.noise,
+        args.postures
+    );
+    for k in 0..np {
+        println!("  {:<28} {:.2e}   {:.2e}", params.name(k), chosen.relative_std[k], random_std[k]);
+    }
+    println!("wrote {} (add the measurement columns, then `identify fit`)", args.out.display());
+    Ok(())
 }

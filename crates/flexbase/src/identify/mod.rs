@@ -47,6 +47,7 @@
 //! ```
 
 pub mod base_fit;
+pub mod design;
 pub mod equilibrium;
 pub mod free_decay;
 pub mod log;

@@ -444,3 +444,69 @@ fn a_ring_down_gives_the_plant_damping_and_checks_the_stiffness() {
         );
     }
 }
+
+/// The D-optimal plan beats the same number of random postures, and its predicted
+/// standard deviations are the ones the fit then reports (to the noise in s²).
+#[test]
+fn planned_postures_carry_more_information_and_predict_the_fit_uncertainty() {
+    use flexbase::identify::design::{self, Measurement};
+    let model = panda_mobile_3dof();
+    let candidates = postures_with_pulls(&model, 150, 33, 100.0);
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    for measurement in [
+        Measurement::Base { noise: sensor_noise(&model) },
+        Measurement::Tool { position_noise: 1e-4, rotation_noise: Some(1e-4) },
+    ] {
+        let rows = design::information_rows(&model, &params, &candidates, &measurement).unwrap();
+        let plan = design::plan(&rows, 12).unwrap();
+        let first: Vec<usize> = (0..12).collect();
+        let random_info =
+            first.iter().fold(DMatrix::zeros(6, 6), |a, &i| a + rows[i].transpose() * &rows[i]);
+        let random_log_det = random_info
+            .clone()
+            .cholesky()
+            .unwrap()
+            .l()
+            .diagonal()
+            .iter()
+            .map(|d| 2.0 * d.ln())
+            .sum::<f64>();
+        assert!(
+            plan.log_det > random_log_det,
+            "{measurement:?}: plan {} vs random {random_log_det}",
+            plan.log_det
+        );
+        // Fit synthetic data at the planned postures: the reported std matches the plan's.
+        let chosen: Vec<StaticPosture> =
+            plan.chosen.iter().map(|&i| candidates[i].clone()).collect();
+        let fit = match &measurement {
+            Measurement::Base { noise } => {
+                let y =
+                    synth::base_deflections(&model, &chosen, noise, &DVector::zeros(3), 3).unwrap();
+                base_fit::fit(
+                    &model,
+                    &params,
+                    &chosen,
+                    &y,
+                    &BaseFitSettings { noise: noise.clone(), ..Default::default() },
+                )
+            }
+            Measurement::Tool { .. } => {
+                let y = synth::tool_poses(&model, &chosen, 1e-4, Some(1e-4), 3).unwrap();
+                tool_fit::fit(&model, &params, &chosen, &y, &ToolFitSettings::default())
+            }
+        }
+        .unwrap();
+        let s = fit.covariance.reduced_chi2.sqrt();
+        for (k, e) in fit.parameters.iter().enumerate() {
+            let predicted = plan.relative_std[k] * params.scale(k) * s;
+            assert!(
+                (e.std / predicted - 1.0).abs() < 0.05,
+                "{}: fit std {} vs plan {}",
+                e.name,
+                e.std,
+                predicted
+            );
+        }
+    }
+}
