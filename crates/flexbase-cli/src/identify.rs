@@ -606,6 +606,9 @@ fn overlay_fragment(model: &Model, k: &DMatrix<f64>, d: &DMatrix<f64>, log: &Pat
     s
 }
 
+/// One figure: its file stem, the (component, label) pairs drawn, the unit.
+type FigureGroup = (String, Vec<(usize, String)>, &'static str);
+
 /// Measured (dashed) against predicted (solid) per posture: one figure per base joint, or
 /// the tool position (and rotation vector).
 fn posture_figures(
@@ -618,7 +621,7 @@ fn posture_figures(
     let index: Vec<f64> = (0..n).map(|i| i as f64).collect();
     let column = |v: &[DVector<f64>], c: usize| -> Vec<f64> { v.iter().map(|x| x[c]).collect() };
     let fig = |e: anyhow::Error| Failure::Run(e.context("writing figures"));
-    let groups: Vec<(String, Vec<(usize, String)>, &str)> = match measure {
+    let groups: Vec<FigureGroup> = match measure {
         Measure::Base => model.joints()[..model.base_dof()]
             .iter()
             .enumerate()

@@ -163,7 +163,7 @@ pub fn analyze(
         text
     };
     let deficient: Vec<String> = (0..p)
-        .filter(|&i| !(sigma[i] > RANK_TOLERANCE * sigma_max))
+        .filter(|&i| sigma[i].is_nan() || sigma[i] <= RANK_TOLERANCE * sigma_max)
         .map(|i| name_of(&v_t.row(i).transpose()))
         .collect();
     if !deficient.is_empty() {
@@ -184,7 +184,7 @@ pub fn analyze(
         let mut weak = Vec::new();
         for i in 0..judged {
             let rel = eig.eigenvalues[i].max(0.0).sqrt();
-            if !(rel <= max_relative_std) {
+            if rel.is_nan() || rel > max_relative_std {
                 let mut v = DVector::zeros(p);
                 v.rows_mut(0, judged).copy_from(&eig.eigenvectors.column(i));
                 weak.push(format!("{} (relative uncertainty {rel:.1e})", name_of(&v)));

@@ -340,7 +340,9 @@ fn the_identified_panda_3dof_base_closes_the_reach_within_twice_the_matched_erro
 /// least 80 % of them (the 200-draw study, `examples/identify_coverage.rs`, gives 90–98 %).
 #[test]
 fn intervals_cover_the_truth_over_seeded_noise_draws() {
-    let cases: Vec<(Model, DMatrix<f64>, Vec<usize>, DVector<f64>, f64)> = vec![
+    // (model, plant K_b, offset coordinates, offsets, pull step)
+    type Case = (Model, DMatrix<f64>, Vec<usize>, DVector<f64>, f64);
+    let cases: Vec<Case> = vec![
         (
             flexbase::builtin::paper_model(),
             DMatrix::from_element(1, 1, 7500.0),
