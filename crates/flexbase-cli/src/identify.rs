@@ -145,6 +145,14 @@ struct FitArgs {
     /// Ring-down sensor noise, one value or one per base joint (m, rad); default 1e-4.
     #[arg(long, value_name = "SIGMA[,…]")]
     decay_noise: Option<String>,
+    /// What the uncertainty costs at the tool: run this scenario (built-in name or
+    /// `.toml`, on the same model) with plants drawn from the fit's covariance and the
+    /// controller given the identified K_b; report the final e_t.
+    #[arg(long, value_name = "SCENARIO")]
+    scenario: Option<String>,
+    /// Draws for `--scenario`.
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    samples: usize,
 }
 
 #[derive(clap::Args, Debug)]
@@ -384,6 +392,45 @@ fn fit(args: &FitArgs) -> Result<(), Failure> {
             d.damping.clone()
         }
     };
+    if let Some(name) = &args.scenario {
+        let mut loaded = crate::scenario_arg::load(name)?;
+        crate::scenario_arg::resolve_initial(&mut loaded.scenario, loaded.dir.as_deref(), 0)?;
+        let sc = &loaded.scenario;
+        if sc.plant.base_dof() != m || sc.plant.arm_dof() != model.arm_dof() {
+            return Err(Failure::input(format!(
+                "--scenario `{name}`: its model has {} base and {} arm DoF, the fit's {m} and {}",
+                sc.plant.base_dof(),
+                sc.plant.arm_dof(),
+                model.arm_dof()
+            )));
+        }
+        let cost = flexbase::identify::tool_cost::sampled_tool_error(
+            sc,
+            &params,
+            &fit.stiffness,
+            &fit.stiffness_covariance(),
+            args.samples,
+            1,
+        )
+        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("running `{name}`"))))?;
+        report["tool_cost"] = json!({
+            "scenario": name,
+            "samples": args.samples,
+            "e_t_at_estimate": cost.at_estimate,
+            "e_t_mean": cost.mean,
+            "e_t_p95": cost.p95,
+            "e_t_draws": cost.draws,
+        });
+        let _ = writeln!(
+            md,
+            "\n## What it costs at the tool\n\n`{name}` with the controller given the identified K_b and {} plants drawn from the fit's covariance: final e_t {:.2e} m on average, {:.2e} m at the 95th percentile ({:.2e} m if the plant were exactly the estimate).",
+            args.samples, cost.mean, cost.p95, cost.at_estimate
+        );
+        println!(
+            "  tool cost on `{name}`: e_t mean {:.2e} m, 95th percentile {:.2e} m over {} draws",
+            cost.mean, cost.p95, args.samples
+        );
+    }
     write_json(&args.out.join("identify.json"), &report)?;
     write(&args.out.join("identify.md"), &md)?;
     write(

@@ -53,6 +53,7 @@ pub mod free_decay;
 pub mod log;
 pub mod parameters;
 pub mod synth;
+pub mod tool_cost;
 pub mod tool_fit;
 pub mod uncertainty;
 

@@ -512,3 +512,36 @@ fn planned_postures_carry_more_information_and_predict_the_fit_uncertainty() {
         }
     }
 }
+
+/// The sampled cost at the tool: with a covariance of zero every draw is the estimate's
+/// run; with the fit's covariance the errors spread around it, and they grow with it.
+#[test]
+fn the_tool_cost_spreads_with_the_covariance() {
+    use flexbase::identify::tool_cost::sampled_tool_error;
+    use flexbase::scenario::ScenarioSpec;
+    let model = flexbase::builtin::paper_model();
+    let scenario = ScenarioSpec::from_toml_str(flexbase::scenario::PAPER_SIM1)
+        .unwrap()
+        .build(model.clone())
+        .unwrap();
+    let params = StiffnessParameters::new(&model, StiffnessStructure::Full, &[]);
+    let k = model.base_stiffness().clone();
+    let tiny =
+        sampled_tool_error(&scenario, &params, &k, &DMatrix::from_element(1, 1, 1e-12), 2, 1)
+            .unwrap();
+    for d in &tiny.draws {
+        assert!(
+            (d - tiny.at_estimate).abs() <= 1e-6 * tiny.at_estimate,
+            "{d} vs {}",
+            tiny.at_estimate
+        );
+    }
+    assert!(tiny.at_estimate > 0.0);
+    // 1 % and 10 % standard deviation of K_b.
+    let small = sampled_tool_error(&scenario, &params, &k, &DMatrix::from_element(1, 1, 1e4), 4, 2)
+        .unwrap();
+    let large = sampled_tool_error(&scenario, &params, &k, &DMatrix::from_element(1, 1, 1e6), 4, 2)
+        .unwrap();
+    assert!(large.mean > 3.0 * small.mean, "{} vs {}", large.mean, small.mean);
+    assert!(small.p95 >= small.mean && large.p95 >= large.mean);
+}
