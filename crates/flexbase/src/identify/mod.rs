@@ -21,6 +21,7 @@
 //! - [`uncertainty`]: covariance, 95 % intervals, and the directions of `K_b` the data do
 //!   not determine, named in words ([`IdentifyError::Unobservable`]).
 //! - [`design`]: D-optimal postures for either measurement.
+//! - [`tool_cost`]: what the uncertainty costs at the tool (sampled scenario runs).
 //! - [`log`]: the CSV logs (`name [unit]` header, as `trace.csv`); [`synth`]: synthetic
 //!   logs from a plant the identifier is not told.
 //!
