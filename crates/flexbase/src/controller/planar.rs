@@ -176,22 +176,27 @@ impl PlanarPath {
     /// The task error (m, m, rad) at the in-plane placements in `data.aba.planar` (those
     /// [`crate::aba_accelerations`] leaves for this path's model), as
     /// [`PlanarPoseTask`] computes it from the 3-D placements. Needs `applies`.
-    pub(crate) fn task_error(&self, data: &Data, target: &[f64], error: &mut [f64]) {
+    /// `center` is the task's [`PlanarPoseTask::angle_center`].
+    pub(crate) fn task_error(&self, data: &Data, target: &[f64], center: f64, error: &mut [f64]) {
         let carrier = &data.aba.planar.joints[self.body];
         let tool = carrier.position + rotate(carrier.turn, &self.offset);
         let r = rotate(carrier.turn, &self.axis);
         let angle = crate::math::atan2(self.task[1].dot(&r), self.task[0].dot(&r));
-        write_error(&self.task, &tool, angle, target, error);
+        write_error(&self.task, &tool, angle, center, target, error);
     }
 }
 
 /// The model's plane and the planar task, which [`PlanarPath::applies`] guarantees (both
-/// are fixed at construction).
+/// are fixed at construction). `None` cannot happen then; the callers still take the 3-D
+/// path on it rather than panic inside a control step.
 #[inline(always)]
-fn planar_parts<'a>(model: &'a Model, task: &'a Task) -> (&'a PlaneHint, &'a PlanarPoseTask) {
+fn planar_parts<'a>(
+    model: &'a Model,
+    task: &'a Task,
+) -> Option<(&'a PlaneHint, &'a PlanarPoseTask)> {
     match (model.hints().plane.as_ref(), task) {
-        (Some(plane), Task::Planar(task)) => (plane, task),
-        _ => unreachable!("the planar path applies only to a planar model and task"),
+        (Some(plane), Task::Planar(task)) => Some((plane, task)),
+        _ => None,
     }
 }
 
@@ -207,25 +212,21 @@ fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
 }
 
-/// The task error `(uᵀp − x₀, wᵀp − y₀, angle − φ₀ wrapped into (−π, π])` of a task
-/// frame at `tool` with task angle `angle` (as [`PlanarPoseTask`] computes it).
+/// The task error `(uᵀp − x₀, wᵀp − y₀, angle − φ₀ wrapped into (c − π, c + π])` of a task
+/// frame at `tool` with task angle `angle` and wrap centre `center` (as [`PlanarPoseTask`]
+/// computes it).
 #[inline(always)]
 fn write_error(
     task: &[Vector2<f64>; 2],
     tool: &Vector2<f64>,
     angle: f64,
+    center: f64,
     target: &[f64],
     error: &mut [f64],
 ) {
-    let tau = std::f64::consts::TAU;
-    let d = angle - target[2];
-    let mut wrapped = d - tau * (d / tau).round();
-    if wrapped <= -std::f64::consts::PI {
-        wrapped += tau;
-    }
     error[0] = task[0].dot(tool) - target[0];
     error[1] = task[1].dot(tool) - target[1];
-    error[2] = wrapped;
+    error[2] = super::task::wrap_angle_about(angle - target[2], center);
 }
 
 /// One task Jacobian column (rows u, w, angle) of a plane velocity `lin` and angle rate.
@@ -265,9 +266,11 @@ impl super::Controller {
     /// The 3-D placements in `self.data` are left as they were. With `capture` (needs
     /// `moved_applies`) it also records what [`Controller::evaluate_planar_moved`] reuses.
     pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool, capture: bool) {
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            return self.evaluate_direct(target, full, full);
+        };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
         let path = &mut self.planar;
         let joints = &plane.joints[..nv];
@@ -339,7 +342,8 @@ impl super::Controller {
                 };
             }
         }
-        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        let center = task.angle_center;
+        write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
         planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         if full {
             self.gravity_potential = -g.dot(&total) + path.potential_offset;
@@ -356,9 +360,11 @@ impl super::Controller {
     /// frame, the carried first moment, the arm's Jacobian columns and gravity vectors
     /// with it.
     pub(super) fn evaluate_planar_moved(&mut self, target: &[f64], full: bool) {
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            return self.evaluate_direct(target, full, full);
+        };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         self.q.rows_mut(0, m).copy_from(&self.x);
-        let (plane, task) = planar_parts(&self.model, &self.task);
         place_in_plane_prefix(plane, &mut self.data, &self.q, m);
         let path = &mut self.planar;
         let mv = &path.reference;
@@ -420,7 +426,8 @@ impl super::Controller {
         }
         path.tool = tool;
         let columns = if full { nv } else { m };
-        write_error(&path.task, &tool, tool_angle, target, self.eval.error.as_mut_slice());
+        let center = task.angle_center;
+        write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
         planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
         self.full_evaluation = full;
         for i in 0..m {
@@ -444,7 +451,12 @@ impl super::Controller {
     /// (the task angle is linear in the joint angles, so its second derivatives vanish).
     pub(super) fn planar_base_hessian(&mut self) {
         let m = self.model.base_dof();
-        let (plane, task) = planar_parts(&self.model, &self.task);
+        let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
+            // Unreachable (see `planar_parts`): K_b alone, a positive definite Hessian
+            // that keeps Newton's step a descent direction.
+            self.hessian.copy_from(self.model.base_stiffness());
+            return;
+        };
         let path = &self.planar;
         let joints = &plane.joints[..m];
         let work = &self.data.aba.planar.joints[..m];

@@ -1,5 +1,6 @@
 //! The flexbase integration tests: one binary, one module per concern.
 
+mod audit;
 mod common;
 mod controller;
 mod fuzz_targets;
@@ -11,6 +12,8 @@ mod newton;
 mod nullspace;
 mod panda;
 mod planar;
+mod pose_half_turn;
 mod properties;
+mod realtime;
 mod simulation;
 mod sweep;
