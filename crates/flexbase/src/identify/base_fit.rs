@@ -202,6 +202,21 @@ pub fn fit(
             assemble(&mut eq, params, postures, measured, offsets, &rows, &k_b, &o, &sigma2)?;
         let hints = hint_lists(params, offsets, &loads);
         if !checked {
+            // An offset on a coordinate whose load never changes is exactly inseparable
+            // from its stiffness, however many postures: say so before the noise (which
+            // makes the columns differ a little) can hide it.
+            let (_, constant) = load_hints(params, &loads);
+            let stuck: Vec<String> = offsets
+                .iter()
+                .filter_map(|&j| {
+                    constant[j]
+                        .as_ref()
+                        .map(|h| format!("K[{0},{0}] with offset[{0}] ({h})", joint_names[j]))
+                })
+                .collect();
+            if !stuck.is_empty() {
+                return Err(IdentifyError::RankDeficient { directions: stuck });
+            }
             // The design alone, before any step, with the stated noise taken as right: a
             // direction it cannot fix is not fitted at all (the fit would wander there).
             uncertainty::analyze(

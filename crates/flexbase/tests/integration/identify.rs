@@ -100,11 +100,9 @@ fn constant_heave_load_makes_offset_and_stiffness_inseparable_and_says_so() {
     let settings = BaseFitSettings { noise, offsets: vec![0], ..Default::default() };
     let err = base_fit::fit(&model, &params, &postures, &y, &settings).unwrap_err();
     let text = err.to_string();
-    assert!(
-        matches!(err, IdentifyError::RankDeficient { .. } | IdentifyError::Unobservable { .. }),
-        "{text}"
-    );
-    assert!(text.contains("K[base_z,base_z]") && text.contains("sensor zero"), "{text}");
+    assert!(matches!(err, IdentifyError::RankDeficient { .. }), "{text}");
+    assert!(text.contains("K[base_z,base_z] with offset[base_z]"), "{text}");
+    assert!(text.contains("sensor zero"), "{text}");
     assert!(text.contains("the same in every posture"), "{text}");
 }
 
