@@ -6,6 +6,7 @@ mod controller;
 mod fuzz_targets;
 mod golden;
 mod hardening;
+mod identify;
 mod identities;
 mod newton;
 mod nullspace;
