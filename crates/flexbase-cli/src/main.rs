@@ -9,6 +9,7 @@
 mod check;
 mod failure;
 mod figures;
+mod identify;
 mod inspect;
 mod model_arg;
 mod paper;
@@ -52,6 +53,8 @@ enum Command {
     /// parallel (sharded for a batch engine, `sweep merge DIR…` joins shards); write
     /// sweep.csv, sweep.json, a figure of the steady-state error and a study summary.
     Sweep(sweep::SweepArgs),
+    /// Identify the base's K_b from measurements (or make synthetic ones): fit, synth.
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -75,5 +78,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Paper(args) => paper::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Identify(args) => identify::run(&args),
     }
 }

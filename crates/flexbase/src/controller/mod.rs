@@ -60,6 +60,10 @@ use crate::jacobian::frame_jacobian_columns;
 use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
 use crate::model::Model;
 
+/// `cos 85°`: a pose error whose quaternion scalar is below this turns by more than 170°
+/// ([`ControlOutput::target_near_half_turn`]).
+pub const NEAR_HALF_TURN_SCALAR: f64 = 0.087_155_742_747_658_14;
+
 /// Which base deflection the control law is evaluated at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Variant {
@@ -365,6 +369,11 @@ pub struct ControlOutput {
     pub base_next: DVector<f64>,
     /// Task error e(x̄, θ) (r).
     pub task_error: DVector<f64>,
+    /// The pose task's rotation error exceeds 170° (`η < cos 85°`): the restoring moment
+    /// weakens towards 180°, where it vanishes and the direction to turn is undefined (an
+    /// unstable equilibrium of the potential). Move the target in smaller steps, or blend it
+    /// ([`Controller::set_target`]). Always false for the planar and position tasks.
+    pub target_near_half_turn: bool,
     /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15),
     /// minus `V_n(θ)` with a null-space potential.
     pub potential_v0: f64,
@@ -597,6 +606,7 @@ impl Controller {
                 base_estimate: DVector::zeros(m),
                 base_next: DVector::zeros(m),
                 task_error: DVector::zeros(r),
+                target_near_half_turn: false,
                 potential_v0: 0.0,
                 task_potential: 0.0,
                 diagnostics: EstimatorDiagnostics::default(),
@@ -648,10 +658,14 @@ impl Controller {
     /// Forgets the warm-start state (the next cycle starts from 0) and the previous torque
     /// of the rate limit (the next cycle is not rate-limited).
     ///
-    /// Also forgets the fault history (the next faulty cycle before a good one commands
+    /// Also forgets the fault history, the planar task's winding (its angle error is
+    /// wrapped into (−π, π] again; see [`PlanarPoseTask`]) (the next faulty cycle before a good one commands
     /// zero torque), the fall-back state and any recovery blend; gain and target blends in
     /// progress keep going, and the stored target stays.
     pub fn reset(&mut self) {
+        if let Task::Planar(task) = &mut self.task {
+            task.angle_center = 0.0;
+        }
         self.warm.fill(0.0);
         self.has_last_tau = false;
         self.rt.reset();
@@ -830,6 +844,12 @@ impl Controller {
         if self.output.tau.iter().any(|t| !t.is_finite()) || !self.output.potential_v0.is_finite() {
             return Err(ControlError::NonFiniteOutput);
         }
+        if let Task::Planar(task) = &mut self.task {
+            // Follow the winding: the next cycle wraps its angle error about this one once
+            // it leaves (−π/2, π/2), so the law is continuous through ±π ([`PlanarPoseTask`]).
+            let e = self.output.task_error[2];
+            task.angle_center = if e.abs() > std::f64::consts::FRAC_PI_2 { e } else { 0.0 };
+        }
         self.apply_limits(dt);
         if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
             self.fixed_base_gravity(theta);
@@ -998,6 +1018,7 @@ impl Controller {
         o.base_estimate.copy_from(&self.x);
         o.base_next.copy_from(&self.x_new);
         o.task_error.copy_from(&self.eval.error);
+        o.target_near_half_turn = self.eval.orientation_scalar < NEAR_HALF_TURN_SCALAR;
         o.task_potential = self.eval.potential;
         // V_0 = ½ xᵀK_b x + V_g(x, θ) − V_c(x, θ)
         let k = self.model.base_stiffness();

@@ -1,15 +1,18 @@
 //! The flexbase integration tests: one binary, one module per concern.
 
+mod audit;
 mod common;
 mod controller;
 mod fuzz_targets;
 mod golden;
 mod hardening;
+mod identify;
 mod identities;
 mod newton;
 mod nullspace;
 mod panda;
 mod planar;
+mod pose_half_turn;
 mod properties;
 mod realtime;
 mod simulation;

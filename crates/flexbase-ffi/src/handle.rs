@@ -1,0 +1,521 @@
+//! The object behind the C handle: a [`Controller`] with every buffer the C calls need,
+//! the stored target, scenario data for simulations and the last-error message.
+
+use std::ffi::c_char;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+
+use flexbase::controller::realtime::{FaultAction, StepError, StepInfo};
+use flexbase::controller::{
+    ControlError, Controller, ControllerConfigError, EstimateStatus, TaskPotential,
+};
+use flexbase::scenario::{
+    ModelRef, RawController, RawModelRef, Scenario, ScenarioError, ScenarioSpec,
+};
+use flexbase::sim::Signal;
+use flexbase::{builtin, io, Model};
+use nalgebra::DVector;
+
+use crate::error_buffer::MessageBuffer;
+use crate::{FlexbaseEstimateStatus, FlexbaseFaultAction, FlexbaseStatus, FlexbaseStepInfo};
+
+/// The sizes of a handle's arrays.
+#[derive(Clone, Copy, Debug)]
+pub struct Dims {
+    /// Arm joints n.
+    pub arm_dof: usize,
+    /// Base DoF m.
+    pub base_dof: usize,
+    /// Task dimension r.
+    pub task_dim: usize,
+    /// Target length.
+    pub target_len: usize,
+}
+
+/// What a scenario adds to a controller: its initial state and target signal.
+#[derive(Debug)]
+struct ScenarioData {
+    /// Initial `(q0, q̇0)`, or `None` when the scenario starts `from_scenario`.
+    initial: Option<(Vec<f64>, Vec<f64>)>,
+    target: Signal,
+    /// Scratch for the signal's rate (not returned).
+    target_rate: Vec<f64>,
+}
+
+/// An opaque controller handle (C: `FlexbaseController*`), created by
+/// `flexbase_controller_new_*` and freed by `flexbase_controller_free`.
+#[derive(Debug)]
+pub struct FlexbaseController {
+    controller: Controller,
+    dims: Dims,
+    /// The last torque written to a caller (held on a caught panic).
+    last_tau: Vec<f64>,
+    scenario: Option<ScenarioData>,
+    error: MessageBuffer,
+    poisoned: bool,
+}
+
+type Creation = Result<FlexbaseController, (FlexbaseStatus, String)>;
+
+fn config_error(e: impl Display) -> (FlexbaseStatus, String) {
+    (FlexbaseStatus::InvalidConfig, e.to_string())
+}
+
+fn read_file(path: &Path, what: &str) -> Result<String, (FlexbaseStatus, String)> {
+    std::fs::read_to_string(path).map_err(|e| {
+        (FlexbaseStatus::InvalidText, format!("cannot read {what} file `{}`: {e}", path.display()))
+    })
+}
+
+/// Loads the scenario's model, resolving relative paths against `dir`.
+fn load_model(spec: &ScenarioSpec, dir: Option<&str>) -> Result<Model, (FlexbaseStatus, String)> {
+    let rel = |p: &str| match dir {
+        Some(d) => Path::new(d).join(p),
+        None => PathBuf::from(p),
+    };
+    match spec.model_ref().map_err(config_error)? {
+        ModelRef::Builtin(name) => builtin::model(&name).ok_or_else(|| {
+            config_error(format!(
+                "`model.builtin`: unknown built-in model `{name}` (expected one of {})",
+                builtin::BUILTIN_MODELS.join(", ")
+            ))
+        }),
+        ModelRef::File { path, overlay } => {
+            let model_path = rel(&path);
+            let text = read_file(&model_path, "model")?;
+            let overlay_text = match &overlay {
+                Some(o) => Some(read_file(&rel(o), "overlay")?),
+                None => None,
+            };
+            let label = model_path.display();
+            if path.to_ascii_lowercase().ends_with(".urdf") {
+                io::model_from_urdf_str(&text, overlay_text.as_deref())
+                    .map_err(|e| config_error(format!("URDF file `{label}`: {e}")))
+            } else if overlay.is_some() {
+                Err(config_error("`model.overlay`: an overlay needs a `.urdf` model file"))
+            } else {
+                io::model_from_toml_str(&text)
+                    .map_err(|e| config_error(format!("model file `{label}`: {e}")))
+            }
+        }
+    }
+}
+
+/// Validates `spec`, loading its model relative to `dir`.
+pub(crate) fn build_scenario(
+    spec: &ScenarioSpec,
+    dir: Option<&str>,
+) -> Result<Scenario, (FlexbaseStatus, String)> {
+    let model = load_model(spec, dir)?;
+    spec.build(model).map_err(scenario_error)
+}
+
+/// A controller from URDF and overlay text and a `[controller]` table's text.
+pub(crate) fn controller_from_urdf(
+    urdf: &str,
+    overlay: Option<&str>,
+    controller_toml: &str,
+) -> Result<Controller, (FlexbaseStatus, String)> {
+    let model =
+        io::model_from_urdf_str(urdf, overlay).map_err(|e| config_error(format!("URDF: {e}")))?;
+    let raw: RawController = toml::from_str(controller_toml)
+        .map_err(|e| config_error(format!("controller settings: {e}")))?;
+    let spec = ScenarioSpec {
+        name: "flexbase-ffi".into(),
+        description: None,
+        model: RawModelRef { builtin: None, file: None, overlay: None },
+        plant: None,
+        controller: raw,
+        initial: Default::default(),
+        simulation: Default::default(),
+        target: Default::default(),
+        wrench: Default::default(),
+        output: Default::default(),
+    };
+    let scenario =
+        spec.build(model).map_err(|e| config_error(format!("controller settings: {e}")))?;
+    Ok(scenario.controller)
+}
+
+fn scenario_error(e: ScenarioError) -> (FlexbaseStatus, String) {
+    config_error(format!("scenario: {e}"))
+}
+
+impl FlexbaseController {
+    /// From a scenario file's text; `dir` resolves its relative model paths.
+    pub fn from_scenario(text: &str, dir: Option<&str>) -> Creation {
+        let spec = ScenarioSpec::from_toml_str(text).map_err(scenario_error)?;
+        let scenario = build_scenario(&spec, dir)?;
+        let initial = match scenario.from_scenario {
+            Some(_) => None,
+            None => Some((scenario.q0.as_slice().to_vec(), scenario.q_dot0.as_slice().to_vec())),
+        };
+        let target = scenario.inputs.target;
+        let mut stored = vec![0.0; target.len()];
+        let mut rate = vec![0.0; target.len()];
+        target.eval(0.0, &mut stored, &mut rate);
+        let mut controller = scenario.controller;
+        // The scenario's target at t = 0 is the stored target until the caller sets one.
+        controller.set_target(&stored, 0.0).map_err(config_error)?;
+        let data = ScenarioData { initial, target, target_rate: rate };
+        Ok(Self::with(controller, Some(data)))
+    }
+
+    /// From URDF and overlay text and a `[controller]` table's text.
+    pub fn from_urdf(urdf: &str, overlay: Option<&str>, controller_toml: &str) -> Creation {
+        let controller = controller_from_urdf(urdf, overlay, controller_toml)?;
+        Ok(Self::with(controller, None))
+    }
+
+    fn with(controller: Controller, scenario: Option<ScenarioData>) -> Self {
+        let model = controller.model();
+        let (n, m) = (model.arm_dof(), model.base_dof());
+        let task = controller.task();
+        let dims =
+            Dims { arm_dof: n, base_dof: m, task_dim: task.dim(), target_len: task.target_len() };
+        Self {
+            dims,
+            last_tau: vec![0.0; n],
+            scenario,
+            error: MessageBuffer::default(),
+            poisoned: false,
+            controller,
+        }
+    }
+
+    /// The array sizes.
+    pub fn dims(&self) -> Dims {
+        self.dims
+    }
+
+    /// The last error as a C string.
+    pub fn last_error_ptr(&self) -> *const c_char {
+        self.error.as_ptr()
+    }
+
+    /// Whether a panic was caught on this handle.
+    pub fn poisoned(&self) -> bool {
+        self.poisoned
+    }
+
+    /// Marks the handle unusable after a caught panic.
+    pub fn poison(&mut self) {
+        self.poisoned = true;
+        self.error.set(format_args!(
+            "flexbase panicked (a bug): this handle is poisoned; free it and create a new one"
+        ));
+    }
+
+    /// Writes the last torque written to a caller into `tau` (when the lengths match).
+    pub fn write_last_torque(&self, tau: &mut [f64]) {
+        if tau.len() == self.last_tau.len() {
+            tau.copy_from_slice(&self.last_tau);
+        }
+    }
+
+    /// Records a null-pointer error.
+    pub fn fail_null(&mut self, message: &str) -> FlexbaseStatus {
+        self.error.set(format_args!("{message}"));
+        FlexbaseStatus::NullPointer
+    }
+
+    fn fail(&mut self, status: FlexbaseStatus, message: impl Display) -> FlexbaseStatus {
+        self.error.set(format_args!("{message}"));
+        status
+    }
+
+    fn check_len(&mut self, name: &str, got: usize, expected: usize) -> Result<(), FlexbaseStatus> {
+        if got == expected {
+            return Ok(());
+        }
+        Err(self.fail(
+            FlexbaseStatus::WrongLength,
+            format_args!("`{name}` has {got} entries, expected {expected}"),
+        ))
+    }
+
+    /// One cycle with a sample.
+    pub fn step(
+        &mut self,
+        dt: f64,
+        theta: &[f64],
+        theta_dot: &[f64],
+        target: Option<&[f64]>,
+        base: Option<&[f64]>,
+        tau: &mut [f64],
+    ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        let result = self.controller.step_into(dt, theta, theta_dot, target, base, tau);
+        self.finish_step(result, tau)
+    }
+
+    /// A cycle without a sample: the fault policy (its `NoSample` error is the expected
+    /// outcome, `Ok` in C).
+    pub fn step_without_sample(
+        &mut self,
+        dt: f64,
+        tau: &mut [f64],
+    ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        let result = match self.controller.step_without_sample(dt, tau) {
+            Err(StepError { error: ControlError::NoSample, info }) => Ok(info),
+            other => other,
+        };
+        self.finish_step(result, tau)
+    }
+
+    fn finish_step(
+        &mut self,
+        result: Result<StepInfo, StepError>,
+        tau: &[f64],
+    ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        match result {
+            Ok(info) => {
+                self.last_tau.copy_from_slice(tau);
+                self.error.clear();
+                (FlexbaseStatus::Ok, step_info(&info))
+            }
+            Err(StepError { error, info }) => {
+                let tau_written =
+                    !matches!(error, ControlError::WrongLength { input: "tau_out", .. });
+                if tau_written {
+                    self.last_tau.copy_from_slice(tau);
+                }
+                let status = match error {
+                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    ControlError::NonFiniteInput { .. } => FlexbaseStatus::NonFiniteInput,
+                    ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
+                    ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
+                    ControlError::NoTarget => FlexbaseStatus::NoTarget,
+                    _ => FlexbaseStatus::Fault,
+                };
+                self.error
+                    .set(format_args!("{error} (fault policy: {})", info.fault_action.name()));
+                (status, step_info(&info))
+            }
+        }
+    }
+
+    /// Sets the stored target.
+    pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> FlexbaseStatus {
+        match self.controller.set_target(target, blend_time) {
+            Ok(()) => self.ok(),
+            Err(e) => {
+                let status = match e {
+                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    _ => FlexbaseStatus::NonFiniteInput,
+                };
+                self.fail(status, e)
+            }
+        }
+    }
+
+    /// Sets K_d.
+    pub fn set_task_stiffness(&mut self, stiffness: &[f64], blend_time: f64) -> FlexbaseStatus {
+        let result = self.controller.set_task_stiffness(stiffness, blend_time);
+        self.config_result(result)
+    }
+
+    /// Sets D_d.
+    pub fn set_task_damping(&mut self, damping: &[f64], blend_time: f64) -> FlexbaseStatus {
+        let result = self.controller.set_task_damping(damping, blend_time);
+        self.config_result(result)
+    }
+
+    /// Sets the null-space potential.
+    pub fn set_nullspace(
+        &mut self,
+        stiffness: &[f64],
+        damping: &[f64],
+        posture: &[f64],
+        blend_time: f64,
+    ) -> FlexbaseStatus {
+        let result = self.controller.set_nullspace(stiffness, damping, posture, blend_time);
+        self.config_result(result)
+    }
+
+    fn config_result(&mut self, result: Result<(), ControllerConfigError>) -> FlexbaseStatus {
+        match result {
+            Ok(()) => self.ok(),
+            Err(e) => {
+                let status = match e {
+                    ControllerConfigError::WrongSize { .. }
+                    | ControllerConfigError::WrongLimitLength { .. } => FlexbaseStatus::WrongLength,
+                    _ => FlexbaseStatus::InvalidGain,
+                };
+                self.fail(status, e)
+            }
+        }
+    }
+
+    fn ok(&mut self) -> FlexbaseStatus {
+        self.error.clear();
+        FlexbaseStatus::Ok
+    }
+
+    /// Forgets the dynamic state.
+    pub fn reset(&mut self) {
+        self.controller.reset();
+        self.error.clear();
+    }
+
+    /// The zero-error target at `theta` (allocates).
+    pub fn target_at(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
+        let d = self.dims;
+        if let Err(s) = self
+            .check_len("theta", theta.len(), d.arm_dof)
+            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))
+        {
+            return s;
+        }
+        if theta.iter().any(|v| !v.is_finite()) {
+            return self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite");
+        }
+        let target = self.controller.target_at(&DVector::from_column_slice(theta));
+        out.copy_from_slice(&target);
+        self.error.clear();
+        FlexbaseStatus::Ok
+    }
+
+    /// The target that holds the arm where it is at rest: the tool pose at the estimated
+    /// deflection, `f(x̄_b, θ)`, iterated to the fixed point `t = f(x̄_b(θ, t), θ)` (with
+    /// zero task error the estimate is the sag under gravity alone). Allocates; resets the
+    /// dynamic state afterwards and keeps the stored target (or stores the result when
+    /// there was none).
+    pub fn target_at_rest(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
+        let d = self.dims;
+        if let Err(s) = self
+            .check_len("theta", theta.len(), d.arm_dof)
+            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))
+        {
+            return s;
+        }
+        if theta.iter().any(|v| !v.is_finite()) {
+            return self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite");
+        }
+        let stored = self.controller.stored_target().map(<[f64]>::to_vec);
+        let model = self.controller.model().clone();
+        let mut data = flexbase::Data::new(&model);
+        let mut q = DVector::zeros(d.base_dof + d.arm_dof);
+        q.rows_mut(d.base_dof, d.arm_dof).copy_from_slice(theta);
+        let mut target = self.controller.target_at(&DVector::from_column_slice(theta));
+        let (zeros, mut tau) = (vec![0.0; d.arm_dof], vec![0.0; d.arm_dof]);
+        let mut result = FlexbaseStatus::Ok;
+        // The map t ↦ f(x̄_b(θ, t), θ) contracts as the estimate does; 50 passes reach
+        // rounding for any base the estimate handles.
+        for _ in 0..50 {
+            if let Err(e) =
+                self.controller.step_into(1e-3, theta, &zeros, Some(&target), None, &mut tau)
+            {
+                result = self.fail(FlexbaseStatus::NonFiniteOutput, e);
+                break;
+            }
+            let x = &self.controller.output().base_estimate;
+            q.rows_mut(0, d.base_dof).copy_from(x);
+            flexbase::forward_kinematics(&model, &mut data, &q);
+            let previous = target.clone();
+            self.controller.task().target_at(&data, &mut target);
+            if previous.iter().zip(&target).all(|(a, b)| (a - b).abs() <= 1e-15 * (1.0 + a.abs())) {
+                break;
+            }
+        }
+        self.controller.reset();
+        // The stored target as it was; without one, the result (what a caller seeds with).
+        let _ = self.controller.set_target(stored.as_deref().unwrap_or(&target), 0.0);
+        if result == FlexbaseStatus::Ok {
+            out.copy_from_slice(&target);
+            self.error.clear();
+        }
+        result
+    }
+
+    /// The last step's base deflection.
+    pub fn base_estimate(&mut self, out: &mut [f64]) -> FlexbaseStatus {
+        if let Err(s) = self.check_len("out", out.len(), self.dims.base_dof) {
+            return s;
+        }
+        out.copy_from_slice(self.controller.output().base_estimate.as_slice());
+        self.error.clear();
+        FlexbaseStatus::Ok
+    }
+
+    /// The scenario's initial state.
+    pub fn scenario_initial_state(&mut self, q: &mut [f64], q_dot: &mut [f64]) -> FlexbaseStatus {
+        let nv = self.dims.arm_dof + self.dims.base_dof;
+        if let Err(s) =
+            self.check_len("q", q.len(), nv).and_then(|_| self.check_len("q_dot", q_dot.len(), nv))
+        {
+            return s;
+        }
+        match self.scenario.as_ref().map(|s| s.initial.as_ref()) {
+            None => {
+                self.fail(FlexbaseStatus::Unsupported, "the handle was not made from a scenario")
+            }
+            Some(None) => self.fail(
+                FlexbaseStatus::Unsupported,
+                "the scenario starts `from_scenario`: its initial state is another run's end",
+            ),
+            Some(Some((q0, q_dot0))) => {
+                q.copy_from_slice(q0);
+                q_dot.copy_from_slice(q_dot0);
+                self.error.clear();
+                FlexbaseStatus::Ok
+            }
+        }
+    }
+
+    /// The scenario's target at `t`.
+    pub fn scenario_target(&mut self, t: f64, out: &mut [f64]) -> FlexbaseStatus {
+        if let Err(s) = self.check_len("target_out", out.len(), self.dims.target_len) {
+            return s;
+        }
+        if !t.is_finite() {
+            return self
+                .fail(FlexbaseStatus::NonFiniteInput, format_args!("t = {t} is not finite"));
+        }
+        match self.scenario.as_mut() {
+            None => {
+                self.fail(FlexbaseStatus::Unsupported, "the handle was not made from a scenario")
+            }
+            Some(s) => {
+                s.target.eval(t, out, &mut s.target_rate);
+                self.error.clear();
+                FlexbaseStatus::Ok
+            }
+        }
+    }
+}
+
+fn step_info(i: &StepInfo) -> FlexbaseStepInfo {
+    FlexbaseStepInfo {
+        fault_action: fault_action(i.fault_action) as u8,
+        fault_cycles: i.fault_cycles,
+        overrun: i.overrun,
+        estimate_status: estimate_status(i.status) as u8,
+        iterations: i.iterations.min(u32::MAX as usize) as u32,
+        converged: i.converged,
+        saturated: i.saturated,
+        fallback_weight: i.fallback_weight,
+        in_fallback: i.in_fallback,
+        blending: i.blending,
+    }
+}
+
+fn fault_action(a: FaultAction) -> FlexbaseFaultAction {
+    match a {
+        FaultAction::None => FlexbaseFaultAction::None,
+        FaultAction::Hold => FlexbaseFaultAction::Hold,
+        FaultAction::RampToGravity => FlexbaseFaultAction::RampToGravity,
+        FaultAction::Gravity => FlexbaseFaultAction::Gravity,
+        FaultAction::Zero => FlexbaseFaultAction::Zero,
+        FaultAction::Recovering => FlexbaseFaultAction::Recovering,
+    }
+}
+
+fn estimate_status(s: EstimateStatus) -> FlexbaseEstimateStatus {
+    match s {
+        EstimateStatus::Converged => FlexbaseEstimateStatus::Converged,
+        EstimateStatus::IterationLimit => FlexbaseEstimateStatus::IterationLimit,
+        EstimateStatus::NotContracting => FlexbaseEstimateStatus::NotContracting,
+        EstimateStatus::NonFinite => FlexbaseEstimateStatus::NonFinite,
+        _ => FlexbaseEstimateStatus::NotEstimated,
+    }
+}
