@@ -1,5 +1,5 @@
-//! A stable-toolchain fuzz harness for the model TOML, overlay, URDF and scenario parsers
-//! (cargo-fuzz needs nightly). Each execution takes a shipped file from `models/` or
+//! A stable-toolchain fuzz harness for the model TOML, overlay, URDF, scenario and sweep
+//! `--set` parsers (cargo-fuzz needs nightly). Each execution takes a shipped file from `models/` or
 //! `scenarios/` (or a previously found crash), applies random mutations — bit flips, byte
 //! insertions and deletions, tokens such as `nan`, chunk copies, splices with other files,
 //! truncation — and feeds it to the parser and builder of its kind (a scenario is also
@@ -46,7 +46,7 @@ fn main() {
     for i in 0..executions {
         let (kind, _, text) = SEEDS[rng.below(SEEDS.len())];
         // Mostly the seed's own parser, sometimes another one (cross-format confusion).
-        let kind = if rng.below(8) == 0 { Kind::ALL[rng.below(4)] } else { kind };
+        let kind = if rng.below(8) == 0 { Kind::ALL[rng.below(Kind::ALL.len())] } else { kind };
         input.clear();
         input.extend_from_slice(text.as_bytes());
         rng.mutate(&mut input);

@@ -789,7 +789,7 @@ impl ModelSpec {
             subtree_end: Vec::new(),
             visited: 0,
         };
-        walk.visit(root, None, IsometryMatrix3::identity());
+        walk.visit(root);
         if walk.visited != self.links.len() {
             // Every link has a parent but some are not below the root: a detached loop.
             let links = (0..self.links.len())
@@ -895,40 +895,77 @@ struct Walk<'a> {
     visited: usize,
 }
 
+/// One pending step of the depth-first walk (an explicit stack instead of recursion, so a
+/// chain of any length cannot overflow the thread's stack).
+enum WalkStep {
+    /// Visit a link: record its owner body and merge its inertia.
+    Link { link: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64> },
+    /// Take joint `joint` out of a link owned by `body`, placed at `link_in_body` in it.
+    Joint { joint: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64> },
+    /// The subtree of built joint `idx` is complete.
+    Close { idx: usize },
+}
+
 impl Walk<'_> {
-    fn visit(&mut self, link: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64>) {
-        self.visited += 1;
-        self.owner[link] = Some((body, link_in_body));
-        // Mass fixed to the world does not enter the dynamics.
-        if let Some(b) = body {
-            let inertia = self.spec.links[link].inertia.transformed(&link_in_body);
-            self.bodies[b] = self.bodies[b].combined(&inertia);
-        }
-        for &j in &self.children[link] {
-            let js = &self.spec.joints[j];
-            let child = self.link_index[js.child.as_str()];
-            let placement = link_in_body * to_matrix_iso(&js.placement);
-            let kind = match js.joint_type {
-                JointType::Fixed => {
-                    self.visit(child, body, placement);
-                    continue;
+    /// Walks the tree below `root` in depth-first order (children in declaration order):
+    /// the same DoF order and inertia merging as a recursive walk, without recursion.
+    fn visit(&mut self, root: usize) {
+        let mut stack = vec![WalkStep::Link {
+            link: root,
+            body: None,
+            link_in_body: IsometryMatrix3::identity(),
+        }];
+        while let Some(step) = stack.pop() {
+            match step {
+                WalkStep::Link { link, body, link_in_body } => {
+                    self.visited += 1;
+                    self.owner[link] = Some((body, link_in_body));
+                    // Mass fixed to the world does not enter the dynamics.
+                    if let Some(b) = body {
+                        let inertia = self.spec.links[link].inertia.transformed(&link_in_body);
+                        self.bodies[b] = self.bodies[b].combined(&inertia);
+                    }
+                    // Reversed, so the first child is popped (and numbered) first.
+                    for &j in self.children[link].iter().rev() {
+                        stack.push(WalkStep::Joint { joint: j, body, link_in_body });
+                    }
                 }
-                JointType::Revolute => JointKind::Revolute,
-                JointType::Prismatic => JointKind::Prismatic,
-            };
-            let idx = self.joints.len();
-            self.joints.push(Joint {
-                name: js.name.clone(),
-                kind,
-                parent: body,
-                placement,
-                axis: Unit::new_normalize(js.axis),
-                limits: js.limits,
-            });
-            self.bodies.push(Inertia::zero());
-            self.subtree_end.push(idx);
-            self.visit(child, Some(idx), IsometryMatrix3::identity());
-            self.subtree_end[idx] = self.joints.len() - 1;
+                WalkStep::Joint { joint, body, link_in_body } => {
+                    let js = &self.spec.joints[joint];
+                    let child = self.link_index[js.child.as_str()];
+                    let placement = link_in_body * to_matrix_iso(&js.placement);
+                    let kind = match js.joint_type {
+                        JointType::Fixed => {
+                            stack.push(WalkStep::Link {
+                                link: child,
+                                body,
+                                link_in_body: placement,
+                            });
+                            continue;
+                        }
+                        JointType::Revolute => JointKind::Revolute,
+                        JointType::Prismatic => JointKind::Prismatic,
+                    };
+                    let idx = self.joints.len();
+                    self.joints.push(Joint {
+                        name: js.name.clone(),
+                        kind,
+                        parent: body,
+                        placement,
+                        axis: Unit::new_normalize(js.axis),
+                        limits: js.limits,
+                    });
+                    self.bodies.push(Inertia::zero());
+                    self.subtree_end.push(idx);
+                    stack.push(WalkStep::Close { idx });
+                    stack.push(WalkStep::Link {
+                        link: child,
+                        body: Some(idx),
+                        link_in_body: IsometryMatrix3::identity(),
+                    });
+                }
+                WalkStep::Close { idx } => self.subtree_end[idx] = self.joints.len() - 1,
+            }
         }
     }
 }

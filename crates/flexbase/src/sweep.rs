@@ -119,8 +119,33 @@ impl SweepAxis {
 /// integer, a float, `"…"` or `'…'` a string, anything else a bare string.
 ///
 /// # Errors
-/// An empty value or entry, or unbalanced brackets.
+/// An empty value or entry, unbalanced brackets, or brackets nested deeper than
+/// [`MAX_VALUE_DEPTH`].
 pub fn parse_value(text: &str) -> Result<Value, String> {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for c in text.chars() {
+        match c {
+            '[' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            ']' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    if deepest > MAX_VALUE_DEPTH {
+        return Err(format!(
+            "brackets nested {deepest} deep; at most {MAX_VALUE_DEPTH} levels are accepted"
+        ));
+    }
+    parse_nested(text)
+}
+
+/// The deepest bracket nesting of a sweep value (a matrix needs 2).
+pub const MAX_VALUE_DEPTH: usize = 8;
+
+/// [`parse_value`] once the nesting is known to be bounded.
+fn parse_nested(text: &str) -> Result<Value, String> {
     let t = text.trim();
     if t.is_empty() {
         return Err("empty value".into());
@@ -131,7 +156,7 @@ pub fn parse_value(text: &str) -> Result<Value, String> {
             return Ok(Value::Array(Vec::new()));
         }
         let items = split_top_level(inner, &[',', ';'])?;
-        return Ok(Value::Array(items.iter().map(|s| parse_value(s)).collect::<Result<_, _>>()?));
+        return Ok(Value::Array(items.iter().map(|s| parse_nested(s)).collect::<Result<_, _>>()?));
     }
     if t.contains(']') {
         return Err(format!("`{t}`: unbalanced `]`"));

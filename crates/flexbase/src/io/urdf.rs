@@ -23,6 +23,16 @@ use crate::model::{Inertia, JointLimits, JointSpec, JointType, LinkSpec, Model, 
 /// unsupported joint type or a NaN/∞ value, naming the joint or link, e.g.
 /// `joint[free]` or `link[arm].inertial.mass`.
 pub fn spec_from_urdf_str(urdf: &str) -> Result<ModelSpec, LoadError> {
+    // urdf-rs (through its XML deserializer) recurses once per nesting level: bound the
+    // depth before handing the text over, so a deeply nested file is an error, not a
+    // stack overflow.
+    let depth = xml_nesting_depth(urdf);
+    if depth > MAX_URDF_DEPTH {
+        return Err(LoadError::Urdf(format!(
+            "XML elements nested {depth} deep; at most {MAX_URDF_DEPTH} levels are accepted \
+             (a URDF needs about 5)"
+        )));
+    }
     let robot = urdf_rs::read_from_string(urdf).map_err(|e| LoadError::Urdf(e.to_string()))?;
     let links = robot.links.iter().map(link).collect::<Result<_, _>>()?;
     let joints = robot.joints.iter().map(joint).collect::<Result<_, _>>()?;
@@ -99,6 +109,18 @@ fn joint(j: &urdf_rs::Joint) -> Result<JointSpec, LoadError> {
         urdf_rs::JointType::Planar => return Err(unsupported(&path, &j.name, "planar")),
         urdf_rs::JointType::Spherical => return Err(unsupported(&path, &j.name, "spherical")),
     };
+    if let Some(mimic) = &j.mimic {
+        // A mimic joint is kinematically coupled to another one; as an independent DoF it
+        // would silently change the model's dynamics and the controller's task.
+        return Err(invalid(
+            format!("{path}.mimic"),
+            format!(
+                "joint `{}` mimics joint `{}`; mimic joints are not supported (make it fixed, \
+                 or model it as an independent joint by removing `<mimic>`)",
+                j.name, mimic.joint
+            ),
+        ));
+    }
     let xyz = vector3(&format!("{path}.origin.xyz"), &j.origin.xyz.0)?;
     let rpy = vector3(&format!("{path}.origin.rpy"), &j.origin.rpy.0)?;
     let axis = vector3(&format!("{path}.axis.xyz"), &j.axis.xyz.0)?;
@@ -111,6 +133,61 @@ fn joint(j: &urdf_rs::Joint) -> Result<JointSpec, LoadError> {
         axis,
         limits: limits(&path, j)?,
     })
+}
+
+/// The deepest XML element nesting accepted by [`spec_from_urdf_str`] (a URDF needs about
+/// 5: `robot`, `link`, `inertial`, `origin`).
+pub const MAX_URDF_DEPTH: usize = 100;
+
+/// The deepest element nesting of an XML text, from a linear scan that needs no parser:
+/// `<name …>` opens (unless it ends in `/>`), `</…>` closes; comments, CDATA, processing
+/// instructions and declarations are skipped, quoted attribute values may hold `>`. It
+/// never fails: malformed XML gets a depth here and its error from the parser.
+pub fn xml_nesting_depth(xml: &str) -> usize {
+    let bytes = xml.as_bytes();
+    let (mut i, mut depth, mut deepest) = (0usize, 0usize, 0usize);
+    let skip_past = |from: usize, end: &[u8]| {
+        bytes[from..]
+            .windows(end.len())
+            .position(|w| w == end)
+            .map_or(bytes.len(), |k| from + k + end.len())
+    };
+    while i < bytes.len() {
+        if bytes[i] != b'<' {
+            i += 1;
+            continue;
+        }
+        let rest = &bytes[i..];
+        if rest.starts_with(b"<!--") {
+            i = skip_past(i + 4, b"-->");
+        } else if rest.starts_with(b"<![CDATA[") {
+            i = skip_past(i + 9, b"]]>");
+        } else if rest.starts_with(b"<?") {
+            i = skip_past(i + 2, b"?>");
+        } else if rest.starts_with(b"</") {
+            depth = depth.saturating_sub(1);
+            i = skip_past(i + 2, b">");
+        } else {
+            // A start tag (or `<!DOCTYPE …>`): find its `>` outside quotes.
+            let (mut j, mut quote) = (i + 1, None);
+            while j < bytes.len() {
+                match (quote, bytes[j]) {
+                    (None, b'"' | b'\'') => quote = Some(bytes[j]),
+                    (Some(q), c) if c == q => quote = None,
+                    (None, b'>') => break,
+                    _ => {}
+                }
+                j += 1;
+            }
+            let self_closing = j > i + 1 && j < bytes.len() && bytes[j - 1] == b'/';
+            if !self_closing && bytes.get(i + 1) != Some(&b'!') {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            i = j + 1;
+        }
+    }
+    deepest
 }
 
 fn unsupported(path: &str, joint: &str, kind: &str) -> LoadError {

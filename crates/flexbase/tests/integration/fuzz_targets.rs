@@ -22,11 +22,15 @@ pub enum Kind {
     Urdf,
     /// A scenario file (parsed, then built on the paper model, then one control step).
     Scenario,
+    /// A `flexbase sweep --set KEY=V1,V2,…` assignment (parsed, then set on the paper
+    /// scenario, each point parsed and built on the paper model).
+    SweepSet,
 }
 
 impl Kind {
     /// All kinds.
-    pub const ALL: [Kind; 4] = [Kind::ModelToml, Kind::Overlay, Kind::Urdf, Kind::Scenario];
+    pub const ALL: [Kind; 5] =
+        [Kind::ModelToml, Kind::Overlay, Kind::Urdf, Kind::Scenario, Kind::SweepSet];
     /// A short name for corpus file names.
     pub fn name(self) -> &'static str {
         match self {
@@ -34,6 +38,7 @@ impl Kind {
             Kind::Overlay => "overlay",
             Kind::Urdf => "urdf",
             Kind::Scenario => "scenario",
+            Kind::SweepSet => "sweep",
         }
     }
 }
@@ -97,6 +102,12 @@ pub const SEEDS: &[(Kind, &str, &str)] = &[
         "scenarios/paper_soft_base.toml",
         include_str!("../../../../scenarios/paper_soft_base.toml"),
     ),
+    (Kind::SweepSet, "--set", "plant.base_stiffness_scale=0.5,1,1.5"),
+    (Kind::SweepSet, "--set", "controller.variant=proposed,reference,ideal"),
+    (Kind::SweepSet, "--set", "controller.stiffness=[100;100;50],[[100;0;0];[0;100;0];[0;0;50]]"),
+    (Kind::SweepSet, "--set", "controller.stiffness[2]=10,1e4,nan"),
+    (Kind::SweepSet, "--set", "initial.theta=[0.1,0.2,0.3],[-0.5;1.7;1.9]"),
+    (Kind::SweepSet, "--set", "simulation.duration=1,'2',\"x\",true"),
 ];
 
 /// The seeds of one kind.
@@ -141,6 +152,7 @@ impl Fixtures {
                 let _ = model_from_urdf_str(text, Some(self.bench_overlay));
             }
             Kind::Scenario => self.scenario(text),
+            Kind::SweepSet => self.sweep(text),
         }
     }
 
@@ -148,6 +160,19 @@ impl Fixtures {
     pub fn run_all(&self, input: &[u8]) {
         for kind in Kind::ALL {
             self.run(kind, input);
+        }
+    }
+
+    fn sweep(&self, text: &str) {
+        use flexbase::sweep::{Sweep, SweepAxis};
+        let Ok(axis) = SweepAxis::parse(text) else { return };
+        let _ = axis.labels();
+        let Ok(sweep) = Sweep::new(flexbase::scenario::PAPER_SIM1, vec![axis]) else { return };
+        for index in 0..sweep.len().min(4) {
+            let _ = sweep.assignments(index);
+            if let Ok(spec) = sweep.spec(index) {
+                let _ = spec.build(self.paper.clone());
+            }
         }
     }
 

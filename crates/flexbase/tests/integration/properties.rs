@@ -106,7 +106,7 @@ proptest! {
         let fixtures = Fixtures::new();
         fixtures.run(kind, &data);
         // The same bytes against a parser they were not written for.
-        fixtures.run(Kind::ALL[(seed % 4) as usize], &data);
+        fixtures.run(Kind::ALL[(seed % Kind::ALL.len() as u64) as usize], &data);
     }
 }
 
