@@ -5,11 +5,22 @@ use flexbase::controller::assumptions::{
     check_assumptions, local_report, rigid_base_posture, LocalReport, SampleRegion,
 };
 use flexbase::controller::TaskPotential;
+use flexbase::JointKind;
 use nalgebra::DVector;
 use serde_json::json;
 
 use crate::failure::Failure;
 use crate::scenario_arg;
+
+/// The most `--samples` accepted: each costs a few Hessian evaluations per target, so
+/// 10⁵ take minutes on the paper model.
+pub const MAX_SAMPLES: usize = 100_000;
+
+/// The widest `--base-box` for a revolute base joint (rad): ±π covers every deflection.
+pub const MAX_BASE_BOX_RAD: f64 = std::f64::consts::PI;
+
+/// The widest `--base-box` for a prismatic base joint (m).
+pub const MAX_BASE_BOX_M: f64 = 10.0;
 
 /// Arguments of `flexbase check`.
 #[derive(clap::Args, Debug)]
@@ -17,10 +28,11 @@ pub struct CheckArgs {
     /// A built-in scenario (`paper`) or a `.toml` scenario file.
     #[arg(value_name = "SCENARIO")]
     pub scenario: String,
-    /// Random configurations sampled per target.
+    /// Random configurations sampled per target (1 to 100000).
     #[arg(long, default_value_t = 300)]
     pub samples: usize,
-    /// Half-width of the sampled box of base deflections (m or rad, every base DoF).
+    /// Half-width of the sampled box of base deflections (m or rad, every base DoF; at most
+    /// π rad for a revolute and 10 m for a prismatic base joint).
     #[arg(long = "base-box", default_value_t = 0.05)]
     pub base_box: f64,
     /// Print one JSON object instead of text.
@@ -49,13 +61,38 @@ fn local_json(r: &Option<LocalReport>, rho: f64) -> serde_json::Value {
 
 /// Runs `flexbase check`.
 pub fn run(args: &CheckArgs) -> Result<(), Failure> {
-    if args.samples == 0 || !(args.base_box.is_finite() && args.base_box >= 0.0) {
-        return Err(Failure::input("--samples must be ≥ 1 and --base-box finite and ≥ 0"));
+    if args.samples == 0 || args.samples > MAX_SAMPLES {
+        return Err(Failure::input(format!(
+            "--samples: must be between 1 and {MAX_SAMPLES}, got {}",
+            args.samples
+        )));
     }
-    let loaded = scenario_arg::load(&args.scenario)?;
+    if !(args.base_box.is_finite() && args.base_box >= 0.0) {
+        return Err(Failure::input(format!(
+            "--base-box: must be finite and ≥ 0, got {}",
+            args.base_box
+        )));
+    }
+    let mut loaded = scenario_arg::load(&args.scenario)?;
+    // The local reports start from the initial state, so a `from_scenario` is resolved
+    // (and refused when it cannot be) as `simulate` does.
+    scenario_arg::resolve_initial(&mut loaded.scenario, loaded.dir.as_deref(), 0)?;
     let s = &loaded.scenario;
     let c = &s.controller;
     let m = c.model().base_dof();
+    for joint in &c.model().joints()[..m] {
+        let (limit, unit) = match joint.kind {
+            JointKind::Revolute => (MAX_BASE_BOX_RAD, "rad"),
+            JointKind::Prismatic => (MAX_BASE_BOX_M, "m"),
+        };
+        if args.base_box > limit {
+            return Err(Failure::input(format!(
+                "--base-box: {} is more than {limit} {unit}, the most accepted for base joint \
+                 `{}` (the assumptions are about an elastic base near its rest position)",
+                args.base_box, joint.name
+            )));
+        }
+    }
     let n = c.model().arm_dof();
     let initial_target = s.inputs.target.offset.clone();
     let final_target: Vec<f64> =
@@ -68,6 +105,13 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         seed: 2006,
     };
     let report = check_assumptions(c, &region);
+    if !(report.alpha_g.is_finite() && report.alpha_c.is_finite()) {
+        return Err(Failure::run(format!(
+            "the sampled Hessians are not finite (α_g = {}, α_c = {}); the assumptions cannot \
+             be checked on these samples",
+            report.alpha_g, report.alpha_c
+        )));
+    }
     let theta0 = DVector::from_iterator(n, s.q0.iter().skip(m).copied());
     let at_initial = local_report(c, &theta0, &initial_target);
     let final_posture =

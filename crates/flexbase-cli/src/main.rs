@@ -6,16 +6,38 @@
 //! 1 a run that failed. Each subcommand lives in its own file and returns a [`Failure`]
 //! that says which of the two it was.
 
+/// `println!` for this crate: every line through [`text::print_line`] (escaped control
+/// characters, no panic on a closed pipe). Declared before the modules, so it shadows the
+/// standard macro in all of them.
+macro_rules! println {
+    ($($arg:tt)*) => {
+        $crate::text::print_line(&format!($($arg)*))
+    };
+}
+
+/// `print!` likewise (the text is printed as whole lines: a final line feed is added
+/// when missing).
+macro_rules! print {
+    ($($arg:tt)*) => {
+        {
+            let text = format!($($arg)*);
+            $crate::text::print_line(text.strip_suffix('\n').unwrap_or(&text))
+        }
+    };
+}
+
 mod check;
 mod failure;
 mod figures;
 mod inspect;
 mod model_arg;
+mod output;
 mod paper;
 mod run_report;
 mod scenario_arg;
 mod simulate;
 mod sweep;
+mod text;
 mod torque;
 
 use std::process::ExitCode;
@@ -58,7 +80,8 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("flexbase: error: {:#}", failure.error());
+            let message = text::sanitize_error(&format!("{:#}", failure.error()));
+            eprintln!("flexbase: error: {message}");
             ExitCode::from(failure.exit_code())
         }
     }

@@ -67,9 +67,48 @@ impl ModelArgs {
     }
 }
 
-fn read(path: &Path, what: &str) -> Result<String, Failure> {
-    std::fs::read_to_string(path)
-        .input_context(|| format!("cannot read {what} file `{}`", path.display()))
+/// The largest input file (model, overlay, URDF, scenario) the CLI reads: 4 MiB, far above
+/// any real robot description without meshes (the shipped Panda URDF is 10 kB), and small
+/// enough that parsing it stays within a few hundred MB.
+pub const MAX_INPUT_FILE_BYTES: u64 = 4 << 20;
+
+/// Reads an input file as UTF-8 text: only a regular file (after symlinks), of at most
+/// [`MAX_INPUT_FILE_BYTES`], so a device (`/dev/zero`), a FIFO or a growing file cannot
+/// hang or exhaust memory. `what` names the file's role in messages (`model`, `overlay`).
+pub fn read(path: &Path, what: &str) -> Result<String, Failure> {
+    use std::io::Read;
+    let shown = crate::text::quoted_path(path);
+    let meta =
+        std::fs::metadata(path).input_context(|| format!("cannot read {what} file {shown}"))?;
+    if !meta.is_file() {
+        return Err(Failure::input(format!(
+            "cannot read {what} file {shown}: not a regular file (devices, FIFOs and \
+             directories are refused)"
+        )));
+    }
+    if meta.len() > MAX_INPUT_FILE_BYTES {
+        return Err(Failure::input(format!(
+            "cannot read {what} file {shown}: {} bytes, more than the limit of \
+             {MAX_INPUT_FILE_BYTES} bytes (4 MiB)",
+            meta.len()
+        )));
+    }
+    let file =
+        std::fs::File::open(path).input_context(|| format!("cannot read {what} file {shown}"))?;
+    // `take` bounds the read even if the file grows after the size check.
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .input_context(|| format!("cannot read {what} file {shown}"))?;
+    if bytes.len() as u64 > MAX_INPUT_FILE_BYTES {
+        return Err(Failure::input(format!(
+            "cannot read {what} file {shown}: more than the limit of {MAX_INPUT_FILE_BYTES} \
+             bytes (4 MiB)"
+        )));
+    }
+    String::from_utf8(bytes).map_err(|_| {
+        Failure::input(format!("cannot read {what} file {shown}: it is not UTF-8 text"))
+    })
 }
 
 /// Parses a comma-separated joint-space vector given as `flag` (e.g. `--q`), which must

@@ -17,6 +17,7 @@ use serde_json::{json, Value};
 
 use crate::failure::Failure;
 use crate::figures::{self, time_series, Series};
+use crate::output::Output;
 use crate::run_report::{self, Run};
 use crate::scenario_arg;
 use crate::simulate::write_json;
@@ -27,6 +28,9 @@ pub struct PaperArgs {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "results/paper")]
     pub out: PathBuf,
+    /// Write into a non-empty DIR that holds no flexbase output.
+    #[arg(long)]
+    pub force: bool,
     /// Skip the animation (GIF), the slowest figure.
     #[arg(long)]
     pub no_animation: bool,
@@ -123,9 +127,8 @@ struct Claim {
 /// Runs `flexbase paper`.
 pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     let start = Instant::now();
-    let out = &args.out;
-    std::fs::create_dir_all(out)
-        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", out.display())))?;
+    let output = Output::prepare(&args.out, args.force)?;
+    let out = output.staging();
     let sim1 = scenario_arg::load("paper_sim1")?;
     let sim2 = scenario_arg::load("paper_sim2")?;
     let build = |spec: ScenarioSpec| scenario_arg::build(&spec, None);
@@ -192,8 +195,9 @@ pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     let md = summary_markdown(&all, &claims);
     std::fs::write(out.join("summary.md"), &md)
         .map_err(|e| Failure::run(format!("cannot write summary.md: {e}")))?;
+    output.commit("summary.json")?;
     println!("{md}");
-    println!("wrote {} in {:.2} s", out.display(), start.elapsed().as_secs_f64());
+    println!("wrote {} in {:.2} s", args.out.display(), start.elapsed().as_secs_f64());
     Ok(())
 }
 

@@ -34,8 +34,7 @@ pub fn read(arg: &str) -> Result<(String, Option<PathBuf>, String), Failure> {
                      paper_sim2) or a `.toml` scenario file"
                 )));
             }
-            let text = std::fs::read_to_string(path)
-                .input_context(|| format!("cannot read scenario file `{arg}`"))?;
+            let text = crate::model_arg::read(path, "scenario")?;
             (text, path.parent().map(Path::to_path_buf), format!("scenario file `{arg}`"))
         }
     })

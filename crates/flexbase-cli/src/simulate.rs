@@ -7,6 +7,7 @@ use serde_json::json;
 
 use crate::failure::Failure;
 use crate::figures::{self, time_series};
+use crate::output::Output;
 use crate::run_report::{self, Run};
 use crate::scenario_arg;
 
@@ -16,9 +17,12 @@ pub struct SimulateArgs {
     /// A built-in scenario (`paper_sim1`, `paper_sim2`) or a `.toml` scenario file.
     #[arg(value_name = "SCENARIO")]
     pub scenario: String,
-    /// Output directory (created if missing).
+    /// Output directory (created if missing; a previous run's files in it are replaced).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Write into a non-empty DIR that holds no flexbase output.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs `flexbase simulate`.
@@ -28,8 +32,8 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
     let scenario = loaded.scenario;
     let (write_trace, write_figures) = (scenario.write_trace, scenario.write_figures);
     let name = scenario.name.clone();
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", args.out.display())))?;
+    let output = Output::prepare(&args.out, args.force)?;
+    let out = output.staging();
     let model = scenario.plant.clone();
     let tool = scenario.controller.task_frame();
     let bar = run_report::progress_bar(&name, 1);
@@ -39,13 +43,14 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
     })?;
     bar.finish_and_clear();
     if write_trace {
-        run_report::write_trace(&args.out.join("trace.csv"), &run.trace)?;
+        run_report::write_trace(&out.join("trace.csv"), &run.trace)?;
     }
     let summary = json!({ "scenario": name, "runs": [run.to_json()] });
-    write_json(&args.out.join("summary.json"), &summary)?;
+    write_json(&out.join("summary.json"), &summary)?;
     if write_figures {
-        run_figures(&args.out, &run, &model, tool)?;
+        run_figures(out, &run, &model, tool)?;
     }
+    output.commit("summary.json")?;
     println!(
         "{name}: e_t = {:.3e} m, e_r = {:.3e} rad, energy residual max {:.2e} J, {:.0}× real time; wrote {}",
         run.e_t(),

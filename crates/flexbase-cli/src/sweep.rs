@@ -22,6 +22,7 @@ use serde_json::{json, Value};
 
 use crate::failure::Failure;
 use crate::figures::{self, HeatMap, Series};
+use crate::output::Output;
 use crate::run_report;
 use crate::scenario_arg;
 use crate::simulate::write_json;
@@ -40,7 +41,10 @@ pub struct SweepArgs {
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Worker threads (default: the number of CPUs).
+    /// Write into a non-empty DIR that holds no flexbase output.
+    #[arg(long)]
+    pub force: bool,
+    /// Worker threads (default: the number of CPUs; at most the number of points).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
 }
@@ -84,6 +88,8 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     let sweep =
         Sweep::new(&text, axes).map_err(|e| Failure::input(format!("{label}: --set {e}")))?;
     let points = build_points(&sweep, dir.as_deref())?;
+    // More threads than points only cost their start-up.
+    let threads = threads.min(points.len());
     let name = points[0].scenario.name.clone();
     let base_joints: Vec<(String, &'static str)> = {
         let plant = &points[0].scenario.plant;
@@ -92,8 +98,8 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
             .map(|j| (j.name.clone(), if j.kind == JointKind::Prismatic { "m" } else { "rad" }))
             .collect()
     };
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", args.out.display())))?;
+    let output = Output::prepare(&args.out, args.force)?;
+    let out = output.staging();
 
     let total = points.len();
     let pool = rayon::ThreadPoolBuilder::new()
@@ -115,7 +121,7 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let wall_time = start.elapsed().as_secs_f64();
 
-    write_csv(&args.out.join("sweep.csv"), &sweep, &base_joints, &outcomes)?;
+    write_csv(&out.join("sweep.csv"), &sweep, &base_joints, &outcomes)?;
     let values: serde_json::Map<String, Value> = sweep
         .axes()
         .iter()
@@ -127,8 +133,9 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         "values": values,
         "runs": outcomes.iter().map(|o| o.json.clone()).collect::<Vec<_>>(),
     });
-    write_json(&args.out.join("sweep.json"), &doc)?;
-    figure(&args.out, &name, &sweep, &outcomes)?;
+    write_json(&out.join("sweep.json"), &doc)?;
+    figure(out, &name, &sweep, &outcomes)?;
+    output.commit("sweep.json")?;
 
     for (i, o) in outcomes.iter().enumerate() {
         let at = describe(&sweep.assignments(i));

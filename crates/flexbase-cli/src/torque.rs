@@ -42,7 +42,8 @@ pub struct TorqueArgs {
     /// Override the base estimator: fixed_point (the paper's iteration) or newton.
     #[arg(long)]
     pub estimator: Option<String>,
-    /// Newton steps (implies `--estimator newton`; default the scenario's, else 2).
+    /// Newton steps (needs the Newton estimator: `--estimator newton` or the scenario's
+    /// `estimator = "newton"`; default the scenario's, else 2).
     #[arg(long = "newton-steps")]
     pub newton_steps: Option<usize>,
     /// Print one JSON object instead of text.
@@ -60,6 +61,29 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         settings.variant = Variant::from_name(v).ok_or_else(|| {
             Failure::input(format!("--variant: `{v}` is not proposed, reference or ideal"))
         })?;
+    }
+    // A flag that would change nothing for this variant is refused, as the scenario parser
+    // refuses a setting that another one switches off.
+    if settings.variant != Variant::Proposed {
+        for (flag, given) in [
+            ("--iterations", args.iterations.is_some()),
+            ("--estimator", args.estimator.is_some()),
+            ("--newton-steps", args.newton_steps.is_some()),
+        ] {
+            if given {
+                return Err(Failure::input(format!(
+                    "{flag}: only the proposed variant estimates the base (the variant is `{}`)",
+                    settings.variant.name()
+                )));
+            }
+        }
+    }
+    if args.base_deflection.is_some() && settings.variant != Variant::Ideal {
+        return Err(Failure::input(format!(
+            "--base-deflection: only the ideal variant reads the true base deflection (the \
+             variant is `{}`; add `--variant ideal`)",
+            settings.variant.name()
+        )));
     }
     if let Some(n) = args.iterations {
         settings.iterations = Iterations::Fixed(n);
@@ -167,7 +191,11 @@ fn estimator(args: &TorqueArgs, scenario: Estimator) -> Result<Estimator, Failur
     };
     match (args.estimator.as_deref(), args.newton_steps) {
         (None, None) => Ok(scenario),
-        (None | Some("newton"), Some(steps)) => Ok(Estimator::Newton { steps }),
+        (Some("newton"), Some(steps)) => Ok(Estimator::Newton { steps }),
+        (None, Some(steps)) if scenario_steps.is_some() => Ok(Estimator::Newton { steps }),
+        (None, Some(_)) => Err(Failure::input(
+            "--newton-steps: needs `--estimator newton` (the scenario's estimator is fixed_point)",
+        )),
         (Some("newton"), None) => Ok(Estimator::Newton { steps: scenario_steps.unwrap_or(2) }),
         (Some("fixed_point"), None) => Ok(Estimator::FixedPoint),
         (Some("fixed_point"), Some(_)) => {

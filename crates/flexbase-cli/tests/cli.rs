@@ -374,7 +374,17 @@ fn torque_with_the_newton_estimator() {
     let converged = json_ok(&["torque", "paper", "--theta", theta, "--iterations", "60", "--json"]);
     let (a, b) = (numbers(&newton["base_estimate"]), numbers(&converged["base_estimate"]));
     assert!((a[0] - b[0]).abs() < 1e-15, "{a:?} vs {b:?}");
-    let one = json_ok(&["torque", "paper", "--theta", theta, "--newton-steps", "1", "--json"]);
+    let one = json_ok(&[
+        "torque",
+        "paper",
+        "--theta",
+        theta,
+        "--estimator",
+        "newton",
+        "--newton-steps",
+        "1",
+        "--json",
+    ]);
     assert_eq!((one["estimator"].as_str(), one["iterations"].as_u64()), (Some("newton"), Some(1)));
     // A base too soft for the arm: Newton's Hessian is indefinite, the fixed point does not
     // contract either, the law falls back to x̄ = 0.
@@ -395,7 +405,7 @@ fn torque_with_the_newton_estimator() {
         &["--newton-steps"],
     );
     fails_with_input_error(
-        &["torque", "paper", "--theta", theta, "--newton-steps", "1000"],
+        &["torque", "paper", "--theta", theta, "--estimator", "newton", "--newton-steps", "1000"],
         &["newton_steps"],
     );
 }

@@ -152,6 +152,15 @@ pub enum ModelError {
         /// Its smallest eigenvalue.
         min_eigenvalue: f64,
     },
+    /// More movable joints than [`crate::model::MAX_DOF`]: the dense matrices of the
+    /// dynamics (mass matrix, Jacobians) grow as the square of the DoF.
+    #[error("the model has {dof} revolute or prismatic joints; at most {limit} are accepted")]
+    TooManyDof {
+        /// Movable joints in the description.
+        dof: usize,
+        /// The limit.
+        limit: usize,
+    },
     /// A payload cannot be attached to a world-fixed frame.
     #[error("frame `{frame}` is fixed to the world; a payload there has no effect")]
     PayloadOnWorld {

@@ -693,6 +693,10 @@ impl ModelSpec {
         if self.links.is_empty() {
             return Err(ModelError::NoLinks);
         }
+        let dof = self.joints.iter().filter(|j| j.joint_type != JointType::Fixed).count();
+        if dof > MAX_DOF {
+            return Err(ModelError::TooManyDof { dof, limit: MAX_DOF });
+        }
         let mut joint_names = std::collections::HashSet::new();
         let mut parent_of: Vec<Option<usize>> = vec![None; self.links.len()]; // joint index
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); self.links.len()];
@@ -894,6 +898,11 @@ struct Walk<'a> {
     subtree_end: Vec<usize>,
     visited: usize,
 }
+
+/// The most movable (revolute or prismatic) joints a model may have: its mass matrix is
+/// then 8 MB, and a step stays well below a second. Fixed joints are not counted (they are
+/// merged into their parent body), and a tree of any depth is walked without recursion.
+pub const MAX_DOF: usize = 1000;
 
 /// One pending step of the depth-first walk (an explicit stack instead of recursion, so a
 /// chain of any length cannot overflow the thread's stack).

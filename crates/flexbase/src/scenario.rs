@@ -410,7 +410,8 @@ impl ScenarioSpec {
     /// # Errors
     /// TOML errors, unknown keys, wrong types, with their location.
     pub fn from_toml_str(text: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| ScenarioError::Toml(e.to_string()))
+        toml::from_str(text)
+            .map_err(|e| ScenarioError::Toml(crate::io::toml_error_message(text, &e)))
     }
 
     /// The model reference.
@@ -527,10 +528,20 @@ impl ScenarioSpec {
             }
         };
         let control = match s.control.as_deref().unwrap_or("sampled") {
+            "continuous" if s.control_rate.is_some() => {
+                return Err(invalid(
+                    "simulation.control_rate",
+                    "needs `control = \"sampled\"` (continuous control runs at every stage)",
+                ))
+            }
             "continuous" => ControlMode::Continuous,
-            "sampled" => ControlMode::Sampled {
-                rate: positive("simulation.control_rate", s.control_rate, 1000.0)?,
-            },
+            "sampled" => {
+                let rate = positive("simulation.control_rate", s.control_rate, 1000.0)?;
+                if let Some(message) = crate::sim::control_rate_problem(rate, step) {
+                    return Err(invalid("simulation.control_rate", message));
+                }
+                ControlMode::Sampled { rate }
+            }
             other => {
                 return Err(invalid(
                     "simulation.control",
@@ -550,6 +561,11 @@ impl ScenarioSpec {
             record_every,
             energy_audit: s.energy_audit.unwrap_or(true),
         };
+        let rows = ((duration / step).round() as usize) / record_every + 1;
+        let columns = crate::sim::Trace::new(&plant, controller.task(), 0).columns.len();
+        if let Some(message) = crate::sim::trace_size_problem(rows, columns) {
+            return Err(invalid("simulation.duration", message));
+        }
 
         // Target: default offset is the tool pose at the initial posture, zero base.
         let mut c = controller.clone();
@@ -663,6 +679,12 @@ fn build_signal(
             ))
         }
     };
+    if raw.duration.is_some() && !matches!(shape, Shape::Ramp { .. }) {
+        return Err(invalid(&format!("{path}.duration"), "only the `ramp` shape has a duration"));
+    }
+    if raw.start.is_some() && matches!(shape, Shape::Constant) {
+        return Err(invalid(&format!("{path}.start"), "a `constant` signal has no start time"));
+    }
     if raw.period.is_some() && !matches!(shape, Shape::Oscillation { .. }) {
         return Err(invalid(
             &format!("{path}.period"),
@@ -814,6 +836,20 @@ fn build_controller(
             ))
         }
     };
+    // One rule for every setting that another one switches off: giving it is an error that
+    // names it and what it needs (as `newton_steps` without Newton below), never silence.
+    if raw.plane.is_some() && kind != "planar" {
+        return Err(invalid(
+            "controller.plane",
+            format!("needs `task = \"planar\"` (the task is `{kind}`)"),
+        ));
+    }
+    if raw.max_iterations.is_some() && raw.tolerance.is_none() {
+        return Err(invalid(
+            "controller.max_iterations",
+            "needs `tolerance` (with a fixed `iterations` = N, exactly N are run)",
+        ));
+    }
     let iterations = match (raw.iterations, raw.tolerance) {
         (Some(_), Some(_)) => {
             return Err(invalid("controller.tolerance", "give either `iterations` or `tolerance`"))

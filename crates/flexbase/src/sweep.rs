@@ -74,7 +74,22 @@ pub enum SweepError {
     /// The scenario text itself does not parse.
     #[error("{0}")]
     Scenario(String),
+    /// More grid points than [`MAX_SWEEP_POINTS`] (every point is built before any runs).
+    #[error(
+        "the grid has {points} points (the product of the --set value counts); at most {limit} \
+         are accepted"
+    )]
+    TooManyPoints {
+        /// The product of the axes' lengths (saturated at `u128::MAX`).
+        points: u128,
+        /// The limit.
+        limit: usize,
+    },
 }
+
+/// The most grid points a sweep may have: each is built (its scenario and models, a few
+/// kB) before any runs, and each simulation takes seconds to minutes.
+pub const MAX_SWEEP_POINTS: usize = 10_000;
 
 /// One swept key and its values, in the order given.
 #[derive(Clone, Debug, PartialEq)]
@@ -331,13 +346,20 @@ impl Sweep {
     /// A scenario that does not parse, no axis, an axis without values, a key swept
     /// twice, a key that cannot be set, or a value the schema rejects.
     pub fn new(scenario_text: &str, axes: Vec<SweepAxis>) -> Result<Self, SweepError> {
-        let base: Table =
-            toml::from_str(scenario_text).map_err(|e| SweepError::Scenario(e.to_string()))?;
+        let base: Table = toml::from_str(scenario_text)
+            .map_err(|e| SweepError::Scenario(crate::io::toml_error_message(scenario_text, &e)))?;
         if axes.is_empty() {
             return Err(SweepError::Syntax {
                 assignment: String::new(),
                 message: "give at least one KEY=V1,V2,… to sweep".into(),
             });
+        }
+        let points = axes
+            .iter()
+            .try_fold(1u128, |p, a| p.checked_mul(a.values.len() as u128))
+            .unwrap_or(u128::MAX);
+        if points > MAX_SWEEP_POINTS as u128 {
+            return Err(SweepError::TooManyPoints { points, limit: MAX_SWEEP_POINTS });
         }
         for (i, axis) in axes.iter().enumerate() {
             if axis.values.is_empty() {

@@ -52,6 +52,62 @@ use crate::error::LoadError;
 /// Default gravity of model files and URDF (m/s², world frame): 9.81 along −z.
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
+/// The most characters of a source line a TOML error message quotes.
+pub const MAX_QUOTED_CHARS: usize = 120;
+
+/// The message of a TOML error in `text`, safe to show whatever file `text` came from.
+///
+/// A text that is not TOML at all (a syntax error: `/etc/passwd`, a URDF given as an
+/// overlay) is not quoted: the message gives the line, the column and the parser's
+/// complaint only. A text that is TOML but does not fit the schema (unknown key, wrong
+/// type) keeps the parser's quote of the offending line, cut at [`MAX_QUOTED_CHARS`]
+/// characters; control characters are escaped everywhere.
+pub fn toml_error_message(text: &str, error: &toml::de::Error) -> String {
+    if toml::from_str::<toml::Table>(text).is_err() {
+        let at = error.span().map(|span| {
+            let before = &text.as_bytes()[..span.start.min(text.len())];
+            let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+            let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+            let column = String::from_utf8_lossy(&before[line_start..]).chars().count() + 1;
+            format!(" at line {line}, column {column}")
+        });
+        let message = error.message().trim_end();
+        return format!(
+            "not valid TOML{}: {}",
+            at.unwrap_or_default(),
+            escape_line(message, usize::MAX)
+        );
+    }
+    let quote = |line: &str| {
+        // The parser quotes source lines as `12 | text`; its own lines are not cut.
+        let number = line.trim_start().split(" | ").next().unwrap_or("");
+        let is_source = !number.is_empty() && number.bytes().all(|b| b.is_ascii_digit());
+        if is_source {
+            escape_line(line, MAX_QUOTED_CHARS)
+        } else {
+            escape_line(line, usize::MAX)
+        }
+    };
+    error.to_string().trim_end().lines().map(quote).collect::<Vec<_>>().join("\n")
+}
+
+/// One line with control characters escaped, cut at `max` characters.
+fn escape_line(line: &str, max: usize) -> String {
+    let mut out = String::new();
+    for (i, c) in line.chars().enumerate() {
+        if i == max {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// A [`LoadError::Invalid`] at `path`.
 pub(crate) fn invalid(path: impl Into<String>, message: impl Into<String>) -> LoadError {
     LoadError::Invalid { path: path.into(), message: message.into() }

@@ -232,7 +232,7 @@ pub fn apply_overlay(spec: &mut ModelSpec, overlay: &str) -> Result<(), LoadErro
 }
 
 fn parse<'de, T: Deserialize<'de>>(text: &'de str) -> Result<T, LoadError> {
-    toml::from_str(text).map_err(|e| LoadError::Toml(e.to_string().trim_end().to_owned()))
+    toml::from_str(text).map_err(|e| LoadError::Toml(super::toml_error_message(text, &e)))
 }
 
 fn link(path: &str, raw: &RawLink) -> Result<LinkSpec, LoadError> {

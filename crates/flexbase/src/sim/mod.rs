@@ -121,6 +121,39 @@ pub enum SimulationError {
     Invalid(String),
 }
 
+/// The largest trace a run may reserve (bytes): 1 GiB, about an hour at 1 ms on the
+/// paper model (34 columns) with every step recorded. The trace is reserved up front, so
+/// a run that would need more is refused before it starts.
+pub const MAX_TRACE_BYTES: u64 = 1 << 30;
+
+/// Why `rows` trace rows of `columns` signals cannot be reserved, or `None` if they fit in
+/// [`MAX_TRACE_BYTES`]. The message names the scenario keys that set the size.
+pub fn trace_size_problem(rows: usize, columns: usize) -> Option<String> {
+    let bytes = (rows as u128) * (columns as u128) * 8;
+    (bytes > u128::from(MAX_TRACE_BYTES)).then(|| {
+        format!(
+            "the trace would take {:.3e} bytes ({rows} rows × {columns} columns × 8 bytes), \
+             more than the limit of {MAX_TRACE_BYTES} bytes (1 GiB): shorten \
+             `simulation.duration` or raise `simulation.record_every`",
+            bytes as f64
+        )
+    })
+}
+
+/// Why sampled control at `rate` (Hz) does not fit an integrator step of `step` (s), or
+/// `None`: a rate above 1/step would take several samples within one step, of which only
+/// the last is held, so the rate would silently be capped at 1/step.
+pub fn control_rate_problem(rate: f64, step: f64) -> Option<String> {
+    // A relative tolerance of 1e-9 keeps rate = 1/step (1 kHz at 1 ms) in.
+    (rate * step > 1.0 + 1e-9).then(|| {
+        format!(
+            "{rate:e} Hz is faster than one sample per integrator step (1/step = {:e} Hz); \
+             lower the rate or the step",
+            1.0 / step
+        )
+    })
+}
+
 /// What the simulator needs besides the plant and the controller.
 #[derive(Clone, Debug)]
 pub struct Inputs {
@@ -255,6 +288,9 @@ impl Simulation {
                     "control rate {rate} Hz must be positive"
                 )));
             }
+            if let Some(message) = control_rate_problem(rate, s.step) {
+                return Err(SimulationError::Invalid(format!("control rate: {message}")));
+            }
         }
         if s.record_every == 0 {
             return Err(SimulationError::Invalid("record_every must be at least 1".into()));
@@ -264,6 +300,10 @@ impl Simulation {
             return Err(SimulationError::Invalid(format!("{steps} steps is too many")));
         }
         let rows = steps / s.record_every + 1;
+        let columns = Trace::new(&plant, controller.task(), 0).columns.len();
+        if let Some(message) = trace_size_problem(rows, columns) {
+            return Err(SimulationError::Invalid(message));
+        }
         let trace = Trace::new(&plant, controller.task(), rows);
         let z = || DVector::zeros(nv);
         let wrench = &inputs.wrench;
