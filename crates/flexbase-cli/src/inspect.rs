@@ -119,8 +119,9 @@ pub fn run(args: &InspectArgs) -> Result<(), Failure> {
     };
     // JSON has no NaN or ∞ (serde_json would print null); neither prints one.
     if report.numbers().any(|x| !x.is_finite()) {
-        return Err(Failure::run(
-            "the model gives a non-finite number at this configuration; nothing printed",
+        return Err(Failure::input(
+            "the model gives a non-finite number at this configuration (--q, --v): its \
+             masses, inertias or lengths, or the configuration, are too large; nothing printed",
         ));
     }
     let out = if args.json {

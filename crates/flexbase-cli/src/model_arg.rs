@@ -111,8 +111,13 @@ pub fn read(path: &Path, what: &str) -> Result<String, Failure> {
     })
 }
 
+/// The largest magnitude of an entry of a vector flag (`--q`, `--theta`, `--target`, …),
+/// the same as for a scenario's vectors.
+pub use flexbase::scenario::MAX_VECTOR_ENTRY;
+
 /// Parses a comma-separated joint-space vector given as `flag` (e.g. `--q`), which must
-/// have `expected` finite entries, in DoF order. `None` gives zeros.
+/// have `expected` finite entries of magnitude at most [`MAX_VECTOR_ENTRY`], in DoF order.
+/// `None` gives zeros.
 pub fn joint_vector(
     flag: &str,
     text: Option<&str>,
@@ -134,6 +139,12 @@ pub fn joint_vector(
         })?;
         if !x.is_finite() {
             return Err(Failure::input(format!("{flag}: entry {i} must be finite, got {x}")));
+        }
+        if x.abs() > MAX_VECTOR_ENTRY {
+            return Err(Failure::input(format!(
+                "{flag}: entry {i} is {x:e}, beyond the accepted magnitude {MAX_VECTOR_ENTRY:e} \
+                 (the dynamics would overflow)"
+            )));
         }
         v[i] = x;
     }

@@ -100,20 +100,20 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         None => scenario.inputs.target.offset.clone(),
         Some(t) => {
             let len = controller.task().target_len();
-            joint_vector("--target", Some(t), len)
-                .map_err(|_| {
-                    Failure::input(format!(
-                        "--target: expected {len} comma-separated finite values for the {} task",
-                        controller.task().kind_name()
-                    ))
-                })?
-                .as_slice()
-                .to_vec()
+            if t.split(',').count() != len {
+                return Err(Failure::input(format!(
+                    "--target: expected {len} comma-separated finite values for the {} task",
+                    controller.task().kind_name()
+                )));
+            }
+            joint_vector("--target", Some(t), len)?.as_slice().to_vec()
         }
     };
     let out = controller
         .step(&theta, &theta_dot, &target, Some(&base_deflection))
-        .input_context(|| "control step".to_string())?
+        .input_context(|| {
+            "control step at these --theta, --theta-dot, --target and --base-deflection".to_string()
+        })?
         .clone();
     let d = &out.diagnostics;
     let variant = controller.settings().variant;

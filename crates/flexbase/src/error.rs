@@ -161,6 +161,18 @@ pub enum ModelError {
         /// The limit.
         limit: usize,
     },
+    /// A finite value beyond the model's magnitude limits ([`crate::model::MAX_MASS`],
+    /// [`crate::model::MAX_INERTIA`], [`crate::model::MAX_LENGTH`]): the dynamics would
+    /// overflow to ∞ or NaN at some configuration.
+    #[error("{what} is {value:e}, beyond the accepted magnitude {limit:e}")]
+    OutOfRange {
+        /// What the value is, naming its link, joint or frame.
+        what: String,
+        /// The value.
+        value: f64,
+        /// The largest accepted magnitude.
+        limit: f64,
+    },
     /// A payload cannot be attached to a world-fixed frame.
     #[error("frame `{frame}` is fixed to the world; a payload there has no effect")]
     PayloadOnWorld {

@@ -547,6 +547,7 @@ impl Model {
             if !(mass.is_finite() && mass >= 0.0) {
                 return Err(ModelError::InvalidMass { link: name.clone(), value: mass });
             }
+            within(|| format!("the mass of the body of joint `{name}` (kg)"), mass, MAX_MASS)?;
             if body.mass > 0.0 {
                 body.rotational *= mass / body.mass;
             } else if mass > 0.0 {
@@ -569,6 +570,10 @@ impl Model {
         if !(mass.is_finite() && mass >= 0.0) {
             return Err(ModelError::InvalidMass { link: "payload".into(), value: mass });
         }
+        within(|| "the payload mass (kg)".into(), mass, MAX_MASS)?;
+        for &v in position.iter() {
+            within(|| "a payload position coordinate (m)".into(), v, MAX_LENGTH)?;
+        }
         let f = &self.frames[frame];
         let Some(body) = f.parent else {
             return Err(ModelError::PayloadOnWorld { frame: f.name.clone() });
@@ -580,6 +585,32 @@ impl Model {
         m.hints = KernelHints::new(&m.joints, &m.bodies, &m.frames);
         Ok(m)
     }
+}
+
+/// The largest mass of a link, payload or arm-mass override (kg). Far above any robot,
+/// far below where the mass matrix (mass × length²) or gravity torques overflow.
+pub const MAX_MASS: f64 = 1e9;
+
+/// The largest magnitude of a rotational inertia entry (kg·m²).
+pub const MAX_INERTIA: f64 = 1e12;
+
+/// The largest magnitude of a length: a joint or frame origin, a centre of mass (m).
+pub const MAX_LENGTH: f64 = 1e6;
+
+/// An [`ModelError::OutOfRange`] if `value` is beyond `limit` in magnitude.
+fn within(what: impl FnOnce() -> String, value: f64, limit: f64) -> Result<(), ModelError> {
+    if value.abs() > limit {
+        return Err(ModelError::OutOfRange { what: what(), value, limit });
+    }
+    Ok(())
+}
+
+/// Checks a joint or frame origin's translation against [`MAX_LENGTH`].
+fn origin_within(what: &str, iso: &Isometry3<f64>) -> Result<(), ModelError> {
+    for &v in iso.translation.vector.iter() {
+        within(|| format!("a coordinate of the origin of {what}"), v, MAX_LENGTH)?;
+    }
+    Ok(())
 }
 
 fn finite_iso(iso: &Isometry3<f64>) -> bool {
@@ -601,6 +632,13 @@ pub(crate) fn validate_inertia(link: &str, inertia: &Inertia) -> Result<(), Mode
         || inertia.rotational.iter().any(|v| !v.is_finite())
     {
         return Err(ModelError::NonFinite { what: format!("inertia of link `{link}`") });
+    }
+    within(|| format!("the mass of link `{link}` (kg)"), m, MAX_MASS)?;
+    for &v in inertia.center_of_mass.iter() {
+        within(|| format!("a centre-of-mass coordinate of link `{link}` (m)"), v, MAX_LENGTH)?;
+    }
+    for &v in inertia.rotational.iter() {
+        within(|| format!("a rotational inertia entry of link `{link}` (kg·m²)"), v, MAX_INERTIA)?;
     }
     let i = &inertia.rotational;
     let asym = (i - i.transpose()).abs().max();
@@ -725,6 +763,7 @@ impl ModelSpec {
                     what: format!("origin of joint `{}`", js.name),
                 });
             }
+            origin_within(&format!("joint `{}` (m)", js.name), &js.placement)?;
             if js.joint_type != JointType::Fixed {
                 if !js.axis.iter().all(|v| v.is_finite()) {
                     return Err(ModelError::NonFinite {
@@ -822,6 +861,7 @@ impl ModelSpec {
                     what: format!("origin of frame `{}`", fs.name),
                 });
             }
+            origin_within(&format!("frame `{}` (m)", fs.name), &fs.placement)?;
             let (body, placement) = owner[l].expect("all links visited");
             frames.push(Frame {
                 name: fs.name.clone(),

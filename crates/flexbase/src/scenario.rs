@@ -78,6 +78,26 @@ impl From<ControllerConfigError> for ScenarioError {
     }
 }
 
+/// The largest magnitude of an entry of a scenario vector (initial state, target and
+/// wrench offsets and amplitudes; m, rad, m/s, rad/s, N, N·m): far beyond any robot, and
+/// far below where a square (an energy, a norm) overflows.
+pub const MAX_VECTOR_ENTRY: f64 = 1e6;
+
+/// An error for the first entry of `v` (at key `path`) that is not finite or beyond
+/// [`MAX_VECTOR_ENTRY`].
+fn check_entries(path: &str, v: &[f64]) -> Result<(), ScenarioError> {
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(invalid(path, format!("non-finite value {x}")));
+    }
+    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| x.abs() > MAX_VECTOR_ENTRY) {
+        return Err(invalid(
+            path,
+            format!("entry {i} is {x:e}, beyond the accepted magnitude {MAX_VECTOR_ENTRY:e}"),
+        ));
+    }
+    Ok(())
+}
+
 fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid { path: path.into(), message: message.into() }
 }
@@ -473,9 +493,7 @@ impl ScenarioSpec {
                                 format!("expected {len} values, got {}", v.len()),
                             ));
                         }
-                        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                            return Err(invalid(path, format!("non-finite value {x}")));
-                        }
+                        check_entries(path, v)?;
                         Ok(DVector::from_column_slice(v))
                     }
                 }
@@ -561,6 +579,22 @@ impl ScenarioSpec {
             record_every,
             energy_audit: s.energy_audit.unwrap_or(true),
         };
+        // An oscillation faster than two steps is aliased away by the integrator, and its
+        // rate (amplitude × 2π/period) overflows the energy audit.
+        for (key, signal) in [("target", &self.target), ("wrench", &self.wrench)] {
+            if let (Some("oscillation"), Some(period)) = (signal.shape.as_deref(), signal.period) {
+                if period < 2.0 * step {
+                    return Err(invalid(
+                        &format!("{key}.period"),
+                        format!(
+                            "{period:e} s is shorter than two integrator steps (2 × \
+                             `simulation.step` = {:e} s)",
+                            2.0 * step
+                        ),
+                    ));
+                }
+            }
+        }
         let rows = ((duration / step).round() as usize) / record_every + 1;
         let columns = crate::sim::Trace::new(&plant, controller.task(), 0).columns.len();
         if let Some(message) = crate::sim::trace_size_problem(rows, columns) {
@@ -606,6 +640,30 @@ impl ScenarioSpec {
                 .ok_or_else(|| invalid("wrench.frame", format!("unknown frame `{f}`")))?,
             None => controller.task().frame(),
         };
+        // A massless arm body makes the plant's mass matrix singular: refuse it here, with
+        // the key and the joint, instead of failing the first dynamics step.
+        {
+            let mut data = crate::data::Data::new(&plant);
+            let mut mass = crate::dynamics::crba::mass_matrix(&plant, &mut data, &q0).clone();
+            if let Err(crate::dynamics::forward::DynamicsError::SingularMassMatrix {
+                pivot, ..
+            }) = crate::dynamics::forward::cholesky_in_place(&mut mass)
+            {
+                let key = if self.plant.as_ref().is_some_and(|p| p.arm_masses.is_some()) {
+                    "plant.arm_masses"
+                } else {
+                    "model"
+                };
+                return Err(invalid(
+                    key,
+                    format!(
+                        "the plant's mass matrix at the initial state is singular at joint `{}` \
+                         (DoF {pivot}): every joint must move some mass or inertia",
+                        plant.joints()[pivot].name
+                    ),
+                ));
+            }
+        }
         Ok(Scenario {
             name: self.name.clone(),
             description: self.description.clone().unwrap_or_default(),
@@ -636,10 +694,7 @@ fn build_signal(
                 Some(v) if v.len() != len => {
                     Err(invalid(&p, format!("expected {len} values, got {}", v.len())))
                 }
-                Some(v) => match v.iter().find(|x| !x.is_finite()) {
-                    Some(x) => Err(invalid(&p, format!("non-finite value {x}"))),
-                    None => Ok(v.clone()),
-                },
+                Some(v) => check_entries(&p, v).map(|()| v.clone()),
             }
         };
     let offset =

@@ -171,9 +171,15 @@ fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
     }
 }
 
-/// The smallest and largest of `values` (finite ones only), or `None` if none is finite.
+/// The largest magnitude a figure's axis spans: beyond it, padding a range or spacing its
+/// ticks overflows to ∞ (and the plotting library then never finishes).
+pub const MAX_PLOTTED_MAGNITUDE: f64 = 1e100;
+
+/// The smallest and largest of `values` (finite ones of magnitude at most
+/// [`MAX_PLOTTED_MAGNITUDE`] only), or `None` if there is none.
 fn finite_bounds(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
-    values.into_iter().filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
+    let plotted = |v: &f64| v.is_finite() && v.abs() <= MAX_PLOTTED_MAGNITUDE;
+    values.into_iter().filter(plotted).fold(None, |acc, v| match acc {
         None => Some((v, v)),
         Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
     })
