@@ -9,22 +9,25 @@
 use std::io::Write;
 use std::path::Path;
 
-/// The most digits a number may print with before it is rewritten as `{:e}` (an `f64`
-/// has 17 significant digits, so longer runs are mostly zeros of its magnitude).
-const MAX_DIGITS: usize = 16;
+/// The most digits a number may print with before it is rewritten as `{:e}`: an `f64`
+/// has at most 17 significant digits, so a longer run is the zeros of a huge or tiny
+/// magnitude (`1e300` prints as 301 digits, `1e-300` with 300 zeros).
+const MAX_DIGITS: usize = 21;
 
 /// The most characters of one line of an error message; the rest is replaced by a count.
 pub const MAX_ERROR_LINE_CHARS: usize = 400;
 
 /// `text` with control characters (other than line feeds) escaped as `\u{…}` and every
-/// run of more than 21 digits that parses as a number written in scientific notation.
+/// run of more than 21 digits that parses as a number (and has no exponent yet) written in
+/// scientific notation.
 pub fn sanitize(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     let mut run = String::new();
-    let flush = |run: &mut String, out: &mut String| {
+    // `exponent`: the run is the mantissa of a number already in scientific notation.
+    let flush = |run: &mut String, out: &mut String, exponent: bool| {
         let digits = run.chars().filter(char::is_ascii_digit).count();
         match run.parse::<f64>() {
-            Ok(x) if digits > MAX_DIGITS => out.push_str(&format!("{x:e}")),
+            Ok(x) if digits > MAX_DIGITS && !exponent => out.push_str(&format!("{x:e}")),
             _ => out.push_str(run),
         }
         run.clear();
@@ -34,14 +37,14 @@ pub fn sanitize(text: &str) -> String {
             run.push(c);
             continue;
         }
-        flush(&mut run, &mut out);
+        flush(&mut run, &mut out, c == 'e' || c == 'E');
         if c.is_control() && c != '\n' {
             out.push_str(&c.escape_unicode().to_string());
         } else {
             out.push(c);
         }
     }
-    flush(&mut run, &mut out);
+    flush(&mut run, &mut out, false);
     out
 }
 
@@ -92,6 +95,9 @@ mod tests {
         assert_eq!(sanitize(&format!("got {}", -1e-300)), "got -1e-300");
         assert_eq!(sanitize("got 0.5 and 12345"), "got 0.5 and 12345");
         assert_eq!(sanitize("50000001 steps"), "50000001 steps");
+        // Already scientific (JSON from serde_json): untouched.
+        let json = "1.2345678901234567e-14, 0.000012345678901234567e3";
+        assert_eq!(sanitize(json), json);
     }
 
     #[test]

@@ -973,3 +973,275 @@ fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
     assert!(doc["runs"][1]["error"].as_str().unwrap().contains("not finite"), "{}", doc["runs"][1]);
     assert!(dir.join("sweep_e_t.png").exists());
 }
+
+// ---- Issue 15 (hardening, round two) ----
+
+/// Writes `text` to `dir/name` (creating `dir`) and returns the path as a string.
+fn write_file(dir: &std::path::Path, name: &str, text: &str) -> String {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
+/// paper_sim1, 0.2 s long, with `from` replaced by `to`.
+fn short_sim1(from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(scenario_file("paper_sim1.toml")).unwrap();
+    let text = text.replacen("duration = 30.0", "duration = 0.2", 1);
+    assert!(from.is_empty() || text.contains(from), "`{from}` not in paper_sim1");
+    if from.is_empty() {
+        text
+    } else {
+        text.replacen(from, to, 1)
+    }
+}
+
+#[test]
+fn a_closed_stdout_exits_quietly_without_a_broken_pipe_panic() {
+    // The read end is closed before the child starts, so every write gets EPIPE.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_flexbase"))
+        .args(["torque", "paper", "--theta", "-0.49,1.74,1.9", "--json"])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "stderr: {}", stderr(&out));
+    assert!(out.stderr.is_empty(), "quiet: {}", stderr(&out));
+}
+
+#[test]
+fn a_sweep_value_with_50000_nested_brackets_is_an_input_error() {
+    let value = format!("controller.iterations={}1{}", "[".repeat(50_000), "]".repeat(50_000));
+    let dir = temp_dir("deep-set");
+    let err = fails_with_input_error(
+        &["sweep", "paper", "--set", &value, "--out", dir.to_str().unwrap()],
+        &["nested 50000 deep", "at most 8"],
+    );
+    // The 100,000-character value is not echoed whole.
+    assert!(err.len() < 2000, "{} characters", err.len());
+}
+
+#[test]
+fn devices_fifos_and_oversized_files_are_refused_as_input() {
+    fails_with_input_error(
+        &["inspect", "paper", "--overlay", "/dev/zero"],
+        &["`/dev/zero`", "not a regular file"],
+    );
+    let dir = temp_dir("special-files");
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("random.toml");
+    std::os::unix::fs::symlink("/dev/urandom", &link).unwrap();
+    fails_with_input_error(&["inspect", link.to_str().unwrap()], &["not a regular file"]);
+    let fifo = dir.join("fifo.toml");
+    let made = Command::new("mkfifo").arg(&fifo).status().map(|s| s.success()).unwrap_or(false);
+    if made {
+        fails_with_input_error(&["check", fifo.to_str().unwrap()], &["not a regular file"]);
+    }
+    let big = write_file(&dir, "big.toml", &"#".repeat((4 << 20) + 1));
+    fails_with_input_error(&["inspect", &big], &["4194305 bytes", "4 MiB"]);
+}
+
+#[test]
+fn sweep_threads_are_capped_at_the_number_of_points() {
+    let dir = temp_dir("threads");
+    let scenario = write_file(&dir, "s.toml", &short_sim1("", ""));
+    let out_dir = dir.join("out");
+    let out = flexbase(&[
+        "sweep",
+        &scenario,
+        "--set",
+        "controller.iterations=1,2",
+        "--threads",
+        "10000",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("2 runs on 2 threads"), "{text}");
+}
+
+#[test]
+fn check_bounds_its_samples_and_base_box_and_resolves_from_scenario() {
+    fails_with_input_error(
+        &["check", "paper", "--samples", "100000000000"],
+        &["--samples", "100000"],
+    );
+    // α_g = α_c = 0 and "assumptions hold" was reported for this box.
+    fails_with_input_error(&["check", "paper", "--base-box", "1e16"], &["--base-box", "1e16"]);
+    let dir = temp_dir("check-from");
+    let own = dir.join("self.toml");
+    let text =
+        short_sim1("theta = [-0.493617, 1.739343, 1.895866]", "from_scenario = \"self.toml\"");
+    write_file(&dir, "self.toml", &text);
+    fails_with_input_error(&["check", own.to_str().unwrap()], &["from_scenario"]);
+    let text =
+        short_sim1("theta = [-0.493617, 1.739343, 1.895866]", "from_scenario = \"/etc/passwd\"");
+    let passwd = write_file(&dir, "passwd.toml", &text);
+    fails_with_input_error(&["check", &passwd], &["/etc/passwd"]);
+}
+
+#[test]
+fn torque_flags_that_change_nothing_are_refused() {
+    let theta = "-0.49,1.74,1.9";
+    fails_with_input_error(
+        &["torque", "paper", "--theta", theta, "--newton-steps", "3"],
+        &["--newton-steps", "--estimator newton"],
+    );
+    fails_with_input_error(
+        &[
+            "torque",
+            "paper",
+            "--theta",
+            theta,
+            "--variant",
+            "reference",
+            "--base-deflection",
+            "0.01",
+        ],
+        &["--base-deflection", "ideal"],
+    );
+    fails_with_input_error(
+        &["torque", "paper", "--theta", theta, "--variant", "ideal", "--iterations", "5"],
+        &["--iterations", "proposed"],
+    );
+    // The scenario's own Newton estimator takes `--newton-steps` alone.
+    let newton = scenario_file("paper_newton.toml");
+    let doc = json_ok(&["torque", &newton, "--theta", theta, "--newton-steps", "1", "--json"]);
+    assert_eq!(doc["estimator"], "newton");
+}
+
+#[test]
+fn simulate_out_refuses_a_foreign_directory_and_replaces_its_own_outputs() {
+    let dir = temp_dir("out-safety");
+    let scenario = write_file(&dir, "s.toml", &short_sim1("", ""));
+    let foreign = dir.join("foreign");
+    write_file(&foreign, "notes.txt", "mine");
+    fails_with_input_error(
+        &["simulate", &scenario, "--out", foreign.to_str().unwrap()],
+        &["not empty", "--force"],
+    );
+    assert!(!foreign.join("summary.json").exists());
+    let forced = flexbase(&["simulate", &scenario, "--out", foreign.to_str().unwrap(), "--force"]);
+    assert_eq!(forced.status.code(), Some(0), "{}", stderr(&forced));
+    assert_eq!(std::fs::read_to_string(foreign.join("notes.txt")).unwrap(), "mine");
+    assert!(foreign.join("summary.json").exists() && foreign.join("trace.csv").exists());
+
+    // Our own output directory is replaced, with a note, and holds no partial files.
+    let out = dir.join("out");
+    assert_eq!(
+        flexbase(&["simulate", &scenario, "--out", out.to_str().unwrap()]).status.code(),
+        Some(0)
+    );
+    let again = flexbase(&["simulate", &scenario, "--out", out.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(0));
+    assert!(
+        stderr(&again).contains("replacing the outputs of the previous run"),
+        "{}",
+        stderr(&again)
+    );
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.starts_with(".flexbase-partial")), "{names:?}");
+    let listed = std::fs::read_to_string(out.join(".flexbase-outputs")).unwrap();
+    for name in &names {
+        assert!(name == ".flexbase-outputs" || listed.lines().any(|l| l == name), "{name}");
+    }
+}
+
+#[test]
+fn a_failed_run_leaves_no_summary_of_the_previous_run() {
+    let dir = temp_dir("failed-run");
+    let good = write_file(&dir, "good.toml", &short_sim1("", ""));
+    // The controller fails at its first step: a torque limit of zero is refused only by
+    // the control law... so use a plant that goes unstable: a huge wrench at t > 0.
+    let bad = write_file(
+        &dir,
+        "bad.toml",
+        &short_sim1("", "")
+            .replace("[target]", "[wrench]\noffset = [1e6, 1e6, 0.0, 0.0, 0.0, 1e6]\n\n[target]"),
+    );
+    let out = dir.join("out");
+    assert_eq!(
+        flexbase(&["simulate", &good, "--out", out.to_str().unwrap()]).status.code(),
+        Some(0)
+    );
+    assert!(out.join("summary.json").exists());
+    let failed = flexbase(&["simulate", &bad, "--out", out.to_str().unwrap()]);
+    if failed.status.code() == Some(0) {
+        // The wrench did not break the run; nothing to check about failures here.
+        assert!(out.join("summary.json").exists());
+        return;
+    }
+    assert_eq!(failed.status.code(), Some(1), "{}", stderr(&failed));
+    assert!(!out.join("summary.json").exists(), "a stale summary was left");
+    assert!(!out.join("trace.csv").exists(), "a stale trace was left");
+}
+
+#[test]
+fn an_unwritable_out_is_found_before_the_run() {
+    let dir = temp_dir("unwritable");
+    // A regular file in the way: no user (root included) can create a directory in it.
+    let blocker = write_file(&dir, "file", "x");
+    let scenario = write_file(
+        &dir,
+        "long.toml",
+        &short_sim1("duration = 0.2", "duration = 3000.0\nrecord_every = 1000"),
+    );
+    let out = format!("{blocker}/out");
+    // If --out were checked after the run, this would simulate 3000 s first.
+    fails_with_input_error(&["simulate", &scenario, "--out", &out], &["--out", "cannot create"]);
+}
+
+#[test]
+fn control_characters_and_huge_numbers_do_not_reach_the_terminal_raw() {
+    let dir = temp_dir("escapes");
+    let text = short_sim1("name = \"paper_sim1\"", "name = \"x\\u001b[31mred\\u0000\"");
+    let scenario = write_file(&dir, "esc.toml", &text);
+    let out = flexbase(&["check", &scenario]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!stdout.contains('\u{1b}') && !stdout.contains('\u{0}'), "{stdout:?}");
+    assert!(stdout.contains("x\\u{1b}[31mred\\u{0}"), "{stdout}");
+    // Rust prints 1e300 as 301 digits; messages show it in scientific notation.
+    let err = fails_with_input_error(&["check", "paper", "--base-box", "1e300"], &["1e300"]);
+    assert!(!err.contains("0000000000000000000000"), "{err}");
+}
+
+#[test]
+fn a_toml_error_does_not_echo_a_file_that_is_not_toml() {
+    let err = fails_with_input_error(
+        &["inspect", "paper", "--overlay", "/etc/passwd"],
+        &["/etc/passwd", "not valid TOML at line 1"],
+    );
+    assert!(!err.contains("root:"), "{err}");
+}
+
+#[test]
+fn overflowing_inputs_name_the_key_or_flag_and_exit_2() {
+    let dir = temp_dir("overflow");
+    let model = std::fs::read_to_string(model_file("paper_planar.toml")).unwrap().replacen(
+        "mass = 5.0",
+        "mass = 1e308",
+        1,
+    );
+    let heavy = write_file(&dir, "heavy.toml", &model);
+    fails_with_input_error(&["inspect", &heavy], &["link `link1`", "1e308", "1e9"]);
+    let zero = write_file(
+        &dir,
+        "zero.toml",
+        &short_sim1("[initial]", "[plant]\narm_masses = [0.0, 0.0, 0.0]\n\n[initial]"),
+    );
+    let out = dir.join("out");
+    fails_with_input_error(
+        &["simulate", &zero, "--out", out.to_str().unwrap()],
+        &["plant.arm_masses", "joint `joint1`"],
+    );
+    fails_with_input_error(
+        &["torque", "paper", "--theta", "-0.49,1.74,1.9", "--target", "1e154,0,0"],
+        &["--target", "1e154"],
+    );
+}

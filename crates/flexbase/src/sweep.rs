@@ -108,7 +108,7 @@ impl SweepAxis {
     /// malformed key path ([`SweepError::Key`]).
     pub fn parse(assignment: &str) -> Result<Self, SweepError> {
         let syntax = |message: &str| SweepError::Syntax {
-            assignment: assignment.into(),
+            assignment: shorten(assignment),
             message: message.into(),
         };
         let (key, values) =
@@ -156,6 +156,19 @@ pub fn parse_value(text: &str) -> Result<Value, String> {
     parse_nested(text)
 }
 
+/// The most characters of a `--set` text quoted in a message.
+const MAX_QUOTED_CHARS: usize = 80;
+
+/// `text`, cut at [`MAX_QUOTED_CHARS`] characters with a count of the rest.
+fn shorten(text: &str) -> String {
+    let count = text.chars().count();
+    if count <= MAX_QUOTED_CHARS {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(MAX_QUOTED_CHARS).collect();
+    format!("{head}… ({} more characters)", count - MAX_QUOTED_CHARS)
+}
+
 /// The deepest bracket nesting of a sweep value (a matrix needs 2).
 pub const MAX_VALUE_DEPTH: usize = 8;
 
@@ -166,7 +179,8 @@ fn parse_nested(text: &str) -> Result<Value, String> {
         return Err("empty value".into());
     }
     if let Some(inner) = t.strip_prefix('[') {
-        let inner = inner.strip_suffix(']').ok_or_else(|| format!("`{t}`: missing `]`"))?;
+        let inner =
+            inner.strip_suffix(']').ok_or_else(|| format!("`{}`: missing `]`", shorten(t)))?;
         if inner.trim().is_empty() {
             return Ok(Value::Array(Vec::new()));
         }
@@ -174,7 +188,7 @@ fn parse_nested(text: &str) -> Result<Value, String> {
         return Ok(Value::Array(items.iter().map(|s| parse_nested(s)).collect::<Result<_, _>>()?));
     }
     if t.contains(']') {
-        return Err(format!("`{t}`: unbalanced `]`"));
+        return Err(format!("`{}`: unbalanced `]`", shorten(t)));
     }
     for quote in ['"', '\''] {
         if t.len() >= 2 && t.starts_with(quote) && t.ends_with(quote) {
@@ -218,7 +232,9 @@ fn split_top_level(text: &str, separators: &[char]) -> Result<Vec<String>, Strin
         match c {
             '[' => depth += 1,
             ']' => {
-                depth = depth.checked_sub(1).ok_or_else(|| format!("`{text}`: unbalanced `]`"))?
+                depth = depth
+                    .checked_sub(1)
+                    .ok_or_else(|| format!("`{}`: unbalanced `]`", shorten(text)))?
             }
             _ => {}
         }
@@ -229,11 +245,11 @@ fn split_top_level(text: &str, separators: &[char]) -> Result<Vec<String>, Strin
         }
     }
     if depth != 0 {
-        return Err(format!("`{text}`: missing `]`"));
+        return Err(format!("`{}`: missing `]`", shorten(text)));
     }
     pieces.push(current);
     if let Some(k) = pieces.iter().position(|p| p.trim().is_empty()) {
-        return Err(format!("`{text}`: entry {k} is empty"));
+        return Err(format!("`{}`: entry {k} is empty", shorten(text)));
     }
     Ok(pieces)
 }

@@ -456,3 +456,269 @@ fn bench_6p7_through_a_wrist_singularity_keeps_torques_bounded() {
         step_within_bound(&mut c, &DVector::zeros(7), &theta_dot, &target);
     assert!(margin < 1e-14 && singular);
 }
+
+// ---- Issue 15 (hardening, round two): crashes, hangs, blow-ups and silent accepts ----
+
+/// `PAPER_SIM1` with `from` replaced by `to` (which must occur).
+fn sim1_with(from: &str, to: &str) -> String {
+    assert!(PAPER_SIM1.contains(from), "`{from}` not in paper_sim1");
+    PAPER_SIM1.replacen(from, to, 1)
+}
+
+/// The build error of a scenario text, as `(key path, message)`.
+#[track_caller]
+fn scenario_error(text: &str) -> (String, String) {
+    let spec = ScenarioSpec::from_toml_str(text).expect("parses");
+    match spec.build(builtin::paper_model()) {
+        Err(ScenarioError::Invalid { path, message }) => (path, message),
+        Err(ScenarioError::Model { path, cause }) => (path, cause.to_string()),
+        Err(other) => panic!("expected an invalid key, got {other:?}"),
+        Ok(_) => panic!("accepted"),
+    }
+}
+
+/// A TOML chain model: `world` and `links` links after it, each joint fixed except the
+/// first `movable`.
+fn chain_model(links: usize, movable: usize) -> String {
+    let mut s = String::from("name = \"chain\"\n[[links]]\nname = \"world\"\n");
+    for i in 0..links {
+        s += &format!("[[links]]\nname = \"l{i}\"\nmass = 0.1\ncom = [0.01, 0.0, 0.0]\n");
+    }
+    for i in 0..links {
+        let parent = if i == 0 { "world".to_string() } else { format!("l{}", i - 1) };
+        let kind = if i < movable { "revolute" } else { "fixed" };
+        s += &format!(
+            "[[joints]]\nname = \"j{i}\"\ntype = \"{kind}\"\nparent = \"{parent}\"\nchild = \
+             \"l{i}\"\norigin = {{ xyz = [0.01, 0.0, 0.0] }}\n"
+        );
+        if i < movable {
+            s += "axis = [0.0, 0.0, 1.0]\n";
+        }
+    }
+    s
+}
+
+#[test]
+fn a_10000_link_chain_does_not_overflow_the_stack() {
+    // The recursive walk overflowed the main thread's stack here (abort, exit 134).
+    let model = flexbase::io::model_from_toml_str(&chain_model(10_000, 3)).unwrap();
+    assert_eq!(model.dof(), 3);
+    // The whole chain's mass ends in the last movable body: 9,998 links of 0.1 kg.
+    let mass: f64 = model.bodies().iter().map(|b| b.mass).sum();
+    assert!((mass - 1000.0).abs() < 1e-9, "{mass}");
+    // The last link's frame sits 10,000 × 1 cm out along the chain (all angles zero).
+    let mut data = flexbase::data::Data::new(&model);
+    let q = DVector::zeros(3);
+    flexbase::kinematics::forward_kinematics(&model, &mut data, &q);
+    let last = model.frame_index("l9999").unwrap();
+    let p = data.frame_positions[last];
+    assert!((p.x - 100.0).abs() < 1e-9 && p.y.abs() < 1e-9, "{p}");
+}
+
+#[test]
+fn a_model_with_more_than_1000_dof_is_refused() {
+    let err = flexbase::io::model_from_toml_str(&chain_model(1001, 1001)).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "the model has 1001 revolute or prismatic joints; at most 1000 are accepted"
+    );
+}
+
+#[test]
+fn urdf_with_20000_nested_elements_is_an_error_not_a_stack_overflow() {
+    let d = 20_000;
+    let urdf = format!("<robot name=\"r\">{}{}</robot>", "<a>".repeat(d), "</a>".repeat(d));
+    let err = flexbase::io::spec_from_urdf_str(&urdf).unwrap_err().to_string();
+    assert!(err.contains("nested 20001 deep") && err.contains("at most 100"), "{err}");
+}
+
+#[test]
+fn urdf_nesting_depth_skips_comments_declarations_and_quoted_brackets() {
+    use flexbase::io::urdf::xml_nesting_depth;
+    let xml = "<?xml version=\"1.0\"?><!-- <a><b><c> --><!DOCTYPE r><r a=\"x>y\"><l/>\
+               <m><![CDATA[<x><y>]]></m></r>";
+    assert_eq!(xml_nesting_depth(xml), 2);
+    assert_eq!(xml_nesting_depth("<a><b></b><c><d/></c></a>"), 2);
+}
+
+#[test]
+fn urdf_mimic_joint_is_refused_by_name() {
+    let urdf = r#"<robot name="r"><link name="world"/>
+      <joint name="a" type="revolute"><parent link="world"/><child link="l1"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <link name="l1"><inertial><mass value="1"/>
+        <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+      <joint name="b" type="revolute"><parent link="l1"/><child link="l2"/><mimic joint="a"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <link name="l2"><inertial><mass value="1"/>
+        <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+    </robot>"#;
+    let err = flexbase::io::spec_from_urdf_str(urdf).unwrap_err().to_string();
+    assert!(err.contains("joint[b].mimic") && err.contains("mimics joint `a`"), "{err}");
+    // Without the mimic element the same file loads, with both joints.
+    let plain = urdf.replace("<mimic joint=\"a\"/>", "");
+    assert_eq!(flexbase::io::model_from_urdf_str(&plain, None).unwrap().dof(), 2);
+}
+
+#[test]
+fn sweep_value_with_50000_nested_brackets_is_refused() {
+    let value = format!("{}1{}", "[".repeat(50_000), "]".repeat(50_000));
+    let err = flexbase::sweep::parse_value(&value).unwrap_err();
+    assert_eq!(err, "brackets nested 50000 deep; at most 8 levels are accepted");
+    let deep_ok = format!("{}1{}", "[".repeat(8), "]".repeat(8));
+    assert!(flexbase::sweep::parse_value(&deep_ok).is_ok());
+}
+
+#[test]
+fn a_1000_by_1000_sweep_grid_is_refused_before_anything_is_built() {
+    use flexbase::sweep::{Sweep, SweepAxis, SweepError};
+    let values = (0..1000).map(|i| i.to_string()).collect::<Vec<_>>().join(",");
+    let axes = vec![
+        SweepAxis::parse(&format!("plant.base_stiffness_scale={values}")).unwrap(),
+        SweepAxis::parse(&format!("simulation.duration={values}")).unwrap(),
+    ];
+    let err = Sweep::new(PAPER_SIM1, axes).unwrap_err();
+    assert_eq!(err, SweepError::TooManyPoints { points: 1_000_000, limit: 10_000 });
+    // 70 axes of 2 values: the product overflows u64 and is reported saturated.
+    let axes = (0..70)
+        .map(|i| SweepAxis { key: format!("k{i}"), values: vec![1.into(), 2.into()] })
+        .collect();
+    assert!(matches!(
+        Sweep::new(PAPER_SIM1, axes),
+        Err(SweepError::TooManyPoints { points, .. }) if points == 1u128 << 70
+    ));
+}
+
+#[test]
+fn a_duration_of_49999_s_is_refused_before_reserving_13_gb() {
+    let (path, message) = scenario_error(&sim1_with("duration = 30.0", "duration = 49999.0"));
+    assert_eq!(path, "simulation.duration");
+    assert!(
+        message.contains("49999001 rows × 34 columns") && message.contains("1 GiB"),
+        "{message}"
+    );
+    // Recording every 100th step fits.
+    let text = sim1_with("duration = 30.0", "duration = 49999.0\nrecord_every = 100");
+    assert!(ScenarioSpec::from_toml_str(&text).unwrap().build(builtin::paper_model()).is_ok());
+}
+
+#[test]
+fn control_rate_above_one_sample_per_step_is_refused() {
+    for rate in ["1e308", "1001.0"] {
+        let text = sim1_with(
+            "control = \"continuous\"",
+            &format!("control = \"sampled\"\ncontrol_rate = {rate}"),
+        );
+        let (path, message) = scenario_error(&text);
+        assert_eq!(path, "simulation.control_rate");
+        assert!(message.contains("faster than one sample per integrator step"), "{message}");
+    }
+    // Exactly one sample per 1 ms step, and slower, are accepted.
+    for rate in ["1000.0", "250.0"] {
+        let text = sim1_with(
+            "control = \"continuous\"",
+            &format!("control = \"sampled\"\ncontrol_rate = {rate}"),
+        );
+        assert!(ScenarioSpec::from_toml_str(&text).unwrap().build(builtin::paper_model()).is_ok());
+    }
+    // The library refuses it too, for callers that build settings themselves.
+    let s = ScenarioSpec::from_toml_str(PAPER_SIM1).unwrap().build(builtin::paper_model()).unwrap();
+    let mut settings = s.settings.clone();
+    settings.control = flexbase::sim::ControlMode::Sampled { rate: 1e308 };
+    let err =
+        flexbase::sim::Simulation::new(s.plant, s.controller, s.inputs, settings, s.q0, s.q_dot0)
+            .err()
+            .expect("refused");
+    assert!(err.to_string().contains("control rate: 1e308 Hz"), "{err}");
+}
+
+#[test]
+fn an_oscillation_period_of_1e_300_is_refused() {
+    let text =
+        sim1_with("shape = \"prefiltered_step\"", "shape = \"oscillation\"\nperiod = 1e-300");
+    let (path, message) = scenario_error(&text);
+    assert_eq!(path, "target.period");
+    assert!(message.contains("shorter than two integrator steps"), "{message}");
+}
+
+#[test]
+fn settings_that_another_setting_switches_off_are_refused() {
+    let cases = [
+        ("iterations = 3", "iterations = 3\nmax_iterations = 10", "controller.max_iterations"),
+        (
+            "control = \"continuous\"",
+            "control = \"continuous\"\ncontrol_rate = 500.0",
+            "simulation.control_rate",
+        ),
+        (
+            "task = \"planar\"",
+            "task = \"position\"\nplane = { u = [1.0, 0.0, 0.0] }",
+            "controller.plane",
+        ),
+        ("shape = \"prefiltered_step\"", "shape = \"constant\"", "target.start"),
+        (
+            "shape = \"prefiltered_step\"",
+            "shape = \"prefiltered_step\"\nduration = 2.0",
+            "target.duration",
+        ),
+    ];
+    for (from, to, key) in cases {
+        let (path, message) = scenario_error(&sim1_with(from, to));
+        assert_eq!(path, key, "{message}");
+        assert!(
+            message.contains("needs") || message.contains("only") || message.contains("no "),
+            "{message}"
+        );
+    }
+}
+
+#[test]
+fn masses_beyond_1e9_kg_are_refused_by_link() {
+    let model = include_str!("../../../../models/paper_planar.toml").replacen(
+        "mass = 5.0",
+        "mass = 1e308",
+        1,
+    );
+    let err = flexbase::io::model_from_toml_str(&model).unwrap_err().to_string();
+    assert_eq!(err, "the mass of link `link1` (kg) is 1e308, beyond the accepted magnitude 1e9");
+    let (path, message) = scenario_error(&sim1_with(
+        "[initial]",
+        "[plant]\narm_masses = [1e308, 5.0, 2.5]\n\n[initial]",
+    ));
+    assert_eq!(path, "plant.arm_masses");
+    assert!(message.contains("joint `joint1`") && message.contains("1e308"), "{message}");
+}
+
+#[test]
+fn zero_arm_masses_are_refused_naming_the_key_and_the_joint() {
+    let (path, message) = scenario_error(&sim1_with(
+        "[initial]",
+        "[plant]\narm_masses = [0.0, 0.0, 0.0]\n\n[initial]",
+    ));
+    assert_eq!(path, "plant.arm_masses");
+    assert!(message.contains("singular at joint `joint1`"), "{message}");
+}
+
+#[test]
+fn a_target_of_1e154_is_refused_by_key() {
+    let (path, message) =
+        scenario_error(&sim1_with("amplitude = [0.5, 0.0, 0.0]", "amplitude = [1e154, 0.0, 0.0]"));
+    assert_eq!(path, "target.amplitude");
+    assert!(message.contains("1e154") && message.contains("1e6"), "{message}");
+}
+
+#[test]
+fn a_toml_error_in_a_non_toml_file_quotes_nothing_of_it() {
+    let mut spec = flexbase::builtin::paper_spec();
+    let secret = "root:x:0:0:root:/root:/bin/bash";
+    let err = flexbase::io::apply_overlay(&mut spec, secret).unwrap_err().to_string();
+    assert!(!err.contains("/root"), "{err}");
+    assert!(err.contains("not valid TOML at line 1, column 32"), "{err}");
+    // A TOML file with a schema error keeps its quote, cut at 120 characters.
+    let long = format!("gravity = [0.0, 0.0, -9.81]\nbogus = \"{}\"", "x".repeat(500));
+    let err = flexbase::io::apply_overlay(&mut spec, &long).unwrap_err().to_string();
+    assert!(err.contains("unknown field `bogus`"), "{err}");
+    let quote = err.lines().find(|l| l.starts_with("2 | ")).expect("the line is quoted");
+    assert_eq!(quote.chars().count(), flexbase::io::MAX_QUOTED_CHARS + 1, "{quote}");
+    assert!(quote.ends_with('…'), "{quote}");
+}
