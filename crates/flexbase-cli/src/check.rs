@@ -87,8 +87,8 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         };
         if args.base_box > limit {
             return Err(Failure::input(format!(
-                "--base-box: {} is more than {limit} {unit}, the most accepted for base joint \
-                 `{}` (the assumptions are about an elastic base near its rest position)",
+                "--base-box: {:e} is more than {limit:.4} {unit}, the most accepted for base \
+                 joint `{}` (the assumptions are about an elastic base near its rest position)",
                 args.base_box, joint.name
             )));
         }

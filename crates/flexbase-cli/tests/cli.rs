@@ -487,6 +487,8 @@ fn simulate_writes_trace_summary_and_figures() {
     std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("short.toml");
     std::fs::write(&scenario, text).unwrap();
+    // Outputs go to a directory of their own (one holding other files is refused).
+    let dir = dir.join("out");
     let out = flexbase(&["simulate", scenario.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     let summary: Value =
@@ -649,7 +651,7 @@ fn bad_inputs_in_docs_errors_md_exit_2_with_their_message() {
         (File { name: "m.toml", contents: paper[..900].to_vec() }, "TOML parse error"),
         (
             File { name: "m.toml", contents: vec![0xff, 0xfe, 0x00, 0x9f, 0x80, 0x12] },
-            "stream did not contain valid UTF-8",
+            "it is not UTF-8 text",
         ),
         (
             File { name: "m.urdf", contents: cycle.to_vec() },

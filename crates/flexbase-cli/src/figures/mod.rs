@@ -252,8 +252,14 @@ mod test_support {
             wrench: Signal::constant(vec![0.0; 6]),
             wrench_frame: model.tool_frame().unwrap(),
         };
-        let sim_settings =
-            SimulationSettings { duration, step: 2e-3, record_every: 5, ..Default::default() };
+        // One control sample per 2 ms step (a faster rate is refused).
+        let sim_settings = SimulationSettings {
+            duration,
+            step: 2e-3,
+            record_every: 5,
+            control: flexbase::sim::ControlMode::Sampled { rate: 500.0 },
+            ..Default::default()
+        };
         let mut q0 = DVector::zeros(model.dof());
         q0.rows_mut(1, 3).copy_from(&theta0);
         let qd0 = DVector::zeros(model.dof());
