@@ -285,9 +285,10 @@ fn read(dir: &Path, file: &str) -> Result<String, Failure> {
 }
 
 /// `flexbase sweep merge DIR… --out OUT`: joins the shard directories into the files the
-/// unsharded run writes. Refuses a directory that is not a shard, shards of different
+/// unsharded run writes (staged and moved into `out` as a run's outputs are, see
+/// [`crate::output`]; `force` as for a run). Refuses a directory that is not a shard, shards of different
 /// studies or shard counts, a shard given twice and missing shards.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Failure> {
     if dirs.is_empty() {
         return Err(Failure::input("sweep merge: give the shard directories to merge"));
     }
@@ -406,9 +407,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), Failure> {
         parts.iter().flat_map(|p| p.doc["runs"].as_array().cloned().unwrap_or_default()).collect(),
     );
     let rows: Vec<&str> = parts.iter().flat_map(|p| p.rows.iter().map(String::as_str)).collect();
-    std::fs::create_dir_all(out)
-        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", out.display())))?;
-    write_outputs(out, &study, &parts[0].header, &rows, &doc)?;
+    let output = crate::output::Output::prepare(out, force)?;
+    write_outputs(output.staging(), &study, &parts[0].header, &rows, &doc)?;
+    output.commit("sweep.json")?;
     println!("merged {count} shards ({total} runs) into {}", out.display());
     Ok(())
 }

@@ -28,6 +28,7 @@ use serde_json::{json, Value};
 
 use crate::failure::Failure;
 use crate::figures::{self, HeatMap, Series};
+use crate::output::Output;
 use crate::run_report;
 use crate::scenario_arg;
 
@@ -64,7 +65,10 @@ pub struct SweepArgs {
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Worker threads (default: the number of CPUs).
+    /// Write into a non-empty DIR that holds no flexbase output.
+    #[arg(long)]
+    pub force: bool,
+    /// Worker threads (default: the number of CPUs; at most the number of points).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
 }
@@ -99,7 +103,7 @@ pub(crate) struct Outcome {
 /// Runs `flexbase sweep` (or `flexbase sweep merge`).
 pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     if args.scenario == "merge" {
-        return crate::study::merge(&args.dirs, &args.out);
+        return crate::study::merge(&args.dirs, &args.out, args.force);
     }
     if let Some(extra) = args.dirs.first() {
         return Err(Failure::input(format!(
@@ -135,15 +139,30 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::input(format!("{label}: {e}")))?;
     let total = study.len();
     let range = shard.range(total);
+    if range.len() > flexbase::sampling::MAX_STUDY_POINTS {
+        return Err(Failure::input(format!(
+            "--samples {samples} × {} grid points = {total} runs{}; one process runs at most {} \
+             (each is built before the first starts): split it with --shard i/n (n ≥ {})",
+            study.grid_len(),
+            if shard.count > 1 {
+                format!(", {} in this shard", range.len())
+            } else {
+                String::new()
+            },
+            flexbase::sampling::MAX_STUDY_POINTS,
+            total.div_ceil(flexbase::sampling::MAX_STUDY_POINTS),
+        )));
+    }
     let points = build_points(&study, range.clone(), dir.as_deref())?;
+    // More threads than points only cost their start-up.
+    let threads = threads.min(points.len()).max(1);
     let (name, joints) = first_point(dir.as_deref(), &study)?;
     let out = if shard.count > 1 {
         args.out.join(format!("shard-{}-of-{}", shard.index, shard.count))
     } else {
         args.out.clone()
     };
-    std::fs::create_dir_all(&out)
-        .map_err(|e| Failure::input(format!("cannot create `{}`: {e}", out.display())))?;
+    let output = Output::prepare(&out, args.force)?;
     let header = csv_header(&study, &joints);
 
     let count = points.len();
@@ -176,7 +195,8 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
             "start": range.start, "end": range.end,
         });
     }
-    crate::study::write_outputs(&out, &study, &header, &rows, &doc)?;
+    crate::study::write_outputs(output.staging(), &study, &header, &rows, &doc)?;
+    output.commit("sweep.json")?;
 
     if study.sampled().is_empty() {
         for (o, i) in outcomes.iter().zip(range.clone()) {

@@ -42,7 +42,8 @@ pub struct TorqueArgs {
     /// Override the base estimator: fixed_point (the paper's iteration) or newton.
     #[arg(long)]
     pub estimator: Option<String>,
-    /// Newton steps (implies `--estimator newton`; default the scenario's, else 2).
+    /// Newton steps (needs the Newton estimator: `--estimator newton` or the scenario's
+    /// `estimator = "newton"`; default the scenario's, else 2).
     #[arg(long = "newton-steps")]
     pub newton_steps: Option<usize>,
     /// Print one JSON object instead of text.
@@ -61,6 +62,29 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             Failure::input(format!("--variant: `{v}` is not proposed, reference or ideal"))
         })?;
     }
+    // A flag that would change nothing for this variant is refused, as the scenario parser
+    // refuses a setting that another one switches off.
+    if settings.variant != Variant::Proposed {
+        for (flag, given) in [
+            ("--iterations", args.iterations.is_some()),
+            ("--estimator", args.estimator.is_some()),
+            ("--newton-steps", args.newton_steps.is_some()),
+        ] {
+            if given {
+                return Err(Failure::input(format!(
+                    "{flag}: only the proposed variant estimates the base (the variant is `{}`)",
+                    settings.variant.name()
+                )));
+            }
+        }
+    }
+    if args.base_deflection.is_some() && settings.variant != Variant::Ideal {
+        return Err(Failure::input(format!(
+            "--base-deflection: only the ideal variant reads the true base deflection (the \
+             variant is `{}`; add `--variant ideal`)",
+            settings.variant.name()
+        )));
+    }
     if let Some(n) = args.iterations {
         settings.iterations = Iterations::Fixed(n);
     }
@@ -76,20 +100,20 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         None => scenario.inputs.target.offset.clone(),
         Some(t) => {
             let len = controller.task().target_len();
-            joint_vector("--target", Some(t), len)
-                .map_err(|_| {
-                    Failure::input(format!(
-                        "--target: expected {len} comma-separated finite values for the {} task",
-                        controller.task().kind_name()
-                    ))
-                })?
-                .as_slice()
-                .to_vec()
+            if t.split(',').count() != len {
+                return Err(Failure::input(format!(
+                    "--target: expected {len} comma-separated finite values for the {} task",
+                    controller.task().kind_name()
+                )));
+            }
+            joint_vector("--target", Some(t), len)?.as_slice().to_vec()
         }
     };
     let out = controller
         .step(&theta, &theta_dot, &target, Some(&base_deflection))
-        .input_context(|| "control step".to_string())?
+        .input_context(|| {
+            "control step at these --theta, --theta-dot, --target and --base-deflection".to_string()
+        })?
         .clone();
     let d = &out.diagnostics;
     let variant = controller.settings().variant;
@@ -167,7 +191,11 @@ fn estimator(args: &TorqueArgs, scenario: Estimator) -> Result<Estimator, Failur
     };
     match (args.estimator.as_deref(), args.newton_steps) {
         (None, None) => Ok(scenario),
-        (None | Some("newton"), Some(steps)) => Ok(Estimator::Newton { steps }),
+        (Some("newton"), Some(steps)) => Ok(Estimator::Newton { steps }),
+        (None, Some(steps)) if scenario_steps.is_some() => Ok(Estimator::Newton { steps }),
+        (None, Some(_)) => Err(Failure::input(
+            "--newton-steps: needs `--estimator newton` (the scenario's estimator is fixed_point)",
+        )),
         (Some("newton"), None) => Ok(Estimator::Newton { steps: scenario_steps.unwrap_or(2) }),
         (Some("fixed_point"), None) => Ok(Estimator::FixedPoint),
         (Some("fixed_point"), Some(_)) => {

@@ -547,6 +547,7 @@ impl Model {
             if !(mass.is_finite() && mass >= 0.0) {
                 return Err(ModelError::InvalidMass { link: name.clone(), value: mass });
             }
+            within(|| format!("the mass of the body of joint `{name}` (kg)"), mass, MAX_MASS)?;
             if body.mass > 0.0 {
                 body.rotational *= mass / body.mass;
             } else if mass > 0.0 {
@@ -569,6 +570,10 @@ impl Model {
         if !(mass.is_finite() && mass >= 0.0) {
             return Err(ModelError::InvalidMass { link: "payload".into(), value: mass });
         }
+        within(|| "the payload mass (kg)".into(), mass, MAX_MASS)?;
+        for &v in position.iter() {
+            within(|| "a payload position coordinate (m)".into(), v, MAX_LENGTH)?;
+        }
         let f = &self.frames[frame];
         let Some(body) = f.parent else {
             return Err(ModelError::PayloadOnWorld { frame: f.name.clone() });
@@ -580,6 +585,32 @@ impl Model {
         m.hints = KernelHints::new(&m.joints, &m.bodies, &m.frames);
         Ok(m)
     }
+}
+
+/// The largest mass of a link, payload or arm-mass override (kg). Far above any robot,
+/// far below where the mass matrix (mass × length²) or gravity torques overflow.
+pub const MAX_MASS: f64 = 1e9;
+
+/// The largest magnitude of a rotational inertia entry (kg·m²).
+pub const MAX_INERTIA: f64 = 1e12;
+
+/// The largest magnitude of a length: a joint or frame origin, a centre of mass (m).
+pub const MAX_LENGTH: f64 = 1e6;
+
+/// An [`ModelError::OutOfRange`] if `value` is beyond `limit` in magnitude.
+fn within(what: impl FnOnce() -> String, value: f64, limit: f64) -> Result<(), ModelError> {
+    if value.abs() > limit {
+        return Err(ModelError::OutOfRange { what: what(), value, limit });
+    }
+    Ok(())
+}
+
+/// Checks a joint or frame origin's translation against [`MAX_LENGTH`].
+fn origin_within(what: &str, iso: &Isometry3<f64>) -> Result<(), ModelError> {
+    for &v in iso.translation.vector.iter() {
+        within(|| format!("a coordinate of the origin of {what}"), v, MAX_LENGTH)?;
+    }
+    Ok(())
 }
 
 fn finite_iso(iso: &Isometry3<f64>) -> bool {
@@ -601,6 +632,13 @@ pub(crate) fn validate_inertia(link: &str, inertia: &Inertia) -> Result<(), Mode
         || inertia.rotational.iter().any(|v| !v.is_finite())
     {
         return Err(ModelError::NonFinite { what: format!("inertia of link `{link}`") });
+    }
+    within(|| format!("the mass of link `{link}` (kg)"), m, MAX_MASS)?;
+    for &v in inertia.center_of_mass.iter() {
+        within(|| format!("a centre-of-mass coordinate of link `{link}` (m)"), v, MAX_LENGTH)?;
+    }
+    for &v in inertia.rotational.iter() {
+        within(|| format!("a rotational inertia entry of link `{link}` (kg·m²)"), v, MAX_INERTIA)?;
     }
     let i = &inertia.rotational;
     let asym = (i - i.transpose()).abs().max();
@@ -693,6 +731,10 @@ impl ModelSpec {
         if self.links.is_empty() {
             return Err(ModelError::NoLinks);
         }
+        let dof = self.joints.iter().filter(|j| j.joint_type != JointType::Fixed).count();
+        if dof > MAX_DOF {
+            return Err(ModelError::TooManyDof { dof, limit: MAX_DOF });
+        }
         let mut joint_names = std::collections::HashSet::new();
         let mut parent_of: Vec<Option<usize>> = vec![None; self.links.len()]; // joint index
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); self.links.len()];
@@ -721,6 +763,7 @@ impl ModelSpec {
                     what: format!("origin of joint `{}`", js.name),
                 });
             }
+            origin_within(&format!("joint `{}` (m)", js.name), &js.placement)?;
             if js.joint_type != JointType::Fixed {
                 if !js.axis.iter().all(|v| v.is_finite()) {
                     return Err(ModelError::NonFinite {
@@ -789,7 +832,7 @@ impl ModelSpec {
             subtree_end: Vec::new(),
             visited: 0,
         };
-        walk.visit(root, None, IsometryMatrix3::identity());
+        walk.visit(root);
         if walk.visited != self.links.len() {
             // Every link has a parent but some are not below the root: a detached loop.
             let links = (0..self.links.len())
@@ -818,6 +861,7 @@ impl ModelSpec {
                     what: format!("origin of frame `{}`", fs.name),
                 });
             }
+            origin_within(&format!("frame `{}` (m)", fs.name), &fs.placement)?;
             let (body, placement) = owner[l].expect("all links visited");
             frames.push(Frame {
                 name: fs.name.clone(),
@@ -895,40 +939,82 @@ struct Walk<'a> {
     visited: usize,
 }
 
+/// The most movable (revolute or prismatic) joints a model may have: its mass matrix is
+/// then 8 MB, and a step stays well below a second. Fixed joints are not counted (they are
+/// merged into their parent body), and a tree of any depth is walked without recursion.
+pub const MAX_DOF: usize = 1000;
+
+/// One pending step of the depth-first walk (an explicit stack instead of recursion, so a
+/// chain of any length cannot overflow the thread's stack).
+enum WalkStep {
+    /// Visit a link: record its owner body and merge its inertia.
+    Link { link: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64> },
+    /// Take joint `joint` out of a link owned by `body`, placed at `link_in_body` in it.
+    Joint { joint: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64> },
+    /// The subtree of built joint `idx` is complete.
+    Close { idx: usize },
+}
+
 impl Walk<'_> {
-    fn visit(&mut self, link: usize, body: Option<usize>, link_in_body: IsometryMatrix3<f64>) {
-        self.visited += 1;
-        self.owner[link] = Some((body, link_in_body));
-        // Mass fixed to the world does not enter the dynamics.
-        if let Some(b) = body {
-            let inertia = self.spec.links[link].inertia.transformed(&link_in_body);
-            self.bodies[b] = self.bodies[b].combined(&inertia);
-        }
-        for &j in &self.children[link] {
-            let js = &self.spec.joints[j];
-            let child = self.link_index[js.child.as_str()];
-            let placement = link_in_body * to_matrix_iso(&js.placement);
-            let kind = match js.joint_type {
-                JointType::Fixed => {
-                    self.visit(child, body, placement);
-                    continue;
+    /// Walks the tree below `root` in depth-first order (children in declaration order):
+    /// the same DoF order and inertia merging as a recursive walk, without recursion.
+    fn visit(&mut self, root: usize) {
+        let mut stack = vec![WalkStep::Link {
+            link: root,
+            body: None,
+            link_in_body: IsometryMatrix3::identity(),
+        }];
+        while let Some(step) = stack.pop() {
+            match step {
+                WalkStep::Link { link, body, link_in_body } => {
+                    self.visited += 1;
+                    self.owner[link] = Some((body, link_in_body));
+                    // Mass fixed to the world does not enter the dynamics.
+                    if let Some(b) = body {
+                        let inertia = self.spec.links[link].inertia.transformed(&link_in_body);
+                        self.bodies[b] = self.bodies[b].combined(&inertia);
+                    }
+                    // Reversed, so the first child is popped (and numbered) first.
+                    for &j in self.children[link].iter().rev() {
+                        stack.push(WalkStep::Joint { joint: j, body, link_in_body });
+                    }
                 }
-                JointType::Revolute => JointKind::Revolute,
-                JointType::Prismatic => JointKind::Prismatic,
-            };
-            let idx = self.joints.len();
-            self.joints.push(Joint {
-                name: js.name.clone(),
-                kind,
-                parent: body,
-                placement,
-                axis: Unit::new_normalize(js.axis),
-                limits: js.limits,
-            });
-            self.bodies.push(Inertia::zero());
-            self.subtree_end.push(idx);
-            self.visit(child, Some(idx), IsometryMatrix3::identity());
-            self.subtree_end[idx] = self.joints.len() - 1;
+                WalkStep::Joint { joint, body, link_in_body } => {
+                    let js = &self.spec.joints[joint];
+                    let child = self.link_index[js.child.as_str()];
+                    let placement = link_in_body * to_matrix_iso(&js.placement);
+                    let kind = match js.joint_type {
+                        JointType::Fixed => {
+                            stack.push(WalkStep::Link {
+                                link: child,
+                                body,
+                                link_in_body: placement,
+                            });
+                            continue;
+                        }
+                        JointType::Revolute => JointKind::Revolute,
+                        JointType::Prismatic => JointKind::Prismatic,
+                    };
+                    let idx = self.joints.len();
+                    self.joints.push(Joint {
+                        name: js.name.clone(),
+                        kind,
+                        parent: body,
+                        placement,
+                        axis: Unit::new_normalize(js.axis),
+                        limits: js.limits,
+                    });
+                    self.bodies.push(Inertia::zero());
+                    self.subtree_end.push(idx);
+                    stack.push(WalkStep::Close { idx });
+                    stack.push(WalkStep::Link {
+                        link: child,
+                        body: Some(idx),
+                        link_in_body: IsometryMatrix3::identity(),
+                    });
+                }
+                WalkStep::Close { idx } => self.subtree_end[idx] = self.joints.len() - 1,
+            }
         }
     }
 }

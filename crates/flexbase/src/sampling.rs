@@ -231,6 +231,14 @@ impl SampleAxis {
     }
 }
 
+/// The most points (grid points × samples) one `flexbase sweep` process runs: the CLI
+/// builds every point of its run or shard before the first starts, about 28 kB each for
+/// the paper scenario and 60 kB for the Panda on its 6-DoF base (peak resident memory of
+/// 1000 against 10,000 points), so the limit bounds that at about 1.1 and 2.4 GB. A larger
+/// study runs in shards (`--shard i/n`), each within the limit. The grid alone is bounded
+/// by [`crate::sweep::MAX_SWEEP_POINTS`].
+pub const MAX_STUDY_POINTS: usize = 40_000;
+
 /// A grid (possibly empty) times `samples` sampled platforms.
 #[derive(Clone, Debug)]
 pub struct Study {

@@ -74,7 +74,22 @@ pub enum SweepError {
     /// The scenario text itself does not parse.
     #[error("{0}")]
     Scenario(String),
+    /// More grid points than [`MAX_SWEEP_POINTS`] (every point is built before any runs).
+    #[error(
+        "the grid has {points} points (the product of the --set value counts); at most {limit} \
+         are accepted"
+    )]
+    TooManyPoints {
+        /// The product of the axes' lengths (saturated at `u128::MAX`).
+        points: u128,
+        /// The limit.
+        limit: usize,
+    },
 }
+
+/// The most grid points a sweep may have: each is built (its scenario and models, a few
+/// kB) before any runs, and each simulation takes seconds to minutes.
+pub const MAX_SWEEP_POINTS: usize = 10_000;
 
 /// One swept key and its values, in the order given.
 #[derive(Clone, Debug, PartialEq)]
@@ -93,7 +108,7 @@ impl SweepAxis {
     /// malformed key path ([`SweepError::Key`]).
     pub fn parse(assignment: &str) -> Result<Self, SweepError> {
         let syntax = |message: &str| SweepError::Syntax {
-            assignment: assignment.into(),
+            assignment: shorten(assignment),
             message: message.into(),
         };
         let (key, values) =
@@ -119,22 +134,61 @@ impl SweepAxis {
 /// integer, a float, `"…"` or `'…'` a string, anything else a bare string.
 ///
 /// # Errors
-/// An empty value or entry, or unbalanced brackets.
+/// An empty value or entry, unbalanced brackets, or brackets nested deeper than
+/// [`MAX_VALUE_DEPTH`].
 pub fn parse_value(text: &str) -> Result<Value, String> {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for c in text.chars() {
+        match c {
+            '[' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            ']' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    if deepest > MAX_VALUE_DEPTH {
+        return Err(format!(
+            "brackets nested {deepest} deep; at most {MAX_VALUE_DEPTH} levels are accepted"
+        ));
+    }
+    parse_nested(text)
+}
+
+/// The most characters of a `--set` text quoted in a message.
+const MAX_QUOTED_CHARS: usize = 80;
+
+/// `text`, cut at [`MAX_QUOTED_CHARS`] characters with a count of the rest.
+fn shorten(text: &str) -> String {
+    let count = text.chars().count();
+    if count <= MAX_QUOTED_CHARS {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(MAX_QUOTED_CHARS).collect();
+    format!("{head}… ({} more characters)", count - MAX_QUOTED_CHARS)
+}
+
+/// The deepest bracket nesting of a sweep value (a matrix needs 2).
+pub const MAX_VALUE_DEPTH: usize = 8;
+
+/// [`parse_value`] once the nesting is known to be bounded.
+fn parse_nested(text: &str) -> Result<Value, String> {
     let t = text.trim();
     if t.is_empty() {
         return Err("empty value".into());
     }
     if let Some(inner) = t.strip_prefix('[') {
-        let inner = inner.strip_suffix(']').ok_or_else(|| format!("`{t}`: missing `]`"))?;
+        let inner =
+            inner.strip_suffix(']').ok_or_else(|| format!("`{}`: missing `]`", shorten(t)))?;
         if inner.trim().is_empty() {
             return Ok(Value::Array(Vec::new()));
         }
         let items = split_top_level(inner, &[',', ';'])?;
-        return Ok(Value::Array(items.iter().map(|s| parse_value(s)).collect::<Result<_, _>>()?));
+        return Ok(Value::Array(items.iter().map(|s| parse_nested(s)).collect::<Result<_, _>>()?));
     }
     if t.contains(']') {
-        return Err(format!("`{t}`: unbalanced `]`"));
+        return Err(format!("`{}`: unbalanced `]`", shorten(t)));
     }
     for quote in ['"', '\''] {
         if t.len() >= 2 && t.starts_with(quote) && t.ends_with(quote) {
@@ -178,7 +232,9 @@ fn split_top_level(text: &str, separators: &[char]) -> Result<Vec<String>, Strin
         match c {
             '[' => depth += 1,
             ']' => {
-                depth = depth.checked_sub(1).ok_or_else(|| format!("`{text}`: unbalanced `]`"))?
+                depth = depth
+                    .checked_sub(1)
+                    .ok_or_else(|| format!("`{}`: unbalanced `]`", shorten(text)))?
             }
             _ => {}
         }
@@ -189,11 +245,11 @@ fn split_top_level(text: &str, separators: &[char]) -> Result<Vec<String>, Strin
         }
     }
     if depth != 0 {
-        return Err(format!("`{text}`: missing `]`"));
+        return Err(format!("`{}`: missing `]`", shorten(text)));
     }
     pieces.push(current);
     if let Some(k) = pieces.iter().position(|p| p.trim().is_empty()) {
-        return Err(format!("`{text}`: entry {k} is empty"));
+        return Err(format!("`{}`: entry {k} is empty", shorten(text)));
     }
     Ok(pieces)
 }
@@ -306,13 +362,20 @@ impl Sweep {
     /// A scenario that does not parse, no axis, an axis without values, a key swept
     /// twice, a key that cannot be set, or a value the schema rejects.
     pub fn new(scenario_text: &str, axes: Vec<SweepAxis>) -> Result<Self, SweepError> {
-        let base: Table =
-            toml::from_str(scenario_text).map_err(|e| SweepError::Scenario(e.to_string()))?;
+        let base: Table = toml::from_str(scenario_text)
+            .map_err(|e| SweepError::Scenario(crate::io::toml_error_message(scenario_text, &e)))?;
         if axes.is_empty() {
             return Err(SweepError::Syntax {
                 assignment: String::new(),
                 message: "give at least one KEY=V1,V2,… to sweep".into(),
             });
+        }
+        let points = axes
+            .iter()
+            .try_fold(1u128, |p, a| p.checked_mul(a.values.len() as u128))
+            .unwrap_or(u128::MAX);
+        if points > MAX_SWEEP_POINTS as u128 {
+            return Err(SweepError::TooManyPoints { points, limit: MAX_SWEEP_POINTS });
         }
         for (i, axis) in axes.iter().enumerate() {
             if axis.values.is_empty() {

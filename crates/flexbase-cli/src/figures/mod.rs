@@ -171,9 +171,15 @@ fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
     }
 }
 
-/// The smallest and largest of `values` (finite ones only), or `None` if none is finite.
+/// The largest magnitude a figure's axis spans: beyond it, padding a range or spacing its
+/// ticks overflows to ∞ (and the plotting library then never finishes).
+pub const MAX_PLOTTED_MAGNITUDE: f64 = 1e100;
+
+/// The smallest and largest of `values` (finite ones of magnitude at most
+/// [`MAX_PLOTTED_MAGNITUDE`] only), or `None` if there is none.
 fn finite_bounds(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
-    values.into_iter().filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
+    let plotted = |v: &f64| v.is_finite() && v.abs() <= MAX_PLOTTED_MAGNITUDE;
+    values.into_iter().filter(plotted).fold(None, |acc, v| match acc {
         None => Some((v, v)),
         Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
     })
@@ -246,8 +252,14 @@ mod test_support {
             wrench: Signal::constant(vec![0.0; 6]),
             wrench_frame: model.tool_frame().unwrap(),
         };
-        let sim_settings =
-            SimulationSettings { duration, step: 2e-3, record_every: 5, ..Default::default() };
+        // One control sample per 2 ms step (a faster rate is refused).
+        let sim_settings = SimulationSettings {
+            duration,
+            step: 2e-3,
+            record_every: 5,
+            control: flexbase::sim::ControlMode::Sampled { rate: 500.0 },
+            ..Default::default()
+        };
         let mut q0 = DVector::zeros(model.dof());
         q0.rows_mut(1, 3).copy_from(&theta0);
         let qd0 = DVector::zeros(model.dof());
