@@ -360,3 +360,39 @@ def check(
 ) -> Dict[str, Any]:
     """Assumptions 1 and 2 (α_g, α_c), the local contraction factor and stability
     condition: the keys of ``flexbase check --json`` plus ``ok``."""
+
+def identify_base(
+    model: Model,
+    log: str,
+    measure: Optional[str] = None,
+    structure: str = "full",
+    fix: Sequence[str] = (),
+    offsets: Sequence[str] = (),
+    noise: Sequence[float] = (1e-4,),
+    rotation_noise: float = 1e-4,
+    tracker_offset: bool = False,
+) -> Dict[str, Any]:
+    """The base stiffness K_b from a static log (CSV text, docs/identify.md), as
+    ``flexbase identify fit``: ``measure`` ``"base"`` (measured deflection) or ``"tool"``
+    (tool poses); returns the keys of ``identify.json`` (``stiffness`` N/m, N·m/rad,
+    ``parameters`` with ``value``, ``std``, ``lower_95``, ``upper_95``, ``covariance``,
+    ...). Raises ``ValueError`` for bad data (too few postures, NaN cells, undetermined
+    directions, a K_b that is not positive definite)."""
+
+def identify_decay(
+    model: Model,
+    log: str,
+    stiffness: Optional[np.ndarray] = None,
+    structure: str = "full",
+    fix: Sequence[str] = (),
+    noise: Sequence[float] = (1e-4,),
+    fit_stiffness: bool = True,
+) -> Dict[str, Any]:
+    """The base damping D_b from a ring-down log (CSV text: ``time [s]``, ``base_<joint>``
+    columns in m and rad at a uniform step, the posture's ``theta_<joint>``), as
+    ``flexbase identify fit --decay``; ``stiffness`` the K_b (m×m, N/m, N·m/rad) of the
+    linearised base, default the model's (also refitted from the ring-down as a check
+    unless ``fit_stiffness=False``). Returns ``damping`` (N·s/m, N·m·s/rad),
+    ``stiffness``, ``estimates``, ``equilibrium``, ``modes`` (``frequency_hz``,
+    ``damping_ratio``), ``reduced_chi2``, ``residual_rms``, ``iterations``, ``measured``,
+    ``predicted``. Raises ``ValueError`` for bad data."""

@@ -9,12 +9,15 @@
 //! One concept per file: [`model`] (`Model`), [`scenario`] (`Scenario`, loading and
 //! `from_scenario`), [`controller`] (`Controller`, `StepResult`, `Diagnostics`),
 //! [`simulate`] (`simulate`, the run summary), [`check`] (the assumption check),
+//! [`identify`] (`identify_base`, K_b from a static log; `identify_decay`, D_b from a
+//! ring-down),
 //! [`convert`] (numpy conversions) and [`errors`].
 
 pub mod check;
 pub mod controller;
 pub mod convert;
 pub mod errors;
+pub mod identify;
 pub mod model;
 pub mod scenario;
 pub mod simulate;
@@ -46,5 +49,7 @@ fn flexbase_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario::load_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(check::check, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify_base, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify_decay, m)?)?;
     Ok(())
 }

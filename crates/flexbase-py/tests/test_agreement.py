@@ -214,3 +214,64 @@ def test_failing_assumptions_are_reported_not_raised(run_cli, repo):
     got = flexbase.check(path, samples=20)
     assert got["ok"] is False
     assert got["assumption1"] == json.loads(p.stdout)["assumption1"]
+
+
+def test_identify_base_agrees_with_cli(run_cli, repo, tmp_path):
+    """`flexbase.identify_base` on a synthetic log of the Panda on its 3-DoF base (a plant
+    stiffer than the model by up to 5 %, an unknown heave zero, known vertical pulls) gives
+    the CLI's `identify fit` numbers to 1e-12, and recovers the plant within its intervals."""
+    urdf = repo / "models" / "panda_mobile_3dof.urdf"
+    overlay = repo / "models" / "panda_mobile_3dof.overlay.toml"
+    log = tmp_path / "panda3.csv"
+    run_cli("identify", "synth", str(urdf), "--overlay", str(overlay), "--perturb", "5",
+            "--postures", "24", "--offset", "base_z=0.01", "--vertical-forces", "0,100,200",
+            "--out", str(log))
+    run_cli("identify", "fit", str(urdf), "--overlay", str(overlay), "--log", str(log),
+            "--offsets", "base_z", "--out", str(tmp_path / "fit"))
+    cli = json.loads((tmp_path / "fit" / "identify.json").read_text())
+    model = flexbase.load_model(str(urdf), str(overlay))
+    py = flexbase.identify_base(model, log.read_text(), offsets=["base_z"])
+    assert py["measurement"] == cli["measurement"] == "base"
+    assert py["base_joints"] == cli["base_joints"]
+    close(py["stiffness"], cli["stiffness"], "stiffness")
+    close(py["covariance"], cli["covariance"], "covariance")
+    for key in ("parameters", "offsets"):
+        assert [p["name"] for p in py[key]] == [p["name"] for p in cli[key]]
+        for field in ("value", "std", "lower_95", "upper_95"):
+            close([p[field] for p in py[key]], [p[field] for p in cli[key]], f"{key} {field}")
+    # Bad data is a ValueError naming the problem, never a number.
+    with pytest.raises(ValueError, match="offsets"):
+        flexbase.identify_base(model, log.read_text(), offsets=["arm_joint1"])
+    with pytest.raises(ValueError, match="log"):
+        flexbase.identify_base(model, "theta_arm_joint1 [rad]\nnan\n")
+
+
+def test_identify_decay_agrees_with_cli(run_cli, repo, tmp_path):
+    """`flexbase.identify_decay` on the ring-down of a synthetic paper plant (K_b off by up
+    to 3 %, D_b doubled, tracker-grade noise), given the K_b `identify_base` found, gives the
+    CLI's `identify fit --decay` damping, estimates and modes to 1e-12."""
+    log = tmp_path / "paper.csv"
+    run_cli("identify", "synth", "paper", "--perturb", "3", "--postures", "20",
+            "--vertical-forces", "0,50,100", "--decay-theta=-0.2,0.9,0.7", "--push", "0.05",
+            "--damping-scale", "2", "--out", str(log))
+    decay = tmp_path / "paper.decay.csv"
+    run_cli("identify", "fit", "paper", "--log", str(log), "--decay", str(decay),
+            "--out", str(tmp_path / "fit"))
+    cli = json.loads((tmp_path / "fit" / "identify.json").read_text())
+    model = flexbase.Model.builtin("paper")
+    static = flexbase.identify_base(model, log.read_text())
+    close(static["stiffness"], cli["stiffness"], "stiffness")
+    got = flexbase.identify_decay(model, decay.read_text(), stiffness=static["stiffness"])
+    close(got["damping"], cli["damping"], "damping")
+    close(got["stiffness"], cli["decay"]["stiffness"], "decay stiffness")
+    close(got["equilibrium"], cli["decay"]["equilibrium"], "equilibrium")
+    for field in ("value", "std", "lower_95", "upper_95"):
+        close([e[field] for e in got["estimates"]],
+              [e[field] for e in cli["decay"]["estimates"]], f"estimates {field}")
+    for field in ("frequency_hz", "damping_ratio"):
+        close([m[field] for m in got["modes"]], [m[field] for m in cli["decay"]["modes"]], field)
+    assert got["iterations"] == cli["decay"]["iterations"]
+    with pytest.raises(ValueError, match="stiffness"):
+        flexbase.identify_decay(model, decay.read_text(), stiffness=np.eye(2))
+    with pytest.raises(ValueError, match="log"):
+        flexbase.identify_decay(model, log.read_text())
