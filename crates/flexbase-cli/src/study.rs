@@ -12,7 +12,7 @@
 
 use std::path::{Path, PathBuf};
 
-use flexbase::sampling::{Distribution, SampleAxis, Study};
+use flexbase::sampling::{Distribution, MatrixNormal, SampleAxis, Study};
 use flexbase::sweep::SweepAxis;
 use serde_json::{json, Value};
 
@@ -34,6 +34,97 @@ pub fn describe_distribution(d: &Distribution) -> String {
         }
         _ => format!("{d:?}"),
     }
+}
+
+/// The `--sample` flags: scalar `KEY=DIST` and at most one `KEY=identify(PATH)`, a
+/// multivariate normal over the matrix key from an `identify.json` ([`MatrixNormal`]).
+/// `flag` prefixes messages (`--sample`, or `sweep merge: ` for a rebuilt study).
+pub fn parse_samples(
+    flags: &[String],
+    flag: &str,
+) -> Result<(Vec<SampleAxis>, Option<MatrixNormal>), Failure> {
+    let mut scalars = Vec::new();
+    let mut matrix: Option<MatrixNormal> = None;
+    for a in flags {
+        let identify = a.split_once('=').and_then(|(key, dist)| {
+            let path = dist.trim().strip_prefix("identify(")?.strip_suffix(')')?;
+            Some((key.trim(), path.trim()))
+        });
+        let Some((key, path)) = identify else {
+            scalars.push(SampleAxis::parse(a).map_err(|e| Failure::input(format!("{flag} {e}")))?);
+            continue;
+        };
+        if let Some(m) = &matrix {
+            return Err(Failure::input(format!(
+                "{flag} `{a}`: one identify(...) key per study (`{}` is sampled already)",
+                m.key()
+            )));
+        }
+        matrix = Some(read_identify(key, path, flag)?);
+    }
+    Ok((scalars, matrix))
+}
+
+/// The multivariate normal of `key` from the `identify.json` at `path`.
+fn read_identify(key: &str, path: &str, flag: &str) -> Result<MatrixNormal, Failure> {
+    let text = crate::model_arg::read(Path::new(path), "identify.json")?;
+    let bad = |m: String| Failure::input(format!("{flag} `{key}=identify({path})`: {m}"));
+    let doc: Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    let strings = |field: &str| -> Result<Vec<String>, Failure> {
+        doc[field]
+            .as_array()
+            .and_then(|a| {
+                a.iter()
+                    .map(|v| v.as_str().or_else(|| v["name"].as_str()).map(String::from))
+                    .collect()
+            })
+            .ok_or_else(|| bad(format!("`{field}`: expected a list of names")))
+    };
+    let matrix = |field: &str| -> Result<nalgebra::DMatrix<f64>, Failure> {
+        let rows: Vec<Vec<f64>> = serde_json::from_value(doc[field].clone())
+            .map_err(|e| bad(format!("`{field}`: expected rows of numbers ({e})")))?;
+        let n = rows.len();
+        if rows.iter().any(|r| r.len() != n) {
+            return Err(bad(format!("`{field}`: not square")));
+        }
+        Ok(nalgebra::DMatrix::from_fn(n, n, |i, j| rows[i][j]))
+    };
+    MatrixNormal::new(
+        key,
+        path,
+        &strings("base_joints")?,
+        matrix("stiffness")?,
+        &strings("parameters")?,
+        matrix("covariance")?,
+    )
+    .map_err(|e| Failure::input(format!("{flag} {e}")))
+}
+
+/// The `sampled` object of `sweep.json` and `study.json`: key → distribution.
+pub fn sampled_description(study: &Study) -> serde_json::Map<String, Value> {
+    let mut map: serde_json::Map<String, Value> = study
+        .sampled()
+        .iter()
+        .map(|s| (s.key.clone(), json!(describe_distribution(&s.distribution))))
+        .collect();
+    if let Some(m) = study.matrix() {
+        map.insert(m.key().to_string(), describe_matrix(m));
+    }
+    map
+}
+
+/// How `sweep.json` and `study.json` describe a matrix key's distribution: its source,
+/// entries, mean and covariance (so shards of studies over different files differ).
+pub fn describe_matrix(m: &MatrixNormal) -> Value {
+    let rows = |a: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
+        (0..a.nrows()).map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect()).collect()
+    };
+    json!({
+        "distribution": format!("identify({})", m.source()),
+        "entries": m.names(),
+        "mean": rows(m.mean()),
+        "covariance": rows(m.covariance()),
+    })
 }
 
 /// Writes `sweep.csv` and `sweep.json` into `out`; for a whole study (not a shard) also
@@ -66,7 +157,7 @@ pub fn write_outputs(
         let e_t: Vec<Option<f64>> = runs.iter().map(|r| ok_number(r, "e_t")).collect();
         crate::sweep::figure(out, name, study, &e_t)?;
     }
-    if !study.sampled().is_empty() {
+    if study.is_sampled() {
         let summary = summarise(name, study, runs);
         write_json(&out.join("study.json"), &summary)?;
         let md = out.join("study.md");
@@ -182,9 +273,7 @@ fn summarise(name: &str, study: &Study, runs: &[Value]) -> Value {
         "samples": study.samples(),
         "seed": study.seed(),
         "grid": study.axes().iter().map(|a| a.key.as_str()).collect::<Vec<_>>(),
-        "sampled": study.sampled().iter()
-            .map(|s| (s.key.clone(), json!(describe_distribution(&s.distribution))))
-            .collect::<serde_json::Map<_, _>>(),
+        "sampled": sampled_description(study),
         "percentiles": PERCENTILES,
         "assumptions": "Assumptions 1 and 2 checked on each sampled plant (its K_b and masses) with the controller's task and gains: 100 configurations per target, base box ±0.05, seed 2006",
         "variants": variants,
@@ -207,7 +296,10 @@ fn markdown(summary: &Value) -> String {
             .as_object()
             .map(|m| m
                 .iter()
-                .map(|(k, v)| format!("`{k}` ~ {}", v.as_str().unwrap_or("?")))
+                .map(|(k, v)| format!(
+                    "`{k}` ~ {}",
+                    v.as_str().or_else(|| v["distribution"].as_str()).unwrap_or("?")
+                ))
                 .collect::<Vec<_>>()
                 .join(", "))
             .unwrap_or_default()
@@ -436,13 +528,18 @@ fn rebuild_study(doc: &Value) -> Result<Study, Failure> {
         .iter()
         .map(|a| SweepAxis::parse(a).map_err(|e| bad(e.to_string())))
         .collect::<Result<Vec<_>, _>>()?;
-    let sampled = strings("sample")
-        .iter()
-        .map(|a| SampleAxis::parse(a).map_err(|e| bad(e.to_string())))
-        .collect::<Result<Vec<_>, _>>()?;
+    let (sampled, matrix) = parse_samples(&strings("sample"), "sweep merge: --sample")?;
+    if let Some(m) = &matrix {
+        if doc["sampled"][m.key()] != describe_matrix(m) {
+            return Err(bad(format!(
+                "`{}` changed since the shards ran (its mean or covariance differs)",
+                m.source()
+            )));
+        }
+    }
     let samples = doc["samples"].as_u64().unwrap_or(1) as usize;
     let seed = doc["seed"].as_u64().unwrap_or(1);
-    Study::new(&text, axes, sampled, samples, seed).map_err(|e| bad(e.to_string()))
+    Study::with_matrix(&text, axes, sampled, matrix, samples, seed).map_err(|e| bad(e.to_string()))
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use flexbase::controller::assumptions::{check_assumptions, SampleRegion};
 use flexbase::controller::Controller;
-use flexbase::sampling::{SampleAxis, Shard, Study};
+use flexbase::sampling::{Shard, Study};
 use flexbase::scenario::Scenario;
 use flexbase::sweep::{self as grid, format_value, SweepAxis};
 use flexbase::JointKind;
@@ -49,7 +49,9 @@ pub struct SweepArgs {
     pub set: Vec<String>,
     /// A dotted scenario key drawn from `normal(μ, σ)`, `uniform(a, b)` or
     /// `lognormal(μ, σ)` (of ln X), e.g. `plant.base_stiffness_scale=uniform(0.8, 1.2)`.
-    /// Repeat for more keys; each grid point runs the same `--samples` platforms.
+    /// Repeat for more keys; each grid point runs the same `--samples` platforms. A matrix
+    /// key takes `identify(PATH)`: the multivariate normal of an `identify.json`, e.g.
+    /// `plant.base_stiffness=identify(fit/identify.json)` (docs/studies.md).
     #[arg(long = "sample", value_name = "KEY=DIST")]
     pub sample: Vec<String>,
     /// Sampled platforms (with `--sample`).
@@ -123,19 +125,15 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         .iter()
         .map(|a| SweepAxis::parse(a).map_err(|e| Failure::input(format!("--set {e}"))))
         .collect::<Result<Vec<_>, _>>()?;
-    let sampled = args
-        .sample
-        .iter()
-        .map(|a| SampleAxis::parse(a).map_err(|e| Failure::input(format!("--sample {e}"))))
-        .collect::<Result<Vec<_>, _>>()?;
-    if sampled.is_empty() && args.samples.is_some() {
+    let (sampled, matrix) = crate::study::parse_samples(&args.sample, "--sample")?;
+    if args.sample.is_empty() && args.samples.is_some() {
         return Err(Failure::input("--samples needs at least one --sample KEY=DIST"));
     }
-    if !sampled.is_empty() && args.samples.is_none() {
+    if !args.sample.is_empty() && args.samples.is_none() {
         return Err(Failure::input("--sample needs --samples N"));
     }
     let samples = args.samples.unwrap_or(1);
-    let study = Study::new(&text, axes, sampled, samples, args.seed)
+    let study = Study::with_matrix(&text, axes, sampled, matrix, samples, args.seed)
         .map_err(|e| Failure::input(format!("{label}: {e}")))?;
     let total = study.len();
     let range = shard.range(total);
@@ -154,6 +152,20 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         )));
     }
     let points = build_points(&study, range.clone(), dir.as_deref())?;
+    if let (Some(m), Some(p)) = (study.matrix(), points.first()) {
+        let told = p.scenario.controller.model().base_stiffness();
+        let gap = (told - m.mean()).abs().max() / m.mean().abs().max().max(f64::MIN_POSITIVE);
+        if m.key() == "plant.base_stiffness" && gap > 1e-9 {
+            eprintln!(
+                "flexbase: note: the controller's K_b differs from the K̂ of `{}` by {:.1} % \
+                 (largest entry); plants are drawn around K̂, the controller keeps the \
+                 scenario's model (give it the identified overlay to study the identified \
+                 controller)",
+                m.source(),
+                100.0 * gap
+            );
+        }
+    }
     // More threads than points only cost their start-up.
     let threads = threads.min(points.len()).max(1);
     let (name, joints) = first_point(dir.as_deref(), &study)?;
@@ -172,7 +184,7 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::run(format!("cannot start {threads} threads: {e}")))?;
     let bar = run_report::progress_bar(&format!("sweep {name}"), count as u64);
     let start = Instant::now();
-    let check = !study.sampled().is_empty();
+    let check = study.is_sampled();
     let outcomes: Vec<Outcome> = pool.install(|| {
         points
             .into_par_iter()
@@ -198,7 +210,7 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     crate::study::write_outputs(output.staging(), &study, &header, &rows, &doc)?;
     output.commit("sweep.json")?;
 
-    if study.sampled().is_empty() {
+    if !study.is_sampled() {
         for (o, i) in outcomes.iter().zip(range.clone()) {
             let at = describe(&study.grid_assignments(i));
             match (o.e_t, o.e_r) {
@@ -286,13 +298,8 @@ fn sweep_doc(name: &str, study: &Study, args: &SweepArgs, text: &str, runs: Vec<
         "values": values,
         "runs": runs,
     });
-    if !study.sampled().is_empty() {
-        doc["sampled"] = study
-            .sampled()
-            .iter()
-            .map(|s| (s.key.clone(), json!(crate::study::describe_distribution(&s.distribution))))
-            .collect::<serde_json::Map<_, _>>()
-            .into();
+    if study.is_sampled() {
+        doc["sampled"] = crate::study::sampled_description(study).into();
         doc["samples"] = json!(study.samples());
         doc["seed"] = json!(study.seed());
     }
@@ -339,7 +346,7 @@ fn build_points(
 ) -> Result<Vec<Point>, Failure> {
     let mut points: Vec<Point> = Vec::with_capacity(range.len());
     let mut initial: HashMap<String, (DVector<f64>, DVector<f64>)> = HashMap::new();
-    let sampled = !study.sampled().is_empty();
+    let sampled = study.is_sampled();
     for index in range {
         let (_, s) = study.split(index);
         let mut parameters: serde_json::Map<String, Value> = study
@@ -350,9 +357,9 @@ fn build_points(
             .collect();
         let mut assignments = study.grid_assignments(index);
         if sampled {
-            for (axis, x) in study.sampled().iter().zip(study.sample_values(s)) {
-                parameters.insert(axis.key.clone(), json_value(&grid::Value::Float(x)));
-                assignments.push((axis.key.clone(), x.to_string()));
+            for (column, x) in study.sample_columns().into_iter().zip(study.sample_values(s)) {
+                parameters.insert(column.clone(), json_value(&grid::Value::Float(x)));
+                assignments.push((column, x.to_string()));
             }
         }
         let at = describe(&assignments);
@@ -517,8 +524,8 @@ fn csv_number(x: Option<f64>) -> String {
 /// The `sweep.csv` header: grid keys, sampled keys and `sample`, then the results.
 fn csv_header(study: &Study, base_joints: &[(String, &'static str)]) -> String {
     let mut header: Vec<String> = study.axes().iter().map(|a| csv_field(&a.key)).collect();
-    if !study.sampled().is_empty() {
-        header.extend(study.sampled().iter().map(|s| csv_field(&s.key)));
+    if study.is_sampled() {
+        header.extend(study.sample_columns().iter().map(|c| csv_field(c)));
         header.push("sample".into());
     }
     header.extend(["controller", "iterations", "e_t [m]", "e_r [rad]"].map(String::from));
@@ -526,7 +533,7 @@ fn csv_header(study: &Study, base_joints: &[(String, &'static str)]) -> String {
         header.extend(base_joints.iter().map(|(j, unit)| format!("{prefix}_{j} [{unit}]")));
     }
     header.extend(["energy_residual_max [J]", "status"].map(String::from));
-    if !study.sampled().is_empty() {
+    if study.is_sampled() {
         header.extend(["assumption1", "assumption2"].map(String::from));
     }
     header.join(",")
@@ -536,7 +543,7 @@ fn csv_header(study: &Study, base_joints: &[(String, &'static str)]) -> String {
 fn csv_row(study: &Study, index: usize, o: &Outcome) -> String {
     let mut row: Vec<String> =
         study.grid_assignments(index).iter().map(|(_, v)| csv_field(v)).collect();
-    let sampled = !study.sampled().is_empty();
+    let sampled = study.is_sampled();
     if sampled {
         let (_, s) = study.split(index);
         row.extend(study.sample_values(s).iter().map(|x| x.to_string()));

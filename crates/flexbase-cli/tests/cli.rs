@@ -1589,3 +1589,142 @@ fn a_study_beyond_the_per_process_limit_is_refused_with_the_shards_it_needs() {
     );
     assert!(!out.join("sweep.json").exists());
 }
+
+/// Issue 17: `--sample plant.base_stiffness=identify(identify.json)` draws plants from the
+/// fit's multivariate normal: on the paper system (after `identify synth` and `fit`), the
+/// drawn K_b of 200 samples has the fit's mean (4 standard errors) and standard deviation
+/// (±20 %), the CSV names the entry, the description carries the mean and covariance, two
+/// merged shards equal the whole run byte for byte, the merge refuses an identify.json
+/// that changed, and bad files exit 2 naming the field.
+#[test]
+fn a_study_samples_plants_from_an_identified_covariance() {
+    let dir = temp_dir("study-identify");
+    let log = dir.join("paper.csv");
+    let out = flexbase(&[
+        "identify",
+        "synth",
+        "paper",
+        "--perturb",
+        "3",
+        "--postures",
+        "12",
+        "--out",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let fit = dir.join("fit");
+    let out = flexbase(&[
+        "identify",
+        "fit",
+        "paper",
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        fit.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let identify: Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("identify.json")).unwrap()).unwrap();
+    let (k_hat, std) = (
+        identify["parameters"][0]["value"].as_f64().unwrap(),
+        identify["parameters"][0]["std"].as_f64().unwrap(),
+    );
+    let sample = format!("plant.base_stiffness=identify({})", fit.join("identify.json").display());
+    let study = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "sweep",
+            "paper",
+            "--set",
+            "simulation.duration=0.02",
+            "--sample",
+            &sample,
+            "--samples",
+            "200",
+            "--seed",
+            "11",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        flexbase(&args)
+    };
+    let whole = dir.join("whole");
+    let out = study(&whole, &[]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(stderr(&out).contains("note: the controller's K_b differs"), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(whole.join("sweep.csv")).unwrap();
+    assert!(csv
+        .starts_with("simulation.duration,\"plant.base_stiffness[base_tilt,base_tilt]\",sample,"));
+    let k: Vec<f64> =
+        csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap().parse().unwrap()).collect();
+    assert_eq!(k.len(), 200);
+    let mean = k.iter().sum::<f64>() / 200.0;
+    let sd = (k.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 199.0).sqrt();
+    assert!((mean - k_hat).abs() < 4.0 * std / 200f64.sqrt(), "mean {mean} vs K̂ {k_hat}");
+    assert!((sd / std - 1.0).abs() < 0.2, "sd {sd} vs {std}");
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("sweep.json")).unwrap()).unwrap();
+    let described = &doc["sampled"]["plant.base_stiffness"];
+    assert_eq!(described["mean"][0][0].as_f64(), Some(k_hat));
+    assert_eq!(described["entries"][0], "K[base_tilt,base_tilt]");
+    let shards = dir.join("shards");
+    for i in 0..2 {
+        let shard = format!("{i}/2");
+        let out = study(&shards, &["--shard", &shard]);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    }
+    let merged = dir.join("merged");
+    let shard_dirs: Vec<String> =
+        (0..2).map(|i| shards.join(format!("shard-{i}-of-2")).display().to_string()).collect();
+    let merge = |out: &std::path::Path| {
+        let mut args = vec!["sweep", "merge", "--out", out.to_str().unwrap()];
+        args.extend(shard_dirs.iter().map(String::as_str));
+        flexbase(&args)
+    };
+    let out = merge(&merged);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    for file in ["sweep.csv", "sweep.json", "study.json", "study.md"] {
+        assert_eq!(
+            std::fs::read(whole.join(file)).unwrap(),
+            std::fs::read(merged.join(file)).unwrap(),
+            "{file}: merged shards"
+        );
+    }
+    // The fit changed after the shards ran: the merge refuses.
+    let mut changed = identify.clone();
+    changed["stiffness"][0][0] = serde_json::json!(k_hat * 1.01);
+    std::fs::write(fit.join("identify.json"), changed.to_string()).unwrap();
+    let out = merge(&dir.join("merged2"));
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("changed since the shards ran"), "{}", stderr(&out));
+    // Bad files name the field; a missing file names the path.
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"{"base_joints": ["base_tilt"], "stiffness": [[1.0]], "parameters": [{"name": "K[base_tilt,base_tilt]"}], "covariance": [[-1.0]]}"#).unwrap();
+    let bad_sample = format!("plant.base_stiffness=identify({})", bad.display());
+    fails_with_input_error(
+        &[
+            "sweep",
+            "paper",
+            "--sample",
+            &bad_sample,
+            "--samples",
+            "2",
+            "--out",
+            dir.join("b").to_str().unwrap(),
+        ],
+        &["--sample", "`covariance` is not positive semi-definite"],
+    );
+    fails_with_input_error(
+        &[
+            "sweep",
+            "paper",
+            "--sample",
+            "plant.base_stiffness=identify(/nonexistent/identify.json)",
+            "--samples",
+            "2",
+            "--out",
+            dir.join("b").to_str().unwrap(),
+        ],
+        &["/nonexistent/identify.json"],
+    );
+}

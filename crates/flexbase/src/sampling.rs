@@ -23,6 +23,7 @@
 //! assert_eq!(study.spec(100).unwrap().plant.unwrap().base_stiffness_scale, Some(k));
 //! ```
 
+use nalgebra::{DMatrix, DVector};
 use toml::Table;
 
 use crate::scenario::ScenarioSpec;
@@ -58,6 +59,16 @@ pub enum SamplingError {
         key: String,
         /// `sampled twice` or `both sampled and swept`.
         message: &'static str,
+    },
+    /// An `identify.json` that cannot give a multivariate normal ([`MatrixNormal`]).
+    #[error("`{key}=identify({source_name})`: {message}")]
+    Identify {
+        /// The sampled key.
+        key: String,
+        /// The file as given.
+        source_name: String,
+        /// What is wrong, naming the field.
+        message: String,
     },
     /// A grid or key error from [`crate::sweep`].
     #[error(transparent)]
@@ -231,6 +242,182 @@ impl SampleAxis {
     }
 }
 
+/// At most this many draws of a [`MatrixNormal`] per sample are tried for a positive
+/// definite matrix before the sample is reported as failed.
+pub const MAX_MATRIX_REDRAWS: usize = 1000;
+
+/// A multivariate normal over the estimated entries of a symmetric matrix key, read from
+/// an `identify.json` (`flexbase identify fit`): the matrix is `K̂ + Σ_k δ_k E_k` with
+/// `K̂` its `stiffness` (N/m, N·m/rad), `δ ~ N(0, C)`, `C` its `covariance` over its
+/// `parameters` (`K[a,b]`, row and column base joints `a`, `b`), `E_k` the symmetric unit
+/// matrix of entry `k`; entries that were not estimated (fixed) stay at `K̂`. A draw that
+/// is not positive definite is redrawn (truncating the normal to the SPD cone), at most
+/// [`MAX_MATRIX_REDRAWS`] times.
+///
+/// With `plant.base_stiffness` as the key, a study samples plants from what the
+/// identification leaves uncertain while the controller keeps the scenario's model:
+/// point the scenario at the identified overlay (`identify.overlay.toml`) so that the
+/// controller is given `K̂`, as on the robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MatrixNormal {
+    key: String,
+    source: String,
+    mean: DMatrix<f64>,
+    entries: Vec<(usize, usize)>,
+    names: Vec<String>,
+    covariance: DMatrix<f64>,
+    factor: DMatrix<f64>,
+}
+
+impl MatrixNormal {
+    /// The distribution of `key` from what `identify.json` holds: `base_joints` (the base
+    /// joint names, m), `stiffness` (`K̂`, m×m), the `parameters`' names (`K[a,b]` of base
+    /// joints) and their `covariance` (p×p). `source` names the file, for messages and the
+    /// study's description.
+    ///
+    /// # Errors
+    /// [`SamplingError::Identify`] naming the field: wrong sizes, non-finite or asymmetric
+    /// matrices, a name that is not `K[a,b]` of base joints, no parameters, a covariance
+    /// that is not positive semi-definite.
+    pub fn new(
+        key: &str,
+        source: &str,
+        joints: &[String],
+        mean: DMatrix<f64>,
+        parameter_names: &[String],
+        covariance: DMatrix<f64>,
+    ) -> Result<Self, SamplingError> {
+        let bad = |message: String| SamplingError::Identify {
+            key: key.into(),
+            source_name: source.into(),
+            message,
+        };
+        let check = |field: &str, a: &DMatrix<f64>, n: usize| -> Result<(), SamplingError> {
+            if a.nrows() != n || a.ncols() != n {
+                return Err(bad(format!(
+                    "`{field}`: {}×{}, expected {n}×{n}",
+                    a.nrows(),
+                    a.ncols()
+                )));
+            }
+            if let Some(x) = a.iter().find(|x| !x.is_finite()) {
+                return Err(bad(format!("`{field}`: {x} is not finite")));
+            }
+            let asym = (a - a.transpose()).abs().max();
+            if asym > 1e-9 * a.abs().max().max(f64::MIN_POSITIVE) {
+                return Err(bad(format!("`{field}` is not symmetric (|A − Aᵀ| = {asym:e})")));
+            }
+            Ok(())
+        };
+        check("stiffness", &mean, joints.len())?;
+        let mut entries = Vec::with_capacity(parameter_names.len());
+        for (k, name) in parameter_names.iter().enumerate() {
+            let pair = name
+                .strip_prefix("K[")
+                .and_then(|n| n.strip_suffix(']'))
+                .and_then(|n| n.split_once(','))
+                .and_then(|(a, b)| {
+                    Some((joints.iter().position(|j| j == a)?, joints.iter().position(|j| j == b)?))
+                })
+                .ok_or_else(|| {
+                    bad(format!("`parameters`[{k}]: `{name}` is not K[a,b] of base joints"))
+                })?;
+            entries.push((pair.0.min(pair.1), pair.0.max(pair.1)));
+        }
+        let names = parameter_names.to_vec();
+        if entries.is_empty() {
+            return Err(bad("`parameters`: empty (nothing was identified)".into()));
+        }
+        check("covariance", &covariance, entries.len())?;
+        // A factor F with F Fᵀ = C from the symmetric eigendecomposition, so a positive
+        // semi-definite C (a parameter known exactly) works too.
+        let eigen = covariance.clone().symmetric_eigen();
+        let floor = -1e-12 * eigen.eigenvalues.abs().max();
+        if let Some(low) = eigen.eigenvalues.iter().find(|&&l| l < floor) {
+            return Err(bad(format!(
+                "`covariance` is not positive semi-definite (eigenvalue {low:e})"
+            )));
+        }
+        let roots = DMatrix::from_diagonal(&eigen.eigenvalues.map(|l| l.max(0.0).sqrt()));
+        let factor = &eigen.eigenvectors * roots;
+        Ok(MatrixNormal {
+            key: key.to_string(),
+            source: source.to_string(),
+            mean,
+            entries,
+            names,
+            covariance,
+            factor,
+        })
+    }
+
+    /// The sampled key.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+
+    /// The file the distribution was read from, as given.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// The mean matrix `K̂`.
+    pub fn mean(&self) -> &DMatrix<f64> {
+        &self.mean
+    }
+
+    /// The covariance `C` of the entries (their units squared).
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.covariance
+    }
+
+    /// The entries' names (`K[a,b]`).
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The column names of the drawn entries in a study's outputs: `KEY[a,b]`.
+    pub fn columns(&self) -> Vec<String> {
+        self.names.iter().map(|n| format!("{}{}", self.key, &n[1..])).collect()
+    }
+
+    /// `K̂ + Σ δ_k E_k`.
+    fn matrix(&self, values: &DVector<f64>) -> DMatrix<f64> {
+        let mut k = self.mean.clone();
+        for (&(i, j), &v) in self.entries.iter().zip(values.iter()) {
+            k[(i, j)] = v;
+            k[(j, i)] = v;
+        }
+        k
+    }
+
+    /// One positive definite draw: the entries' values and the matrix; `None` when
+    /// [`MAX_MATRIX_REDRAWS`] draws were all indefinite.
+    pub fn draw(&self, rng: &mut SampleRng) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let p = self.entries.len();
+        let centre =
+            DVector::from_iterator(p, self.entries.iter().map(|&(i, j)| self.mean[(i, j)]));
+        for _ in 0..MAX_MATRIX_REDRAWS {
+            let z = DVector::from_fn(p, |_, _| rng.standard_normal());
+            let values = &centre + &self.factor * z;
+            let k = self.matrix(&values);
+            if k.clone().cholesky().is_some() {
+                return Some((values, k));
+            }
+        }
+        None
+    }
+
+    /// The matrix as a TOML value (rows).
+    fn toml_value(k: &DMatrix<f64>) -> Value {
+        Value::Array(
+            (0..k.nrows())
+                .map(|i| Value::Array((0..k.ncols()).map(|j| Value::Float(k[(i, j)])).collect()))
+                .collect(),
+        )
+    }
+}
+
 /// The most points (grid points × samples) one `flexbase sweep` process runs: the CLI
 /// builds every point of its run or shard before the first starts, about 28 kB each for
 /// the paper scenario and 60 kB for the Panda on its 6-DoF base (peak resident memory of
@@ -245,6 +432,7 @@ pub struct Study {
     base: Table,
     grid: Option<Sweep>,
     sampled: Vec<SampleAxis>,
+    matrix: Option<MatrixNormal>,
     samples: usize,
     seed: u64,
 }
@@ -265,12 +453,31 @@ impl Study {
         samples: usize,
         seed: u64,
     ) -> Result<Self, SamplingError> {
+        Self::with_matrix(scenario_text, axes, sampled, None, samples, seed)
+    }
+
+    /// As [`Study::new`], with a matrix key drawn from a multivariate normal (`matrix`,
+    /// drawn after the scalar keys from the same per-sample generator), which counts as a
+    /// sampled key.
+    ///
+    /// # Errors
+    /// As [`Study::new`]; the matrix key also sampled or swept; its mean matrix rejected by
+    /// the scenario schema ([`SweepError::Value`]).
+    pub fn with_matrix(
+        scenario_text: &str,
+        axes: Vec<SweepAxis>,
+        sampled: Vec<SampleAxis>,
+        matrix: Option<MatrixNormal>,
+        samples: usize,
+        seed: u64,
+    ) -> Result<Self, SamplingError> {
         let base: Table = toml::from_str(scenario_text)
             .map_err(|e| SweepError::Scenario(e.to_string().trim().to_string()))?;
-        if sampled.is_empty() && axes.is_empty() {
+        let any_sampled = !sampled.is_empty() || matrix.is_some();
+        if !any_sampled && axes.is_empty() {
             return Err(SamplingError::Samples("give a --set grid or --sample keys".into()));
         }
-        if sampled.is_empty() && samples != 1 {
+        if !any_sampled && samples != 1 {
             return Err(SamplingError::Samples(format!(
                 "--samples {samples} without any --sample KEY=DIST"
             )));
@@ -300,8 +507,53 @@ impl Study {
                 message,
             })?;
         }
+        if let Some(m) = &matrix {
+            if sampled.iter().any(|s| s.key == m.key) || axes.iter().any(|a| a.key == m.key) {
+                return Err(SamplingError::DuplicateKey {
+                    key: m.key.clone(),
+                    message: "both sampled and swept, or sampled twice",
+                });
+            }
+            let mut doc = base.clone();
+            let value = MatrixNormal::toml_value(&m.mean);
+            set_key(&mut doc, &m.key, value.clone())?;
+            to_spec(doc).map_err(|message| SweepError::Value {
+                key: m.key.clone(),
+                value: crate::sweep::format_value(&value),
+                message,
+            })?;
+        }
         let grid = if axes.is_empty() { None } else { Some(Sweep::new(scenario_text, axes)?) };
-        Ok(Study { base, grid, sampled, samples, seed })
+        Ok(Study { base, grid, sampled, matrix, samples, seed })
+    }
+
+    /// The matrix key drawn from a multivariate normal, if any.
+    pub fn matrix(&self) -> Option<&MatrixNormal> {
+        self.matrix.as_ref()
+    }
+
+    /// Whether any key is sampled (scalar or matrix).
+    pub fn is_sampled(&self) -> bool {
+        !self.sampled.is_empty() || self.matrix.is_some()
+    }
+
+    /// The names of the sampled values of a sample, in the order of
+    /// [`Study::sample_values`]: the scalar keys, then the matrix key's entries
+    /// (`KEY[a,b]`).
+    pub fn sample_columns(&self) -> Vec<String> {
+        let mut names: Vec<String> = self.sampled.iter().map(|s| s.key.clone()).collect();
+        if let Some(m) = &self.matrix {
+            names.extend(m.columns());
+        }
+        names
+    }
+
+    /// The scalar draws and the matrix draw (`Some(None)`: no positive definite draw).
+    fn draws(&self, sample: usize) -> (Vec<f64>, Option<Option<(DVector<f64>, DMatrix<f64>)>>) {
+        let mut rng = SampleRng::for_sample(self.seed, sample as u64);
+        let scalars = self.sampled.iter().map(|s| s.distribution.draw(&mut rng)).collect();
+        let matrix = self.matrix.as_ref().map(|m| m.draw(&mut rng));
+        (scalars, matrix)
     }
 
     /// The grid's keys and values (empty without a grid).
@@ -363,10 +615,18 @@ impl Study {
         self.grid.as_ref().map_or_else(Vec::new, |grid| grid.indices(g))
     }
 
-    /// The sampled keys' values of sample `sample` (in the keys' order).
+    /// The sampled values of sample `sample`, named by [`Study::sample_columns`]: the
+    /// scalar keys' draws, then the matrix key's entries (NaN when no draw was positive
+    /// definite; [`Study::document`] then fails).
     pub fn sample_values(&self, sample: usize) -> Vec<f64> {
-        let mut rng = SampleRng::for_sample(self.seed, sample as u64);
-        self.sampled.iter().map(|s| s.distribution.draw(&mut rng)).collect()
+        let (mut values, matrix) = self.draws(sample);
+        if let (Some(m), Some(draw)) = (&self.matrix, matrix) {
+            match draw {
+                Some((v, _)) => values.extend(v.iter()),
+                None => values.extend(std::iter::repeat_n(f64::NAN, m.names.len())),
+            }
+        }
+        values
     }
 
     /// The scenario document of point `index`: the grid point's, with the sampled keys set.
@@ -380,8 +640,21 @@ impl Study {
             Some(grid) => grid.document(g)?,
             None => self.base.clone(),
         };
-        for (axis, x) in self.sampled.iter().zip(self.sample_values(s)) {
+        let (scalars, matrix) = self.draws(s);
+        for (axis, x) in self.sampled.iter().zip(scalars) {
             set_key(&mut doc, &axis.key, Value::Float(x))?;
+        }
+        if let (Some(m), Some(draw)) = (&self.matrix, matrix) {
+            let Some((_, k)) = draw else {
+                return Err(SweepError::Value {
+                    key: m.key.clone(),
+                    value: format!("identify({})", m.source),
+                    message: format!(
+                        "no positive definite draw in {MAX_MATRIX_REDRAWS} tries for sample {s}"
+                    ),
+                });
+            };
+            set_key(&mut doc, &m.key, MatrixNormal::toml_value(&k))?;
         }
         Ok(doc)
     }
@@ -398,8 +671,8 @@ impl Study {
             let (_, s) = self.split(index);
             let (mut keys, mut values): (Vec<_>, Vec<_>) =
                 self.grid_assignments(index).into_iter().unzip();
-            for (axis, x) in self.sampled.iter().zip(self.sample_values(s)) {
-                keys.push(axis.key.clone());
+            for (column, x) in self.sample_columns().into_iter().zip(self.sample_values(s)) {
+                keys.push(column);
                 values.push(x.to_string());
             }
             SweepError::Value { key: keys.join(", "), value: values.join(", "), message }
@@ -463,6 +736,125 @@ impl Shard {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 2-DoF base with a full K̂ and a correlated covariance of its three entries.
+    fn two_dof() -> MatrixNormal {
+        let joints = ["base_z".to_string(), "base_roll".to_string()];
+        let mean = DMatrix::from_row_slice(2, 2, &[1.0e5, 2.0e3, 2.0e3, 3.0e4]);
+        let names: Vec<String> =
+            ["K[base_z,base_z]", "K[base_z,base_roll]", "K[base_roll,base_roll]"]
+                .map(String::from)
+                .to_vec();
+        let sd = DVector::from_vec(vec![2.0e3, 5.0e2, 6.0e2]);
+        let corr = DMatrix::from_row_slice(3, 3, &[1.0, 0.5, -0.3, 0.5, 1.0, 0.2, -0.3, 0.2, 1.0]);
+        let c = DMatrix::from_fn(3, 3, |i, j| corr[(i, j)] * sd[i] * sd[j]);
+        MatrixNormal::new("plant.base_stiffness", "id.json", &joints, mean, &names, c).unwrap()
+    }
+
+    /// The draws of a matrix key have the identified mean and covariance (20,000 draws:
+    /// the means to 4 standard errors, each covariance entry to 5 % of its scale), are
+    /// symmetric, and keep an entry that was not estimated at K̂.
+    #[test]
+    fn matrix_normal_draws_have_the_identified_mean_and_covariance() {
+        let d = two_dof();
+        let n = 20_000;
+        let draws: Vec<DVector<f64>> = (0..n)
+            .map(|s| {
+                let (v, k) = d.draw(&mut SampleRng::for_sample(3, s)).unwrap();
+                assert_eq!(k[(0, 1)], k[(1, 0)]);
+                assert_eq!((k[(0, 0)], k[(0, 1)], k[(1, 1)]), (v[0], v[1], v[2]));
+                v
+            })
+            .collect();
+        let mean = draws.iter().fold(DVector::zeros(3), |a, v| a + v) / n as f64;
+        let c = d.covariance();
+        for (k, centre) in [1.0e5, 2.0e3, 3.0e4].iter().enumerate() {
+            let se = (c[(k, k)] / n as f64).sqrt();
+            assert!((mean[k] - centre).abs() < 4.0 * se, "entry {k}: {} vs {centre}", mean[k]);
+        }
+        let cov = draws.iter().fold(DMatrix::zeros(3, 3), |a, v| {
+            let e = v - &mean;
+            a + &e * e.transpose()
+        }) / (n - 1) as f64;
+        for i in 0..3 {
+            for j in 0..3 {
+                let scale = (c[(i, i)] * c[(j, j)]).sqrt();
+                assert!((cov[(i, j)] - c[(i, j)]).abs() < 0.05 * scale, "C[{i},{j}]");
+            }
+        }
+        assert_eq!(d.columns()[1], "plant.base_stiffness[base_z,base_roll]");
+        // A diagonal-only fit: the off-diagonal entry stays at K̂.
+        let joints = ["base_z".to_string(), "base_roll".to_string()];
+        let diag = MatrixNormal::new(
+            "plant.base_stiffness",
+            "id.json",
+            &joints,
+            d.mean().clone(),
+            &["K[base_roll,base_roll]".to_string()],
+            DMatrix::from_element(1, 1, 1.0e4),
+        )
+        .unwrap();
+        let (_, k) = diag.draw(&mut SampleRng::for_sample(1, 0)).unwrap();
+        assert_eq!((k[(0, 0)], k[(0, 1)]), (1.0e5, 2.0e3));
+    }
+
+    /// Draws that are not positive definite are redrawn: with a standard deviation as
+    /// large as K̂ every accepted draw is SPD; with K̂ itself indefinite none is, and the
+    /// sample reports it instead of a matrix.
+    #[test]
+    fn matrix_normal_draws_are_positive_definite_or_reported() {
+        let joints = ["a".to_string()];
+        let name = ["K[a,a]".to_string()];
+        let wide = MatrixNormal::new(
+            "k",
+            "f",
+            &joints,
+            DMatrix::from_element(1, 1, 1.0),
+            &name,
+            DMatrix::from_element(1, 1, 1.0),
+        )
+        .unwrap();
+        for s in 0..500 {
+            let (v, _) = wide.draw(&mut SampleRng::for_sample(9, s)).unwrap();
+            assert!(v[0] > 0.0);
+        }
+        let hopeless = MatrixNormal::new(
+            "k",
+            "f",
+            &joints,
+            DMatrix::from_element(1, 1, -1.0e6),
+            &name,
+            DMatrix::from_element(1, 1, 1.0),
+        )
+        .unwrap();
+        assert!(hopeless.draw(&mut SampleRng::for_sample(9, 0)).is_none());
+    }
+
+    /// Bad identify.json contents name the field.
+    #[test]
+    fn matrix_normal_refuses_bad_fields() {
+        let joints = ["a".to_string(), "b".to_string()];
+        let k = DMatrix::identity(2, 2);
+        let names = ["K[a,b]".to_string()];
+        let c = DMatrix::from_element(1, 1, 1.0);
+        let err = |mean: DMatrix<f64>, names: &[String], c: DMatrix<f64>| {
+            MatrixNormal::new("k", "f.json", &joints, mean, names, c).unwrap_err().to_string()
+        };
+        assert!(err(DMatrix::identity(3, 3), &names, c.clone())
+            .contains("`stiffness`: 3×3, expected 2×2"));
+        let asym = DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]);
+        assert!(err(asym, &names, c.clone()).contains("`stiffness` is not symmetric"));
+        assert!(
+            err(k.clone(), &["K[a,z]".to_string()], c.clone()).contains("`K[a,z]` is not K[a,b]")
+        );
+        assert!(err(k.clone(), &[], DMatrix::zeros(0, 0)).contains("`parameters`: empty"));
+        assert!(err(k.clone(), &names, DMatrix::from_element(1, 1, -1.0))
+            .contains("not positive semi-definite"));
+        assert!(
+            err(k.clone(), &names, DMatrix::from_element(1, 1, f64::NAN)).contains("not finite")
+        );
+        assert!(err(k, &names, DMatrix::identity(2, 2)).contains("`covariance`: 2×2, expected 1×1"));
+    }
 
     #[test]
     fn distributions_parse_and_bad_ones_name_the_parameter() {
