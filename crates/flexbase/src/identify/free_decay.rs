@@ -22,6 +22,7 @@ use nalgebra::{DMatrix, DVector, Vector6};
 use serde::Serialize;
 
 use super::equilibrium::StaticEquilibrium;
+use super::levenberg;
 use super::parameters::StiffnessParameters;
 use super::uncertainty::{self, Covariance, Estimate, DEFAULT_MAX_RELATIVE_STD};
 use super::IdentifyError;
@@ -323,34 +324,14 @@ pub fn fit(
         }
         iterations += 1;
         let jac = problem.jacobian(&u, &scales);
-        let a_s = &jac * DMatrix::from_diagonal(&scale);
-        let g = a_s.transpose() * &res;
-        let n = a_s.transpose() * &a_s;
-        let mut accepted = false;
-        let mut converged = false;
-        for _ in 0..30 {
-            let mut damped = n.clone();
-            for d in 0..u.len() {
-                damped[(d, d)] += lambda * n[(d, d)].max(1e-300);
-            }
-            let Some(chol) = damped.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let du = chol.solve(&(-&g)).component_mul(&scale);
-            let trial = &u + &du;
-            let r_trial = problem.residual(&trial);
-            let new_cost = r_trial.norm_squared();
-            if new_cost.is_finite() && new_cost <= cost {
-                converged = (cost - new_cost) <= 1e-12 * cost;
-                (u, res, cost) = (trial, r_trial, new_cost);
-                lambda = (lambda * 0.3).max(1e-12);
-                accepted = true;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !accepted || converged {
+        let step = levenberg::damped_step(&u, cost, &mut lambda, &jac, &res, &scale, |trial| {
+            let r = problem.residual(trial);
+            Some((r.norm_squared(), r))
+        });
+        let Some(step) = step else { break };
+        let converged = (cost - step.cost) <= 1e-12 * cost;
+        (u, res, cost) = (step.u, step.extra, step.cost);
+        if converged {
             break;
         }
     }

@@ -51,6 +51,7 @@ pub mod base_fit;
 pub mod design;
 pub mod equilibrium;
 pub mod free_decay;
+mod levenberg;
 pub mod log;
 pub mod parameters;
 pub mod synth;

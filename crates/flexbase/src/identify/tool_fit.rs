@@ -21,6 +21,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
 use super::base_fit::check_postures;
 use super::equilibrium::StaticEquilibrium;
+use super::levenberg;
 use super::parameters::StiffnessParameters;
 use super::uncertainty::{self, DEFAULT_MAX_RELATIVE_STD};
 use super::{check_positive_definite, IdentifyError, StaticPosture, StiffnessFit};
@@ -292,44 +293,16 @@ pub fn fit(
             return Err(IdentifyError::NoConvergence { what: "tool-pose", iterations });
         }
         iterations += 1;
-        // Scaled normal equations: (AₛᵀAₛ + λ diag(AₛᵀAₛ)) δz = −Aₛᵀr, δu = S δz.
-        let a_s = &jac * DMatrix::from_diagonal(&scale);
-        let g = a_s.transpose() * &res;
-        let n = a_s.transpose() * &a_s;
-        let mut accepted = false;
-        let mut converged = false;
-        for _ in 0..30 {
-            let mut damped = n.clone();
-            for d in 0..nu {
-                damped[(d, d)] += lambda * n[(d, d)].max(1e-300);
-            }
-            let Some(chol) = damped.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let dz = chol.solve(&(-&g));
-            let du = dz.component_mul(&scale);
-            let trial = &u + &du;
-            match problem.evaluate(&trial, false) {
-                Ok((r_trial, _, _)) if r_trial.norm_squared() <= cost => {
-                    let new_cost = r_trial.norm_squared();
-                    // Converged when the cost stops falling, or a nearly undamped step no
-                    // longer moves the unknowns.
-                    let tiny = dz.norm() <= 1e-10 * (1.0 + u.component_div(&scale).norm());
-                    converged = (cost - new_cost) <= 1e-12 * cost || (lambda <= 1e-2 && tiny);
-                    u = trial;
-                    cost = new_cost;
-                    lambda = (lambda * 0.3).max(1e-12);
-                    accepted = true;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if !accepted {
-            // No step, however short, reduces the cost: a minimum to rounding.
-            break;
-        }
+        let step = levenberg::damped_step(&u, cost, &mut lambda, &jac, &res, &scale, |trial| {
+            problem.evaluate(trial, false).ok().map(|(r, _, _)| (r.norm_squared(), ()))
+        });
+        // None: no step, however short, reduces the cost; a minimum to rounding.
+        let Some(step) = step else { break };
+        // Converged when the cost stops falling, or a nearly undamped step no longer moves
+        // the unknowns.
+        let tiny = step.dz.norm() <= 1e-10 * (1.0 + u.component_div(&scale).norm());
+        let converged = (cost - step.cost) <= 1e-12 * cost || (step.lambda <= 1e-2 && tiny);
+        (u, cost) = (step.u, step.cost);
         (res, jac, _) = problem.evaluate(&u, true)?;
         if converged {
             break;
