@@ -767,6 +767,23 @@ pub unsafe extern "C" fn flexbase_controller_scenario_target(
     }
 }
 
+/// A dimension of the handle's controller (`pick` from its [`handle::Dims`]); 0 for a null
+/// handle.
+///
+/// # Safety
+/// `controller` is null or a live handle.
+unsafe fn dimension(
+    controller: *const FlexbaseController,
+    pick: fn(&handle::Dims) -> usize,
+) -> usize {
+    if controller.is_null() {
+        return 0;
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| pick(&handle.dims()))).unwrap_or(0)
+}
+
 /// The number of arm joints n (the length of θ, θ̇ and τ); 0 for a null handle.
 ///
 /// # Safety
@@ -775,12 +792,8 @@ pub unsafe extern "C" fn flexbase_controller_scenario_target(
 pub unsafe extern "C" fn flexbase_controller_arm_dof(
     controller: *const FlexbaseController,
 ) -> usize {
-    if controller.is_null() {
-        return 0;
-    }
-    // SAFETY: a live handle (the caller's contract); only read.
-    let handle = unsafe { &*controller };
-    catch_unwind(AssertUnwindSafe(|| handle.dims().arm_dof)).unwrap_or(0)
+    // SAFETY: null or a live handle (the caller's contract).
+    unsafe { dimension(controller, |d| d.arm_dof) }
 }
 
 /// The number of base DoF m (the length of a base deflection); 0 for a null handle.
@@ -791,12 +804,8 @@ pub unsafe extern "C" fn flexbase_controller_arm_dof(
 pub unsafe extern "C" fn flexbase_controller_base_dof(
     controller: *const FlexbaseController,
 ) -> usize {
-    if controller.is_null() {
-        return 0;
-    }
-    // SAFETY: a live handle (the caller's contract); only read.
-    let handle = unsafe { &*controller };
-    catch_unwind(AssertUnwindSafe(|| handle.dims().base_dof)).unwrap_or(0)
+    // SAFETY: null or a live handle (the caller's contract).
+    unsafe { dimension(controller, |d| d.base_dof) }
 }
 
 /// The task dimension r (K_d and D_d are r×r): 3 planar or position, 6 pose; 0 for a null
@@ -808,12 +817,8 @@ pub unsafe extern "C" fn flexbase_controller_base_dof(
 pub unsafe extern "C" fn flexbase_controller_task_dim(
     controller: *const FlexbaseController,
 ) -> usize {
-    if controller.is_null() {
-        return 0;
-    }
-    // SAFETY: a live handle (the caller's contract); only read.
-    let handle = unsafe { &*controller };
-    catch_unwind(AssertUnwindSafe(|| handle.dims().task_dim)).unwrap_or(0)
+    // SAFETY: null or a live handle (the caller's contract).
+    unsafe { dimension(controller, |d| d.task_dim) }
 }
 
 /// The length of a target: 3 planar (x, y, angle) or position (x, y, z), 7 pose
@@ -825,12 +830,8 @@ pub unsafe extern "C" fn flexbase_controller_task_dim(
 pub unsafe extern "C" fn flexbase_controller_target_len(
     controller: *const FlexbaseController,
 ) -> usize {
-    if controller.is_null() {
-        return 0;
-    }
-    // SAFETY: a live handle (the caller's contract); only read.
-    let handle = unsafe { &*controller };
-    catch_unwind(AssertUnwindSafe(|| handle.dims().target_len)).unwrap_or(0)
+    // SAFETY: null or a live handle (the caller's contract).
+    unsafe { dimension(controller, |d| d.target_len) }
 }
 
 #[cfg(test)]
