@@ -33,6 +33,17 @@ fn base_joints(model: &Model, argument: &str, names: &[String]) -> PyResult<Vec<
         .collect()
 }
 
+/// `noise` as one standard deviation per base coordinate: one value for all, or m values.
+fn per_base_joint(noise: Vec<f64>, m: usize) -> PyResult<Vec<f64>> {
+    match noise.len() {
+        1 => Ok(vec![noise[0]; m]),
+        n if n == m => Ok(noise),
+        n => {
+            Err(errors::value(format!("noise: {n} values; give one, or one per base joint ({m})")))
+        }
+    }
+}
+
 fn estimates<'py>(py: Python<'py>, list: &[Estimate]) -> PyResult<Bound<'py, PyList>> {
     let out = PyList::empty(py);
     for e in list {
@@ -110,15 +121,7 @@ pub fn identify_base<'py>(
         let measured = log.base.as_ref().ok_or_else(|| {
             errors::value("measure = \"base\": the log has no `base_<joint>` columns")
         })?;
-        let noise = match noise.len() {
-            1 => vec![noise[0]; m],
-            n if n == m => noise,
-            n => {
-                return Err(errors::value(format!(
-                    "noise: {n} values; give one, or one per base joint ({m})"
-                )))
-            }
-        };
+        let noise = per_base_joint(noise, m)?;
         let settings = BaseFitSettings { noise, offsets, ..Default::default() };
         base_fit::fit(model, &params, &log.postures, measured, &settings)
     } else {
@@ -223,15 +226,7 @@ pub fn identify_decay<'py>(
     let told = model
         .with_base(stiffness, model.base_damping().clone())
         .map_err(|e| errors::input("stiffness", e))?;
-    let noise = match noise.len() {
-        1 => vec![noise[0]; m],
-        n if n == m => noise,
-        n => {
-            return Err(errors::value(format!(
-                "noise: {n} values; give one, or one per base joint ({m})"
-            )))
-        }
-    };
+    let noise = per_base_joint(noise, m)?;
     let damping = StiffnessParameters::damping(&told, structure, &fixed);
     let stiffness_parameters = StiffnessParameters::new(&told, structure, &fixed);
     let samples = decay.time.len();
