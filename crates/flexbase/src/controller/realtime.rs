@@ -404,12 +404,7 @@ impl Controller {
         base_deflection: Option<&[f64]>,
         tau_out: &mut [f64],
     ) -> Result<StepInfo, StepError> {
-        let n = self.model.arm_dof();
-        if tau_out.len() != n {
-            let error =
-                ControlError::WrongLength { input: "tau_out", expected: n, got: tau_out.len() };
-            return Err(StepError { error, info: StepInfo::default() });
-        }
+        self.check_tau_out(tau_out)?;
         let (dt, overrun) = self.effective_period(dt);
         let result = self.sample_step(dt, theta, theta_dot, target, base_deflection);
         let info = match result {
@@ -427,6 +422,17 @@ impl Controller {
         Ok(info)
     }
 
+    /// `tau_out` must hold n values (a caller bug otherwise, reported without a step).
+    #[inline]
+    fn check_tau_out(&self, tau_out: &[f64]) -> Result<(), StepError> {
+        let n = self.model.arm_dof();
+        if tau_out.len() == n {
+            return Ok(());
+        }
+        let error = ControlError::WrongLength { input: "tau_out", expected: n, got: tau_out.len() };
+        Err(StepError { error, info: StepInfo::default() })
+    }
+
     /// A cycle without a fresh sample (lost, or stale: the driver repeated an old one):
     /// runs the fault policy and writes its torque into `tau_out` (n; N·m, N) in the
     /// [`TorqueOutput`] convention. `dt` (s) as in [`Controller::step_into`].
@@ -439,12 +445,7 @@ impl Controller {
         dt: f64,
         tau_out: &mut [f64],
     ) -> Result<StepInfo, StepError> {
-        let n = self.model.arm_dof();
-        if tau_out.len() != n {
-            let error =
-                ControlError::WrongLength { input: "tau_out", expected: n, got: tau_out.len() };
-            return Err(StepError { error, info: StepInfo::default() });
-        }
+        self.check_tau_out(tau_out)?;
         let (dt, overrun) = self.effective_period(dt);
         let info = self.fault_step(dt, overrun);
         self.write_command(tau_out);
