@@ -476,12 +476,37 @@ fn line_figures(
         vec![ts(s3, "e_t", "N = 3", false), ts(s5, "e_t", "N = 5", true)],
         true,
     )?;
-    let mut energy: Vec<Option<Series<'_>>> = Vec::new();
-    for r in runs1.iter().chain(runs2) {
-        energy.push(time_series(&r.trace, "energy_residual", &r.name, false));
-    }
-    plot("energy_balance", "Energy balance of every run", "|V(t) − V(0) − ∫ΣP dt| per run: the storage function against the integrated power terms (arm and base damping, port, moving target, finite N)", "|residual| [J]", energy, true)?;
+    // The running maximum of |residual| per run: the largest imbalance up to t, which is
+    // what the claim is about; the residual itself is round-off that changes sign every
+    // few steps, and thousands of such spikes on a log axis hide every run behind the rest.
+    let envelopes: Vec<(&Run, Vec<f64>)> = runs1
+        .iter()
+        .chain(runs2)
+        .map(|r| (r, running_max_abs(r.trace.column("energy_residual").unwrap_or(&[]))))
+        .collect();
+    let energy: Vec<Option<Series<'_>>> = envelopes
+        .iter()
+        .map(|(r, y)| {
+            let x = r.trace.column("time").unwrap_or(&[]);
+            (x.len() == y.len() && !y.is_empty())
+                .then(|| Series { label: r.name.clone(), x, y, dashed: false })
+        })
+        .collect();
+    plot("energy_balance", "Energy balance of every run", "max over [0, t] of |V − V(0) − ∫ΣP dt| per run: the storage function against the integrated power terms (damping, port, moving target, finite N, hold)", "running max |residual| [J]", energy, true)?;
     Ok(())
+}
+
+/// `max_{k ≤ i} |v_k|` for every i (NaN entries skipped).
+fn running_max_abs(v: &[f64]) -> Vec<f64> {
+    let mut peak = 0.0_f64;
+    v.iter()
+        .map(|x| {
+            if x.is_finite() {
+                peak = peak.max(x.abs());
+            }
+            peak
+        })
+        .collect()
 }
 
 /// Actual tool x = desired + error (planar u coordinate).
