@@ -488,8 +488,12 @@ fn line_figures(
         .iter()
         .map(|(r, y)| {
             let x = r.trace.column("time").unwrap_or(&[]);
-            (x.len() == y.len() && !y.is_empty())
-                .then(|| Series { label: r.name.clone(), x, y, dashed: false })
+            (x.len() == y.len() && !y.is_empty()).then(|| Series {
+                label: r.name.clone(),
+                x,
+                y,
+                dashed: false,
+            })
         })
         .collect();
     plot("energy_balance", "Energy balance of every run", "max over [0, t] of |V − V(0) − ∫ΣP dt| per run: the storage function against the integrated power terms (damping, port, moving target, finite N, hold)", "running max |residual| [J]", energy, true)?;

@@ -393,7 +393,7 @@ impl MatrixNormal {
 
     /// One positive definite draw: the entries' values and the matrix; `None` when
     /// [`MAX_MATRIX_REDRAWS`] draws were all indefinite.
-    pub fn draw(&self, rng: &mut SampleRng) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    pub fn draw(&self, rng: &mut SampleRng) -> Option<MatrixDraw> {
         let p = self.entries.len();
         let centre =
             DVector::from_iterator(p, self.entries.iter().map(|&(i, j)| self.mean[(i, j)]));
@@ -417,6 +417,9 @@ impl MatrixNormal {
         )
     }
 }
+
+/// One positive definite draw of a [`MatrixNormal`]: the entries' values and the matrix.
+type MatrixDraw = (DVector<f64>, DMatrix<f64>);
 
 /// The most points (grid points × samples) one `flexbase sweep` process runs: the CLI
 /// builds every point of its run or shard before the first starts, about 28 kB each for
@@ -549,7 +552,7 @@ impl Study {
     }
 
     /// The scalar draws and the matrix draw (`Some(None)`: no positive definite draw).
-    fn draws(&self, sample: usize) -> (Vec<f64>, Option<Option<(DVector<f64>, DMatrix<f64>)>>) {
+    fn draws(&self, sample: usize) -> (Vec<f64>, Option<Option<MatrixDraw>>) {
         let mut rng = SampleRng::for_sample(self.seed, sample as u64);
         let scalars = self.sampled.iter().map(|s| s.distribution.draw(&mut rng)).collect();
         let matrix = self.matrix.as_ref().map(|m| m.draw(&mut rng));
@@ -623,7 +626,7 @@ impl Study {
         if let (Some(m), Some(draw)) = (&self.matrix, matrix) {
             match draw {
                 Some((v, _)) => values.extend(v.iter()),
-                None => values.extend(std::iter::repeat_n(f64::NAN, m.names.len())),
+                None => values.extend(std::iter::repeat(f64::NAN).take(m.names.len())),
             }
         }
         values
