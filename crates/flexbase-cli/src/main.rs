@@ -1,106 +1,27 @@
-//! The `flexbase` command: inspect models (and, as they land, compute controller torques,
-//! check, simulate, reproduce the paper).
+//! The `flexbase` command: inspect models, compute controller torques, check, simulate,
+//! reproduce the paper, sweep, identify.
 //!
-//! The binary is glue, as in ripgrep: [`main`] parses the arguments, calls [`run`], and
-//! maps the outcome to an exit code — 0 success, 2 bad input (arguments, files, models),
-//! 1 a run that failed. Each subcommand lives in its own file and returns a [`Failure`]
-//! that says which of the two it was.
-
-/// `println!` for this crate: every line through [`text::print_line`] (escaped control
-/// characters, no panic on a closed pipe). Declared before the modules, so it shadows the
-/// standard macro in all of them.
-macro_rules! println {
-    ($($arg:tt)*) => {
-        $crate::text::print_line(&format!($($arg)*))
-    };
-}
-
-/// `print!` likewise (the text is printed as whole lines: a final line feed is added
-/// when missing).
-macro_rules! print {
-    ($($arg:tt)*) => {
-        {
-            let text = format!($($arg)*);
-            $crate::text::print_line(text.strip_suffix('\n').unwrap_or(&text))
-        }
-    };
-}
-
-mod check;
-mod failure;
-mod figures;
-mod identify;
-mod inspect;
-mod model_arg;
-mod output;
-mod paper;
-mod run_report;
-mod scenario_arg;
-mod simulate;
-mod study;
-mod sweep;
-mod text;
-mod torque;
+//! The binary is glue, as in ripgrep: [`main`] parses the arguments, calls
+//! [`flexbase_cli::run`], and maps the outcome to an exit code — 0 success, 2 bad input
+//! (arguments, files, models), 1 a run that failed. Each subcommand lives in its own file
+//! of the library target (`src/lib.rs`) and returns a [`flexbase_cli::Failure`] that says
+//! which of the two it was.
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 
-use failure::Failure;
-
-/// Cartesian compliance control of a manipulator on a flexible base (Ott et al. 2006).
-///
-/// Units are SI (m, kg, s, rad, N, N·m); spatial quantities are in world axes.
-#[derive(Parser, Debug)]
-#[command(name = "flexbase", version, about, long_about = None)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-/// The subcommands; each has its own file and its own `Args` struct.
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Evaluate kinematics and dynamics of a model at one configuration.
-    Inspect(inspect::InspectArgs),
-    /// One control step of a scenario's controller: torques, base estimate, diagnostics.
-    Torque(torque::TorqueArgs),
-    /// Check the paper's Assumptions 1 and 2 and the stability condition for a scenario.
-    Check(check::CheckArgs),
-    /// Simulate one scenario; write trace.csv, summary.json and figures.
-    Simulate(simulate::SimulateArgs),
-    /// Reproduce the paper's Section IV: simulations 1 and 2, figures, claims.
-    Paper(paper::PaperArgs),
-    /// Run a scenario over a grid of parameter values and/or sampled platforms in
-    /// parallel (sharded for a batch engine, `sweep merge DIR…` joins shards); write
-    /// sweep.csv, sweep.json, a figure of the steady-state error and a study summary.
-    Sweep(sweep::SweepArgs),
-    /// Identify the base's K_b from measurements (or make synthetic ones): fit, synth.
-    Identify(identify::IdentifyArgs),
-}
+use flexbase_cli::{text, Cli};
 
 fn main() -> ExitCode {
     // Usage errors exit with 2 from clap itself; `--help` and `--version` with 0.
     let cli = Cli::parse();
-    match run(cli) {
+    match flexbase_cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
             let message = text::sanitize_error(&format!("{:#}", failure.error()));
             eprintln!("flexbase: error: {message}");
             ExitCode::from(failure.exit_code())
         }
-    }
-}
-
-/// Runs one parsed command line.
-fn run(cli: Cli) -> Result<(), Failure> {
-    match cli.command {
-        Command::Inspect(args) => inspect::run(&args),
-        Command::Torque(args) => torque::run(&args),
-        Command::Check(args) => check::run(&args),
-        Command::Simulate(args) => simulate::run(&args),
-        Command::Paper(args) => paper::run(&args),
-        Command::Sweep(args) => sweep::run(&args),
-        Command::Identify(args) => identify::run(&args),
     }
 }

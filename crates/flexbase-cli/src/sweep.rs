@@ -157,11 +157,7 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     // More threads than points only cost their start-up.
     let threads = threads.min(points.len()).max(1);
     let (name, joints) = first_point(dir.as_deref(), &study)?;
-    let out = if shard.count > 1 {
-        args.out.join(format!("shard-{}-of-{}", shard.index, shard.count))
-    } else {
-        args.out.clone()
-    };
+    let out = output_dir(&args.out, shard);
     let output = Output::prepare(&out, args.force)?;
     let header = csv_header(&study, &joints);
 
@@ -224,8 +220,19 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// `--shard i/n`, else the Slurm array's task, else the whole study.
-fn shard_arg(flag: Option<&str>) -> Result<Shard, Failure> {
+/// The directory a run with `--out out` writes: `out` itself, or `out/shard-i-of-n` for
+/// shard i of n > 1.
+pub fn output_dir(out: &std::path::Path, shard: Shard) -> PathBuf {
+    if shard.count > 1 {
+        out.join(format!("shard-{}-of-{}", shard.index, shard.count))
+    } else {
+        out.to_path_buf()
+    }
+}
+
+/// `--shard i/n`, else the Slurm array's task (`SLURM_ARRAY_TASK_ID` minus
+/// `SLURM_ARRAY_TASK_MIN` of `SLURM_ARRAY_TASK_COUNT`), else the whole study.
+pub fn shard_arg(flag: Option<&str>) -> Result<Shard, Failure> {
     if let Some(text) = flag {
         return Shard::parse(text).map_err(|e| Failure::input(format!("--shard {e}")));
     }

@@ -8,6 +8,7 @@
 
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The most digits a number may print with before it is rewritten as `{:e}`: an `f64`
 /// has at most 17 significant digits, so a longer run is the zeros of a huge or tiny
@@ -70,9 +71,24 @@ pub fn quoted_path(path: &Path) -> String {
     format!("`{}`", path.display())
 }
 
-/// Writes one line to stdout. A closed pipe (`flexbase … | head -1`) ends the process
+/// Set by [`set_quiet`]: [`print_line`] writes nothing.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// Turns the lines the commands print on stdout off (`true`) or back on, for the whole
+/// process. For library callers such as the Python bindings, whose results are the files
+/// and return values: a line written to the process's stdout behind Python's `sys.stdout`
+/// would interleave with its buffered output, and a closed stdout would end the process
+/// ([`print_line`]). Errors are returned, never printed, either way.
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, Ordering::Relaxed);
+}
+
+/// Writes one line to stdout (nothing after [`set_quiet`]`(true)`). A closed pipe (`flexbase … | head -1`) ends the process
 /// quietly with exit code 0, as command-line tools do; any other write error with 1.
 pub fn print_line(line: &str) {
+    if QUIET.load(Ordering::Relaxed) {
+        return;
+    }
     let mut stdout = std::io::stdout().lock();
     let result = writeln!(stdout, "{}", sanitize(line)).and_then(|()| stdout.flush());
     if let Err(e) = result {
