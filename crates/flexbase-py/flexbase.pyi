@@ -396,3 +396,47 @@ def identify_decay(
     ``stiffness``, ``estimates``, ``equilibrium``, ``modes`` (``frequency_hz``,
     ``damping_ratio``), ``reduced_chi2``, ``residual_rms``, ``iterations``, ``measured``,
     ``predicted``. Raises ``ValueError`` for bad data."""
+
+def sweep(
+    scenario: StrPath,
+    *,
+    out: StrPath,
+    set: Sequence[str] = (),
+    sample: Sequence[str] = (),
+    samples: Optional[int] = None,
+    seed: int = 1,
+    shard: Union[str, Tuple[int, int], None] = None,
+    threads: Optional[int] = None,
+    force: bool = False,
+) -> Dict[str, Any]:
+    """``flexbase sweep SCENARIO --set … --sample … --samples N --seed S --shard i/n --out
+    DIR --threads T``: the same files, byte for byte (the CLI's own code), the same flag
+    semantics and messages.
+
+    ``set``: ``"KEY=V1,V2,…"`` per grid key, in the key's unit (e.g.
+    ``"plant.base_stiffness_scale=0.8,1,1.2"``, dimensionless; ``"simulation.duration=5"``,
+    s); the grid is their Cartesian product, the first key slowest. ``sample``:
+    ``"KEY=normal(μ, σ)"``, ``"KEY=uniform(a, b)"`` or ``"KEY=lognormal(μ, σ)"`` (μ, σ of
+    ln X) in the key's unit; needs ``samples`` (platforms per grid point; sample s draws
+    from a generator seeded by (``seed``, s)). ``shard``: run slice i of n (0-based) into
+    ``out/shard-i-of-n`` (default: the Slurm array's task when ``SLURM_ARRAY_TASK_ID`` and
+    ``SLURM_ARRAY_TASK_COUNT`` are set, else the whole study). ``threads``: worker threads
+    (default the CPUs). ``force``: write into a non-empty directory without flexbase
+    output. ``scenario`` (a built-in name or a ``.toml`` path) is recorded in
+    ``sweep.json`` as given: give every shard, and any run to compare with, the same string.
+
+    The GIL is released during the run; nothing is printed (the CLI's stdout lines are
+    off; progress bars only when stderr is a terminal).
+
+    Returns ``{"dir": str, "sweep": dict, "study": dict | None}``: the directory written
+    and its parsed ``sweep.json`` and ``study.json`` (a whole sampled study only; e_t
+    percentiles in m, e_r in rad). Raises ``ValueError`` for bad input and
+    ``RunError`` when runs failed (the files are written), with the CLI's message.
+    """
+
+def sweep_merge(dirs: Sequence[StrPath], out: StrPath, force: bool = False) -> Dict[str, Any]:
+    """``flexbase sweep merge DIR… --out OUT``: joins shard directories (any order) into
+    the files the unsharded run writes, byte for byte, summary and figures included.
+    Returns the dict ``sweep`` returns, for ``out``. Raises ``ValueError`` (the CLI's
+    message) for a directory that is not a shard, a duplicate or missing shard, shards of
+    another study, an unfinished shard."""

@@ -10,7 +10,8 @@
 //! `from_scenario`), [`controller`] (`Controller`, `StepResult`, `Diagnostics`),
 //! [`simulate`] (`simulate`, the run summary), [`check`] (the assumption check),
 //! [`identify`] (`identify_base`, K_b from a static log; `identify_decay`, D_b from a
-//! ring-down),
+//! ring-down), [`sweep`] (`sweep` and `sweep_merge`: `flexbase sweep` and its merge,
+//! through the CLI's library target),
 //! [`convert`] (numpy conversions) and [`errors`].
 
 pub mod check;
@@ -21,6 +22,7 @@ pub mod identify;
 pub mod model;
 pub mod scenario;
 pub mod simulate;
+pub mod sweep;
 
 use pyo3::prelude::*;
 
@@ -35,6 +37,8 @@ pub use errors::RunError;
 #[pyo3(name = "flexbase")]
 fn flexbase_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    // `sweep` writes files and returns their contents; the command's stdout lines are off.
+    flexbase_cli::text::set_quiet(true);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("RunError", py.get_type::<RunError>())?;
     m.add("PAPER_INITIAL_POSTURE", flexbase::builtin::PAPER_INITIAL_POSTURE.to_vec())?;
@@ -51,5 +55,7 @@ fn flexbase_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check::check, m)?)?;
     m.add_function(wrap_pyfunction!(identify::identify_base, m)?)?;
     m.add_function(wrap_pyfunction!(identify::identify_decay, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_merge, m)?)?;
     Ok(())
 }
