@@ -2,6 +2,8 @@
 (`flexbase sweep`, `flexbase sweep merge`) and fail with its messages."""
 
 import pathlib
+import threading
+import time
 
 import pytest
 
@@ -71,6 +73,25 @@ def test_shards_merge_into_the_cli_files(run_cli, repo, tmp_path):
     # The CLI's merge of the same shards writes the same bytes.
     run_cli("sweep", "merge", *dirs, "--out", tmp_path / "cli_merged")
     assert_identical(tmp_path / "merged", tmp_path / "cli_merged")
+
+
+def test_sweep_releases_the_gil(repo, tmp_path):
+    """The main thread keeps running Python while a sweep runs in another thread."""
+    thread = threading.Thread(
+        target=flexbase.sweep,
+        args=(scenario(repo),),
+        kwargs=dict(set=SET, sample=SAMPLE, samples=SAMPLES, seed=SEED, out=tmp_path / "g",
+                    threads=1),
+    )
+    ticks = 0
+    thread.start()
+    while thread.is_alive():
+        ticks += 1
+        time.sleep(0.001)
+    thread.join()
+    assert (tmp_path / "g" / "study.json").is_file()
+    # Holding the GIL, the sweep would let this loop run only before and after it.
+    assert ticks >= 5, f"the main thread ran {ticks} times during the sweep"
 
 
 def cli_error(run_cli, *args):
