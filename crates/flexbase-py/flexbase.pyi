@@ -425,8 +425,9 @@ def sweep(
     output. ``scenario`` (a built-in name or a ``.toml`` path) is recorded in
     ``sweep.json`` as given: give every shard, and any run to compare with, the same string.
 
-    The GIL is released during the run; nothing is printed (the CLI's stdout lines are
-    off; progress bars only when stderr is a terminal).
+    The GIL is released during the run. Nothing is printed on stdout (the CLI's lines are
+    off); on stderr, progress bars only when it is a terminal, and the CLI's notice when a
+    previous run's outputs in ``out`` are replaced.
 
     Returns ``{"dir": str, "sweep": dict, "study": dict | None}``: the directory written
     and its parsed ``sweep.json`` and ``study.json`` (a whole sampled study only; e_t

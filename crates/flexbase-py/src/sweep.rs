@@ -5,8 +5,9 @@
 //!
 //! The GIL is released for the whole run (its thread pool and the files), so other Python
 //! threads, and Ray's worker machinery, keep running. The lines the command prints on
-//! stdout are off in the module ([`flexbase_cli::text::set_quiet`]); progress bars are
-//! drawn only when stderr is a terminal, as for the command.
+//! stdout are off in the module ([`flexbase_cli::text::set_quiet`]); on stderr, progress
+//! bars are drawn only when it is a terminal, as for the command, and the command's notice
+//! that a previous run's outputs are replaced is kept.
 
 use std::path::{Path, PathBuf};
 
