@@ -426,8 +426,9 @@ def sweep(
     ``sweep.json`` as given: give every shard, and any run to compare with, the same string.
 
     The GIL is released during the run. Nothing is printed on stdout (the CLI's lines are
-    off); on stderr, progress bars only when it is a terminal, and the CLI's notice when a
-    previous run's outputs in ``out`` are replaced.
+    off); on stderr, progress bars only when it is a terminal, and the CLI's notes (a
+    previous run's outputs in ``out`` replaced; a controller K_b that differs from an
+    ``identify(...)`` fit's K̂).
 
     Returns ``{"dir": str, "sweep": dict, "study": dict | None}``: the directory written
     and its parsed ``sweep.json`` and ``study.json`` (a whole sampled study only; e_t
