@@ -430,6 +430,10 @@ def sweep(
     previous run's outputs in ``out`` replaced; a controller K_b that differs from an
     ``identify(...)`` fit's K̂).
 
+    Calls may run concurrently (threads, Ray tasks) into different directories; two
+    calls of one process into the same ``out`` (not a shard's subdirectory) would share
+    its staging directory, which is named by the process id.
+
     Returns ``{"dir": str, "sweep": dict, "study": dict | None}``: the directory written
     and its parsed ``sweep.json`` and ``study.json`` (a whole sampled study only; e_t
     percentiles in m, e_r in rad). Raises ``ValueError`` for bad input and
