@@ -106,7 +106,8 @@ def main():
         ray.init(address=args.address)
     else:
         ray.init(num_cpus=args.workers, include_dashboard=False)
-    print(f"Ray: {ray.cluster_resources().get('CPU', 0):g} CPUs")
+    cpus = ray.cluster_resources().get("CPU", 0)
+    print(f"Ray: {cpus:g} CPUs")
 
     @ray.remote(num_cpus=1)
     def run_shard(index, count):
@@ -128,7 +129,7 @@ def main():
     ran = time.perf_counter() - start
     merged = flexbase.sweep_merge(dirs, out / "merged")
     runs = len(merged["sweep"]["runs"])
-    print(f"{runs} runs in {args.shards} Ray tasks on {args.workers} workers: {ran:.2f} s")
+    print(f"{runs} runs in {args.shards} Ray tasks on {cpus:g} CPUs: {ran:.2f} s")
     ray.shutdown()
 
     for row in merged["study"]["variants"]:
