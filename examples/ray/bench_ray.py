@@ -121,7 +121,8 @@ def main():
 
     overhead = {}
     for workers in (1, 2):
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+        # address="local": a new cluster even when a `ray start` one runs on this machine.
+        ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False,
                  object_store_memory=80 * 1024 * 1024)
 
         @ray.remote(num_cpus=1)

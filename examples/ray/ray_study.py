@@ -16,7 +16,8 @@ byte-identical to the unsharded run in `OUT/unsharded` (the CLI binary's `flexba
 when one is found or given with `--cli`, else `flexbase.sweep` without a shard). Exits 1
 if a file differs.
 
-By default Ray starts a local cluster with `--workers` CPUs (`ray.init(num_cpus=...)`).
+By default Ray starts a local cluster with `--workers` CPUs (`ray.init(address="local",
+num_cpus=...)`).
 With `--address` it joins a running cluster instead (`ray start --head` on one node,
 `ray start --address=HEAD:6379` on the others; docs/studies.md, "On Ray"): then every node
 needs this repository at the same path (the scenario path is absolute and recorded in
@@ -105,7 +106,8 @@ def main():
     if args.address:
         ray.init(address=args.address)
     else:
-        ray.init(num_cpus=args.workers, include_dashboard=False)
+        # address="local": a new cluster even when a `ray start` one runs on this machine.
+        ray.init(address="local", num_cpus=args.workers, include_dashboard=False)
     cpus = ray.cluster_resources().get("CPU", 0)
     print(f"Ray: {cpus:g} CPUs")
 

@@ -28,6 +28,7 @@ def local_cluster():
     """A local Ray cluster of two worker CPUs, shut down after the module."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(
+        address="local",  # a new cluster, even if a `ray start` one runs here
         num_cpus=2,
         include_dashboard=False,
         log_to_driver=False,
