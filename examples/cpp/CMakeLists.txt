@@ -8,7 +8,7 @@
 #         -DMUJOCO_DIR=$(python3 -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))")
 #   cmake --build build/cpp
 #
-# .ci/cpp does exactly this and runs the programs (see README, "C and C++").
+# .ci/cpp does exactly this and runs the programs (see docs/cpp.md).
 cmake_minimum_required(VERSION 3.16)
 project(flexbase_cpp_examples LANGUAGES C CXX)
 

@@ -9,7 +9,7 @@
 // θ0. Each call is timed with clock_gettime(CLOCK_MONOTONIC) (~20 ns of the figure is the
 // clock itself). The Rust side, the same controllers and samples through the Rust API, is
 // crates/flexbase-ffi/benches/step_latency.rs; the overhead of the C ABI is the difference
-// of the medians (docs/realtime.md and README record both).
+// of the medians (docs/realtime.md and docs/cpp.md record both).
 //
 // Usage: bench_step [--calls N] [--repo DIR]. Prints one line per system:
 //   <system>: median … p99 … p99.9 … max … ns (N calls)

@@ -47,7 +47,7 @@ constexpr double PAPER_TOL = 1e-9;  // m (tool), rad (q)
 // (MuJoCo: composite rigid body + LDLᵀ; flexbase: ABA), so the two runs differ by rounding,
 // ~1e-16 relative per step. The tool and the base are held by stiff, damped loops, which
 // do not let such differences grow (measured 1.8e-16 m and 4.3e-17 after 20 s). The arm's
-// self-motion under the 6-D pose task is neither stiff nor damped (README), so a rounding
+// self-motion under the 6-D pose task is neither stiff nor damped (docs/panda.md), so a rounding
 // difference in the null-space velocity is not restored and grows with time: measured
 // 5.8e-13 rad after 20 s, three orders below the bound. A longer run (or a faster drift)
 // could reach it; the tool and the base would still agree.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The numbers of the README table "A 7-DoF arm on a compliant mobile base" from
+"""The numbers of the table in docs/panda.md "A 7-DoF arm on a compliant mobile base" from
 `flexbase simulate` output directories (standard library only).
 
     python3 tools/panda/table.py /tmp/panda3_reach_proposed /tmp/panda3_reach_reference ...

@@ -135,7 +135,7 @@ fn nullspace_stiffness_raises_the_cartesian_stiffness_by_a_bounded_amount() {
         }
         last = hi;
     }
-    // The shipped K_n = 2 N·m/rad: documented as at most +31 % in the README.
+    // The shipped K_n = 2 N·m/rad: documented as at most +31 % in docs/scenarios.md.
     let ns = with.settings().nullspace.clone().unwrap();
     let k_theta = jm.transpose() * &kd * &jm + &ns.stiffness;
     let rel = &kd_inv_sqrt * cartesian_stiffness(&jm, &k_theta).unwrap() * &kd_inv_sqrt;
