@@ -1,4 +1,7 @@
-//! Small numeric kernels the hot loops share.
+//! Small numeric kernels the hot loops share. With the default `fast-kernels` feature,
+//! `sin_cos` and `atan2` are the short polynomial paths below (within 1 ulp of the
+//! standard library, tested); without it they are the standard library's, and results
+//! differ from the default build at the rounding level only.
 
 /// `(sin x, cos x)` for an angle `x` (rad), within about one unit in the last place of
 /// the standard library's for |x| ≤ 10⁵ rad and equal to it beyond (and for NaN or ±∞).
@@ -10,6 +13,7 @@
 /// significant bits, so `k·part` is exact for |k| < 2²⁰), evaluate the Taylor series of
 /// sin and cos on |r| ≤ π/4 to degrees 17 and 18 (truncation below 10⁻¹⁸), and rotate by
 /// the quadrant k mod 4. About 40 instructions.
+#[cfg(feature = "fast-kernels")]
 #[inline]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     // π/2 = PIO2_1 + PIO2_2 + PIO2_3 (+ 1e-37).
@@ -85,6 +89,7 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 /// ```text
 /// atan2(1, 1) = π/4,  atan2(1, −1) = 3π/4,  atan2(−0, −1) = −π,  atan2(1, 0) = π/2
 /// ```
+#[cfg(feature = "fast-kernels")]
 #[inline]
 pub(crate) fn atan2(y: f64, x: f64) -> f64 {
     let (ax, ay) = (x.abs(), y.abs());
@@ -113,6 +118,7 @@ pub(crate) fn atan2(y: f64, x: f64) -> f64 {
     (hi + lo).copysign(y)
 }
 
+#[cfg(feature = "fast-kernels")]
 /// The standard library's `atan2`, out of line so that the fast path keeps its registers.
 #[cold]
 #[inline(never)]
@@ -120,6 +126,7 @@ fn atan2_special(y: f64, x: f64) -> f64 {
     y.atan2(x)
 }
 
+#[cfg(feature = "fast-kernels")]
 /// P in atan(t) ≈ t + t³·P(t²): the cubic minimising max |(atan t − t − t³·P(t²))/t| over
 /// |t| ≤ 1/32 (Remez exchange in mpmath at 200 bits; 1.8·10⁻¹⁹, and 2.0·10⁻¹⁹ with the
 /// coefficients rounded to doubles). Taylor's −1/3, 1/5, −1/7, 1/9 would leave 8·10⁻¹⁷.
@@ -130,6 +137,7 @@ const ATAN_POLY: [f64; 4] = [
     0.110_895_026_600_313_39,
 ];
 
+#[cfg(feature = "fast-kernels")]
 /// [k·π/2 rounded to a multiple of 2⁻⁴⁰, the rest, s] for |atan2(y, x)| = k·π/2 + s·atan(a),
 /// indexed by (x < 0)·2 + (|y| > |x|).
 const OCTANTS: [[f64; 3]; 4] = [
@@ -139,6 +147,7 @@ const OCTANTS: [[f64; 3]; 4] = [
     [1.570_796_326_795_061_8, -1.651_399_537_242_659_1e-13, 1.0],
 ];
 
+#[cfg(feature = "fast-kernels")]
 /// [c, atan(c) rounded to a multiple of 2⁻⁴⁰, the rest] for the reduction in [`atan2`],
 /// row 8·(e + 7) + j for a in the j-th eighth of [2ᵉ, 2ᵉ⁺¹): c = 0 for e = −7 (all a < 2⁻⁶),
 /// c = 2ᵉ·(1 + (2j + 1)/16) (the eighth's midpoint) for e = −6…−1, c = 1 for e = 0 (a = 1;
@@ -220,6 +229,20 @@ const ATAN_ROWS: [[f64; 3]; 64] = [
 
 /// A deterministic xorshift sequence of uniform numbers in [−1, 1) for the crate's unit
 /// tests (seeded; no dependency).
+/// `(sin x, cos x)` from the standard library (the `fast-kernels` feature is off).
+#[cfg(not(feature = "fast-kernels"))]
+#[inline]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    x.sin_cos()
+}
+
+/// `atan2(y, x)` from the standard library (the `fast-kernels` feature is off).
+#[cfg(not(feature = "fast-kernels"))]
+#[inline]
+pub(crate) fn atan2(y: f64, x: f64) -> f64 {
+    y.atan2(x)
+}
+
 #[cfg(test)]
 pub(crate) fn test_uniforms(seed: u64) -> impl FnMut() -> f64 {
     let mut state = seed;
@@ -233,7 +256,9 @@ pub(crate) fn test_uniforms(seed: u64) -> impl FnMut() -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{atan2, sin_cos, ATAN_ROWS, OCTANTS};
+    use super::{atan2, sin_cos};
+    #[cfg(feature = "fast-kernels")]
+    use super::{ATAN_ROWS, OCTANTS};
 
     /// Against the standard library over angles a joint sees, multiples of π/4 (the
     /// quadrant edges), tiny angles, and the fallbacks. Measured worst: 2.2e-16.
@@ -283,6 +308,7 @@ mod tests {
     /// The tables of [`atan2`] are the documented values: c at the midpoint of its row's
     /// eighth of a binade, leading parts on the 2⁻⁴⁰ grid, and the sums accurate.
     #[test]
+    #[cfg(feature = "fast-kernels")]
     fn atan2_tables_are_as_documented() {
         let on_grid = |v: f64| (v * 2f64.powi(40)).fract() == 0.0;
         for (row, &[c, hi, lo]) in ATAN_ROWS.iter().enumerate() {

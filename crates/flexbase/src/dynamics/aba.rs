@@ -31,7 +31,7 @@ use nalgebra::{DVector, Matrix3, Matrix6, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::dynamics::forward::DynamicsError;
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
 use crate::dynamics::planar_aba::planar_recursion_avx2;
 use crate::dynamics::planar_aba::{planar_recursion, PlanarAbaWork};
 use crate::kinematics::{ensure_dynamics_quantities, joint_kinematics};
@@ -110,7 +110,7 @@ fn planar<'d>(
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
     #[allow(unsafe_code)]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -191,7 +191,7 @@ fn general<'d>(
     tau: &DVector<f64>,
 ) -> Result<&'d DVector<f64>, DynamicsError> {
     ensure_dynamics_quantities(model, data);
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
     #[allow(unsafe_code)]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -208,7 +208,7 @@ fn general<'d>(
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
 unsafe fn recursion_avx2(
@@ -441,7 +441,7 @@ fn split_pair<T>(v: &mut [T], i: usize, p: usize) -> (&T, &mut T) {
     (&tail[0], &mut head[p])
 }
 
-#[cfg(test)]
+#[cfg(all(test, target_arch = "x86_64", feature = "fast-kernels"))]
 mod tests {
     use super::*;
 
@@ -449,7 +449,7 @@ mod tests {
     /// build (vectorisation here only widens independent lanes; it reorders no sum), so
     /// results do not depend on the CPU a run happens on.
     #[test]
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
     #[allow(unsafe_code)]
     fn avx2_and_baseline_builds_agree_bit_for_bit() {
         if !std::is_x86_feature_detected!("avx2") {
@@ -465,7 +465,7 @@ mod tests {
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
     #[allow(unsafe_code)]
     fn agree(model: &Model) {
         let n = model.dof();

@@ -256,7 +256,7 @@ pub(crate) fn place_in_plane_prefix(
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
 pub(crate) unsafe fn planar_recursion_avx2(
@@ -460,7 +460,7 @@ fn recursion<P: PlaneAxes>(
     Ok(())
 }
 
-#[cfg(test)]
+#[cfg(all(test, target_arch = "x86_64", feature = "fast-kernels"))]
 mod tests {
     use super::*;
     use crate::kinematics::joint_kinematics;
@@ -468,7 +468,7 @@ mod tests {
     /// The AVX2 build gives bit-identical accelerations to the baseline build (no fused
     /// multiply-add, no reordered sums), so results do not depend on the CPU.
     #[test]
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "fast-kernels"))]
     #[allow(unsafe_code)]
     fn avx2_and_baseline_builds_agree_bit_for_bit() {
         if !std::is_x86_feature_detected!("avx2") {
