@@ -385,6 +385,29 @@ pub struct ControlOutput {
 
 /// The compliance controller: owns its (nominal) model and all buffers. See the module
 /// docs for the law.
+///
+/// Built once (all allocation there), then stepped in the control loop: the paper's
+/// controller on the reconstructed planar model, holding the arm where it is with the
+/// real-time step ([`Controller::step_into`]: slices in, torque into caller memory).
+///
+/// ```
+/// use flexbase::builtin;
+/// use flexbase::controller::{Controller, ControllerSettings, Task};
+/// use nalgebra::DVector;
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let model = builtin::paper_model();
+/// // Tool (x, y) and the absolute angle of link 3; K_d = diag(100, 100, 50) N/m, N·m/rad.
+/// let task = Task::Planar(builtin::paper_task(&model));
+/// let mut controller = Controller::new(model, task, ControllerSettings::default())?; // N = 3
+/// let theta = [-0.493617, 1.739343, 1.895866]; // arm angles θ (rad)
+/// let target = controller.target_at(&DVector::from_column_slice(&theta));
+/// controller.set_target(&target, 0.0)?;
+/// let mut tau = [0.0; 3]; // N·m
+/// let info = controller.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau)?;
+/// assert!(info.converged && tau.iter().all(|t| t.is_finite()));
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Clone, Debug)]
 pub struct Controller {
     model: Model,
