@@ -20,6 +20,13 @@
 //! The [`Variant::Reference`] controller ignores the base (`x̄ ≡ 0`, identical to N = 0);
 //! the [`Variant::Ideal`] one is handed the true deflection (for comparison only).
 //!
+//! Files: this one holds [`Controller`] and its step; `settings` ([`ControllerSettings`],
+//! [`Variant`]), `error` ([`ControlError`], [`ControllerConfigError`]) and `output`
+//! ([`ControlOutput`]) its types; [`base_estimate`] and [`newton`] the estimators, `planar`
+//! the in-plane evaluation, [`task`] the task potentials, [`nullspace`], [`energy`] (the
+//! audit's power terms), [`realtime`] (the slice step, setters and fault policy) and
+//! [`assumptions`] (Assumptions 1 and 2).
+//!
 //! ```
 //! use flexbase::builtin;
 //! use flexbase::controller::{Controller, ControllerSettings, Task};
@@ -36,10 +43,13 @@
 pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
+mod error;
 pub mod newton;
 pub mod nullspace;
+mod output;
 pub(crate) mod planar;
 pub mod realtime;
+mod settings;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
@@ -47,8 +57,11 @@ use nalgebra::{DMatrix, DVector};
 pub use base_estimate::{
     EstimateStatus, Estimator, EstimatorDiagnostics, Iterations, NewtonFallback, MAX_NEWTON_STEPS,
 };
+pub use error::{ControlError, ControllerConfigError};
 pub use nullspace::NullSpacePotential;
+pub use output::ControlOutput;
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
+pub use settings::{ControllerSettings, Variant};
 pub use task::{
     PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
 };
@@ -63,325 +76,6 @@ use crate::model::Model;
 /// `cos 85°`: a pose error whose quaternion scalar is below this turns by more than 170°
 /// ([`ControlOutput::target_near_half_turn`]).
 pub const NEAR_HALF_TURN_SCALAR: f64 = 0.087_155_742_747_658_14;
-
-/// Which base deflection the control law is evaluated at.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Variant {
-    /// The paper's controller: the quasi-static estimate x̄_b(θ).
-    #[default]
-    Proposed,
-    /// The base ignored: x̄ ≡ 0.
-    Reference,
-    /// The true deflection, handed in (not measurable on a real robot; comparison only).
-    Ideal,
-}
-
-impl Variant {
-    /// `proposed`, `reference` or `ideal`.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Variant::Proposed => "proposed",
-            Variant::Reference => "reference",
-            Variant::Ideal => "ideal",
-        }
-    }
-    /// Parses `proposed`, `reference` or `ideal`.
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "proposed" => Some(Variant::Proposed),
-            "reference" => Some(Variant::Reference),
-            "ideal" => Some(Variant::Ideal),
-            _ => None,
-        }
-    }
-}
-
-/// Controller settings; every field has a default (the paper's N = 3, from zero).
-#[derive(Clone, Debug, PartialEq)]
-pub struct ControllerSettings {
-    /// Which variant.
-    pub variant: Variant,
-    /// How many estimate iterations (fixed N, or a tolerance with a cap). With
-    /// [`Estimator::Newton`] this configures the fallback iteration, and a tolerance here
-    /// is the one Newton's `converged` flag uses.
-    pub iterations: Iterations,
-    /// Which estimator: the paper's fixed point (default) or Newton's method.
-    pub estimator: Estimator,
-    /// Start each cycle from the previous cycle's estimate instead of 0. More accurate, but
-    /// makes the controller dynamic (x̄ is no longer a function of θ alone) and voids the
-    /// passivity proof's storage function.
-    pub warm_start: bool,
-    /// The estimate is reported converged when its a-posteriori error bound
-    /// `ρ/(1−ρ)·‖x⁽ᴺ⁺¹⁾ − x⁽ᴺ⁾‖_K` is at most this (√J, the K_b metric).
-    pub convergence_tolerance: f64,
-    /// An iteration whose step ratio reaches this is reported non-contracting
-    /// (Assumption 2 violated) and the controller falls back to x̄ = 0.
-    pub divergence_ratio: f64,
-    /// A task Jacobian whose smallest Cholesky pivot of `J_m J_mᵀ`, relative to its
-    /// largest diagonal entry, is below this is reported singular.
-    pub singularity_threshold: f64,
-    /// Optional per-joint torque magnitude limits `|τ_i| ≤ limit_i` (N·m for revolute, N
-    /// for prismatic arm joints; one entry per arm joint, finite and positive). Applied
-    /// last, to [`ControlOutput::tau`] only: the parts `tau_gravity`, `tau_stiffness` and
-    /// `tau_damping` stay unsaturated, so their sum is the unsaturated command.
-    pub torque_limits: Option<Vec<f64>>,
-    /// Optional per-joint torque rate limits (N·m/s, N/s; one entry per arm joint, finite
-    /// and positive): a step changes `τ_i` by at most `rate_i · dt` from the previous
-    /// output, with `dt` the period of [`Controller::step_into`] (capped at
-    /// `overrun_factor · control_period`) or `control_period` for [`Controller::step`]. Applied before the magnitude limit. The first step after
-    /// [`Controller::new`] or [`Controller::reset`] has no previous output and is not
-    /// rate-limited; after a failed step the previous output is the fault policy's torque.
-    pub torque_rate_limits: Option<Vec<f64>>,
-    /// The control period (s) the rate limit assumes between two calls of
-    /// [`Controller::step`]; finite and positive, default 10⁻³ s (1 kHz). Rate limits are a
-    /// sampled-control notion: with continuous control in a simulation (a step per
-    /// integrator stage) use them only if the stage spacing is what you mean.
-    pub control_period: f64,
-    /// Optional joint-space potential `½(θ − θ_n)ᵀK_n(θ − θ_n)` with joint damping `D_n`
-    /// for a redundant arm ([`nullspace`]): its torque is part of `tau_stiffness` and
-    /// `tau_damping`, its potential part of `V_0`. Default none (the paper's law).
-    pub nullspace: Option<NullSpacePotential>,
-    /// What a cycle without a usable sample commands ([`realtime`]); default: hold the last
-    /// good torque for 20 cycles, then ramp over 0.5 s to gravity compensation.
-    pub fault_policy: FaultPolicy,
-    /// After faulty cycles, the time (s, ≥ 0) over which the command blends from the fault
-    /// torque back to the law; default 0.05 s.
-    pub recovery_time: f64,
-    /// A period `dt` above `overrun_factor · control_period` is an overrun
-    /// ([`StepInfo::overrun`]) and is capped there for the rate limit and the blends;
-    /// finite and ≥ 1, default 2.5.
-    pub overrun_factor: f64,
-    /// The continuous fall-back from a non-contracting estimate to x̄ = 0 takes this long
-    /// (s, ≥ 0; 0: the instant switch); default 0.05 s ([`realtime`]).
-    pub fallback_blend_time: f64,
-    /// The fall-back is left only when the step ratio is below `divergence_ratio −
-    /// fallback_hysteresis` (in [0, divergence_ratio)); default 0.05.
-    pub fallback_hysteresis: f64,
-    /// Which torque [`Controller::step_into`] writes: the total (default) or without the
-    /// fixed-base gravity torque that some firmware adds itself.
-    pub torque_output: TorqueOutput,
-}
-
-impl ControllerSettings {
-    /// Checks the real-time settings: `recovery_time`, `fallback_blend_time` and a fault
-    /// policy's `ramp_time` finite and ≥ 0, `overrun_factor` finite and ≥ 1,
-    /// `fallback_hysteresis` in `[0, divergence_ratio)`.
-    fn check_realtime(&self) -> Result<(), ControllerConfigError> {
-        let ramp = match self.fault_policy {
-            FaultPolicy::HoldThenGravity { ramp_time, .. } => ramp_time,
-            FaultPolicy::Zero => 0.0,
-        };
-        for (setting, value) in [
-            ("recovery_time", self.recovery_time),
-            ("fallback_blend_time", self.fallback_blend_time),
-            ("fault_policy.ramp_time", ramp),
-        ] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ControllerConfigError::InvalidSetting {
-                    setting,
-                    value,
-                    reason: "must be finite and non-negative (s)",
-                });
-            }
-        }
-        if !(self.overrun_factor.is_finite() && self.overrun_factor >= 1.0) {
-            return Err(ControllerConfigError::InvalidSetting {
-                setting: "overrun_factor",
-                value: self.overrun_factor,
-                reason: "must be finite and at least 1",
-            });
-        }
-        let h = self.fallback_hysteresis;
-        if !(h.is_finite() && h >= 0.0 && h < self.divergence_ratio) {
-            return Err(ControllerConfigError::InvalidSetting {
-                setting: "fallback_hysteresis",
-                value: h,
-                reason: "must be in [0, divergence_ratio)",
-            });
-        }
-        Ok(())
-    }
-}
-
-impl Default for ControllerSettings {
-    fn default() -> Self {
-        Self {
-            variant: Variant::Proposed,
-            iterations: Iterations::Fixed(3),
-            estimator: Estimator::FixedPoint,
-            warm_start: false,
-            convergence_tolerance: 1e-6,
-            divergence_ratio: 0.95,
-            singularity_threshold: 1e-10,
-            torque_limits: None,
-            torque_rate_limits: None,
-            control_period: 1e-3,
-            nullspace: None,
-            fault_policy: FaultPolicy::default(),
-            recovery_time: 0.05,
-            overrun_factor: 2.5,
-            fallback_blend_time: 0.05,
-            fallback_hysteresis: 0.05,
-            torque_output: TorqueOutput::Total,
-        }
-    }
-}
-
-/// A control step that could not use its sample. The safe output: `tau` of the
-/// [`ControlOutput`] holds what [`ControllerSettings::fault_policy`] commands (never NaN; by
-/// default the last good torque, then gravity compensation), and its parts `tau_gravity`,
-/// `tau_stiffness`, `tau_damping` are zero (no law was evaluated).
-#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum ControlError {
-    /// An input vector has the wrong length.
-    #[error("{input} has {got} entries, expected {expected}")]
-    WrongLength {
-        /// `theta`, `theta_dot`, `target` or `base_deflection`.
-        input: &'static str,
-        /// Expected length.
-        expected: usize,
-        /// Given length.
-        got: usize,
-    },
-    /// An input contains NaN or infinity (or the target quaternion is not unit).
-    #[error("{input} is not finite (or not a valid target)")]
-    NonFiniteInput {
-        /// Which input.
-        input: &'static str,
-    },
-    /// The ideal variant needs the true base deflection.
-    #[error("the ideal variant needs the true base deflection")]
-    MissingBaseDeflection,
-    /// The computation produced a non-finite number.
-    #[error("the control law produced a non-finite value")]
-    NonFiniteOutput,
-    /// The cycle had no fresh sample ([`Controller::step_without_sample`]).
-    #[error("no fresh sample this cycle")]
-    NoSample,
-    /// A step without a target before any target was given or set.
-    #[error("no target given and none stored (pass one, or call set_target first)")]
-    NoTarget,
-}
-
-/// A controller that cannot be built from its configuration.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum ControllerConfigError {
-    /// A gain matrix is not symmetric positive definite.
-    #[error("{what} must be symmetric positive definite")]
-    NotPositiveDefinite {
-        /// Which matrix.
-        what: &'static str,
-    },
-    /// A gain matrix has the wrong size.
-    #[error("{what} must be {expected}×{expected}, got {rows}×{cols}")]
-    WrongSize {
-        /// Which matrix.
-        what: &'static str,
-        /// Expected size.
-        expected: usize,
-        /// Rows given.
-        rows: usize,
-        /// Columns given.
-        cols: usize,
-    },
-    /// The model has no actuated arm joints.
-    #[error("the model has no arm joints")]
-    NoArm,
-    /// The frame index does not exist.
-    #[error("task frame index {0} does not exist")]
-    UnknownFrame(usize),
-    /// A per-joint limit list has the wrong length.
-    #[error("setting `{setting}` has {got} entries, expected {expected} (one per arm joint)")]
-    WrongLimitLength {
-        /// `torque_limits` or `torque_rate_limits`.
-        setting: &'static str,
-        /// The number of arm joints.
-        expected: usize,
-        /// Entries given.
-        got: usize,
-    },
-    /// A per-joint limit is not finite and positive.
-    #[error("setting `{setting}[{joint}]` = {value} must be finite and positive")]
-    InvalidLimit {
-        /// `torque_limits` or `torque_rate_limits`.
-        setting: &'static str,
-        /// Arm joint index (0-based).
-        joint: usize,
-        /// Its value.
-        value: f64,
-    },
-    /// The null-space potential's gains or posture are unusable.
-    #[error("nullspace {setting} {reason}")]
-    InvalidNullSpace {
-        /// `stiffness`, `damping` or `posture`.
-        setting: &'static str,
-        /// What is wrong, with the value.
-        reason: String,
-    },
-    /// A setting is out of range.
-    #[error("setting `{setting}` = {value} is out of range: {reason}")]
-    InvalidSetting {
-        /// Setting name.
-        setting: &'static str,
-        /// Its value.
-        value: f64,
-        /// Why.
-        reason: &'static str,
-    },
-}
-
-/// The output of one control step; all vectors preallocated.
-#[derive(Clone, Debug)]
-pub struct ControlOutput {
-    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n; N·m, N), then rate- and
-    /// magnitude-limited when [`ControllerSettings`] has limits. Entries within the limits
-    /// are bit-identical to the unsaturated sum.
-    pub tau: DVector<f64>,
-    /// Whether any joint's torque was limited in this step.
-    pub saturated: bool,
-    /// Per arm joint: the magnitude limit `torque_limits` was active.
-    pub torque_limited: Vec<bool>,
-    /// Per arm joint: the rate limit `torque_rate_limits` was active.
-    pub rate_limited: Vec<bool>,
-    /// Gravity compensation g_m(x̄, θ) (11).
-    pub tau_gravity: DVector<f64>,
-    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12), plus −K_n(θ − θ_n) with a null-space
-    /// potential.
-    pub tau_stiffness: DVector<f64>,
-    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14), plus −D_n θ̇ with a null-space potential.
-    pub tau_damping: DVector<f64>,
-    /// The null-space potential's share of `tau_stiffness + tau_damping`,
-    /// −K_n(θ − θ_n) − D_n θ̇ (n; N·m, N); zeros without one.
-    pub tau_nullspace: DVector<f64>,
-    /// The null-space potential V_n(θ) (J), included in `potential_v0`; 0 without one.
-    pub nullspace_potential: f64,
-    /// The fixed-base arm's gravity torque `g_m(0, θ)` (n; N·m, N) when the settings ask for
-    /// [`TorqueOutput::WithoutFixedBaseGravity`] (that output is `tau` minus this); zeros
-    /// otherwise.
-    pub tau_fixed_base_gravity: DVector<f64>,
-    /// The base deflection the law was evaluated at (m): x̄_b for proposed, zeros for
-    /// reference, the given true value for ideal.
-    pub base_estimate: DVector<f64>,
-    /// One more iterate `T(x̄)` (m), computed for free in the final evaluation; the
-    /// residual `x̄ − T(x̄)` enters the finite-N energy term.
-    pub base_next: DVector<f64>,
-    /// Task error e(x̄, θ) (r).
-    pub task_error: DVector<f64>,
-    /// The pose task's rotation error exceeds 170° (`η < cos 85°`): the restoring moment
-    /// weakens towards 180°, where it vanishes and the direction to turn is undefined (an
-    /// unstable equilibrium of the potential). Move the target in smaller steps, or blend it
-    /// ([`Controller::set_target`]). Always false for the planar and position tasks.
-    pub target_near_half_turn: bool,
-    /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15),
-    /// minus `V_n(θ)` with a null-space potential.
-    pub potential_v0: f64,
-    /// Task potential V_c(x̄, θ) (J).
-    pub task_potential: f64,
-    /// Estimator diagnostics.
-    pub diagnostics: EstimatorDiagnostics,
-}
 
 /// The compliance controller: owns its (nominal) model and all buffers. See the module
 /// docs for the law.

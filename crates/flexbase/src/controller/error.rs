@@ -1,0 +1,108 @@
+//! The controller's errors: [`ControlError`](super::ControlError) (a step that could not use its sample; the
+//! fault policy's torque is still written) and [`ControllerConfigError`](super::ControllerConfigError) (a controller
+//! that cannot be built or a setting that cannot be changed).
+
+/// A control step that could not use its sample. The safe output: `tau` of the
+/// [`ControlOutput`](super::ControlOutput) holds what [`ControllerSettings::fault_policy`](super::ControllerSettings::fault_policy) commands (never NaN; by
+/// default the last good torque, then gravity compensation), and its parts `tau_gravity`,
+/// `tau_stiffness`, `tau_damping` are zero (no law was evaluated).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    /// An input vector has the wrong length.
+    #[error("{input} has {got} entries, expected {expected}")]
+    WrongLength {
+        /// `theta`, `theta_dot`, `target` or `base_deflection`.
+        input: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// An input contains NaN or infinity (or the target quaternion is not unit).
+    #[error("{input} is not finite (or not a valid target)")]
+    NonFiniteInput {
+        /// Which input.
+        input: &'static str,
+    },
+    /// The ideal variant needs the true base deflection.
+    #[error("the ideal variant needs the true base deflection")]
+    MissingBaseDeflection,
+    /// The computation produced a non-finite number.
+    #[error("the control law produced a non-finite value")]
+    NonFiniteOutput,
+    /// The cycle had no fresh sample ([`Controller::step_without_sample`](super::Controller::step_without_sample)).
+    #[error("no fresh sample this cycle")]
+    NoSample,
+    /// A step without a target before any target was given or set.
+    #[error("no target given and none stored (pass one, or call set_target first)")]
+    NoTarget,
+}
+
+/// A controller that cannot be built from its configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControllerConfigError {
+    /// A gain matrix is not symmetric positive definite.
+    #[error("{what} must be symmetric positive definite")]
+    NotPositiveDefinite {
+        /// Which matrix.
+        what: &'static str,
+    },
+    /// A gain matrix has the wrong size.
+    #[error("{what} must be {expected}×{expected}, got {rows}×{cols}")]
+    WrongSize {
+        /// Which matrix.
+        what: &'static str,
+        /// Expected size.
+        expected: usize,
+        /// Rows given.
+        rows: usize,
+        /// Columns given.
+        cols: usize,
+    },
+    /// The model has no actuated arm joints.
+    #[error("the model has no arm joints")]
+    NoArm,
+    /// The frame index does not exist.
+    #[error("task frame index {0} does not exist")]
+    UnknownFrame(usize),
+    /// A per-joint limit list has the wrong length.
+    #[error("setting `{setting}` has {got} entries, expected {expected} (one per arm joint)")]
+    WrongLimitLength {
+        /// `torque_limits` or `torque_rate_limits`.
+        setting: &'static str,
+        /// The number of arm joints.
+        expected: usize,
+        /// Entries given.
+        got: usize,
+    },
+    /// A per-joint limit is not finite and positive.
+    #[error("setting `{setting}[{joint}]` = {value} must be finite and positive")]
+    InvalidLimit {
+        /// `torque_limits` or `torque_rate_limits`.
+        setting: &'static str,
+        /// Arm joint index (0-based).
+        joint: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The null-space potential's gains or posture are unusable.
+    #[error("nullspace {setting} {reason}")]
+    InvalidNullSpace {
+        /// `stiffness`, `damping` or `posture`.
+        setting: &'static str,
+        /// What is wrong, with the value.
+        reason: String,
+    },
+    /// A setting is out of range.
+    #[error("setting `{setting}` = {value} is out of range: {reason}")]
+    InvalidSetting {
+        /// Setting name.
+        setting: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+}
