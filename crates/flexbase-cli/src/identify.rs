@@ -772,14 +772,7 @@ fn synth_log(args: &SynthArgs) -> Result<(), Failure> {
         )));
     }
     if let Some(text) = &args.vertical_forces {
-        let forces = numbers("--vertical-forces", text)?;
-        let down = -model.gravity().normalize();
-        for (i, p) in postures.iter_mut().enumerate() {
-            let f = -down * forces[i % forces.len()];
-            p.wrench[0] += f.x;
-            p.wrench[1] += f.y;
-            p.wrench[2] += f.z;
-        }
+        add_vertical_forces(&model, &mut postures, text)?;
     }
     let mut offset = DVector::zeros(m);
     for item in &args.offset {
@@ -895,13 +888,7 @@ fn add_vertical_forces(
     text: &str,
 ) -> Result<(), Failure> {
     let forces = numbers("--vertical-forces", text)?;
-    let down = model.gravity().normalize();
-    for (i, p) in postures.iter_mut().enumerate() {
-        let f = down * forces[i % forces.len()];
-        p.wrench[0] += f.x;
-        p.wrench[1] += f.y;
-        p.wrench[2] += f.z;
-    }
+    synth::add_vertical_pulls(model, postures, &forces);
     Ok(())
 }
 

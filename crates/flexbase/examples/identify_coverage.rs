@@ -48,13 +48,7 @@ fn panda(urdf: &str, overlay: &str) -> Model {
 
 fn pulls(model: &Model, count: usize, seed: u64, step: f64) -> Vec<StaticPosture> {
     let mut postures = synth::random_postures(model, count, seed, &PostureSampling::default());
-    let down = model.gravity().normalize();
-    for (i, p) in postures.iter_mut().enumerate() {
-        let f = down * step * (i % 3) as f64;
-        p.wrench[0] += f.x;
-        p.wrench[1] += f.y;
-        p.wrench[2] += f.z;
-    }
+    synth::add_vertical_pulls(model, &mut postures, &[0.0, step, 2.0 * step]);
     postures
 }
 

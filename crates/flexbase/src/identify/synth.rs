@@ -106,6 +106,22 @@ pub fn arm_conditioning(eq: &mut StaticEquilibrium, theta: &DVector<f64>) -> f64
     sorted[rank - 1] / sorted[0]
 }
 
+/// Adds known pulls along gravity at the tool (N, downwards; `forces[i % len]` to posture
+/// `i`, in turn) to the postures' wrenches: the known loads that make a heave stiffness
+/// separable from a sensor zero. An empty `forces` adds nothing.
+pub fn add_vertical_pulls(model: &Model, postures: &mut [StaticPosture], forces: &[f64]) {
+    if forces.is_empty() {
+        return;
+    }
+    let down = model.gravity().normalize();
+    for (i, p) in postures.iter_mut().enumerate() {
+        let f = down * forces[i % forces.len()];
+        p.wrench[0] += f.x;
+        p.wrench[1] += f.y;
+        p.wrench[2] += f.z;
+    }
+}
+
 /// `count` postures of `model`'s arm drawn uniformly within the joint limits (with the
 /// margin), away from singularities, with the payloads in turn; the same `seed` gives the
 /// same postures.
