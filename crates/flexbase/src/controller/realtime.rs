@@ -467,22 +467,28 @@ impl Controller {
         }
     }
 
+    /// A target of the task's length, finite, and valid for the task (a unit quaternion).
+    fn check_target(&self, target: &[f64]) -> Result<(), ControlError> {
+        let len = self.task.target_len();
+        if target.len() != len {
+            return Err(ControlError::WrongLength {
+                input: "target",
+                expected: len,
+                got: target.len(),
+            });
+        }
+        if target.iter().any(|v| !v.is_finite()) || !self.task.target_is_valid(target) {
+            return Err(ControlError::NonFiniteInput { input: "target" });
+        }
+        Ok(())
+    }
+
     /// The target for this step: the given one (stored, ending a blend) or the stored one
     /// advanced by `dt`. `None` when neither exists (no target was ever given).
     fn resolve_target(&mut self, dt: f64, target: Option<&[f64]>) -> Result<(), ControlError> {
-        let len = self.task.target_len();
         match target {
             Some(t) => {
-                if t.len() != len {
-                    return Err(ControlError::WrongLength {
-                        input: "target",
-                        expected: len,
-                        got: t.len(),
-                    });
-                }
-                if t.iter().any(|v| !v.is_finite()) || !self.task.target_is_valid(t) {
-                    return Err(ControlError::NonFiniteInput { input: "target" });
-                }
+                self.check_target(t)?;
                 self.rt.target.copy_from_slice(t);
                 self.rt.has_target = true;
                 self.rt.target_blend.active = false;
@@ -694,17 +700,8 @@ impl Controller {
     /// A wrong length, a non-finite value or a non-unit quaternion (`target`), or a blend
     /// time that is not finite and non-negative (`blend_time`); nothing is changed then.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> Result<(), ControlError> {
-        let len = self.task.target_len();
-        if target.len() != len {
-            return Err(ControlError::WrongLength {
-                input: "target",
-                expected: len,
-                got: target.len(),
-            });
-        }
-        if target.iter().any(|v| !v.is_finite()) || !self.task.target_is_valid(target) {
-            return Err(ControlError::NonFiniteInput { input: "target" });
-        }
+        self.check_target(target)?;
+        let len = target.len();
         if !(blend_time.is_finite() && blend_time >= 0.0) {
             return Err(ControlError::NonFiniteInput { input: "blend_time" });
         }
