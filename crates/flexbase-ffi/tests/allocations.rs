@@ -8,60 +8,18 @@
 // `System`, bumps a counter and calls the ABI as C does.
 #![allow(unsafe_code)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::ffi::CString;
 use std::ptr::{null, null_mut};
 
 use flexbase_ffi::*;
 
-struct CountingAllocator;
+#[path = "../../flexbase/tests/support/counting_allocator.rs"]
+mod counting_allocator;
 
-thread_local! {
-    // `const` init, no destructor: usable from inside the allocator. Per thread, because
-    // the harness runs its own bookkeeping on other threads.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-// SAFETY: forwards every call to `System` unchanged; the counter has no side effects on
-// the memory handed out.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: the caller's contract, forwarded.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: the caller's contract, forwarded.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: the caller's contract, forwarded.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        // SAFETY: the caller's contract, forwarded.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+use counting_allocator::count_allocations as allocations_in;
 
 /// One C call on the handle, with the torque and info buffers.
 type Call<'a> = dyn Fn(&mut [f64], &mut FlexbaseStepInfo) -> FlexbaseStatus + 'a;
-
-fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
-    f();
-    ALLOCATIONS.with(Cell::get) - before
-}
 
 /// Every real-time call on a Panda handle (pose task, 7 joints, 6 base DoF) allocates
 /// nothing, on every branch.

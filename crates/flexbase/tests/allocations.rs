@@ -10,9 +10,9 @@
 
 #[path = "integration/common.rs"]
 mod common;
+#[path = "support/counting_allocator.rs"]
+mod counting_allocator;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::hint::black_box;
 
 use flexbase::{
@@ -22,49 +22,7 @@ use flexbase::{
 use nalgebra::DVector;
 
 use common::{random_q, Rng};
-
-/// `System`, counting every allocation and reallocation made by the current thread.
-struct CountingAllocator;
-
-thread_local! {
-    // `const` init and no destructor: reading it never allocates or registers anything,
-    // so it is safe to use from inside the allocator. Per thread, because the test
-    // harness runs tests (and its own bookkeeping) on several threads at once.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    // `try_with` fails only during thread teardown; those allocations are not ours.
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
-
-/// The number of allocations (and reallocations) `f` makes on this thread.
-fn count_allocations(mut f: impl FnMut()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
-    f();
-    ALLOCATIONS.with(Cell::get) - before
-}
+use counting_allocator::{count_allocations, thread_allocations};
 
 /// Calls `step` once to warm up, then asserts that a second call allocates nothing.
 #[track_caller]
@@ -279,10 +237,6 @@ fn warmed_up_newton_steps_do_not_allocate_on_six_base_dof_or_in_the_fallback() {
 
 #[path = "../examples/soak/harness.rs"]
 mod soak;
-
-fn thread_allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
 
 /// The soak example's code path (`examples/soak`), for 2 simulated seconds on both
 /// scenarios: every bound holds, nothing allocates after the warm-up, and the run does
