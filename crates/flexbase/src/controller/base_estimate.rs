@@ -11,11 +11,8 @@
 //! [`Estimator`] selects this iteration (the default) or Newton's method on the same
 //! fixed point ([`super::newton`]); both share the diagnostics below.
 
-use nalgebra::{Matrix3, Vector3};
-
-use super::{Controller, ControllerConfigError, TaskPotential};
-use crate::kinematics::joint_kinematics_prefix;
-use crate::model::{JointKind, Model};
+use super::pass::{Cycle, Evaluation};
+use super::{Controller, ControllerConfigError};
 
 /// How many iterations the estimator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,6 +114,7 @@ impl Estimator {
 
 /// Why a Newton estimate gave up and fell back to the fixed-point iteration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum NewtonFallback {
     /// `H_0 = K_b + H_g − H_c` is not positive definite at an iterate: `V_0` has no
     /// minimum there (Assumption 1 or 2 fails, or the start is far from the estimate).
@@ -140,6 +138,7 @@ impl NewtonFallback {
 
 /// Outcome of the base estimate in one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum EstimateStatus {
     /// Converged within the tolerance.
     Converged,
@@ -154,8 +153,6 @@ pub enum EstimateStatus {
     /// No estimate (reference or ideal variant).
     #[default]
     NotEstimated,
-    /// Internal: the last pass evaluated the law at x̄ (replaced before output).
-    Evaluated,
 }
 
 impl EstimateStatus {
@@ -167,7 +164,21 @@ impl EstimateStatus {
             EstimateStatus::NotContracting => "not_contracting",
             EstimateStatus::NonFinite => "non_finite",
             EstimateStatus::NotEstimated => "not_estimated",
-            EstimateStatus::Evaluated => "evaluated",
+        }
+    }
+
+    /// Whether an estimate was computed: [`EstimateStatus::Converged`] or
+    /// [`EstimateStatus::IterationLimit`].
+    pub fn estimated(&self) -> bool {
+        matches!(self, EstimateStatus::Converged | EstimateStatus::IterationLimit)
+    }
+
+    /// The status of a computed estimate, by whether it converged.
+    pub(super) fn of_estimate(converged: bool) -> Self {
+        if converged {
+            EstimateStatus::Converged
+        } else {
+            EstimateStatus::IterationLimit
         }
     }
 }
@@ -205,194 +216,7 @@ pub struct EstimatorDiagnostics {
     pub newton_fallback: Option<NewtonFallback>,
 }
 
-/// What an estimate pass at a new base deflection reuses from the first pass of the same
-/// cycle (the same θ).
-///
-/// When the base joints form a chain from the root whose last body carries the whole arm
-/// and the task frame, changing x_b moves that body and everything on it as one rigid
-/// body, by `ΔT = T_b(x) T_b(x_ref)⁻¹` with `T_b` the world placement of the last base
-/// body. A pass then needs only the base chain's kinematics: the task frame is moved by
-/// ΔT, and the carried mass's world first moment by `ΔR h + M Δp`, instead of placing
-/// every arm joint again. On bench_6p7 a pass drops from about 6,600 to 4,300
-/// instructions (on the paper's model, in 3-D, from 2,400 to 1,500; a planar model with a
-/// planar task takes the in-plane version of [`super::planar`] instead); the result
-/// equals the direct evaluation to rounding (the tests compare both to 1e-12). Newton's
-/// passes after its first use it too ([`Controller::base_forces_pass`]).
-#[derive(Clone, Debug)]
-pub(crate) struct MovedBase {
-    /// The model has that structure (and at least one base joint).
-    applies: bool,
-    /// The last base body (joint index m − 1).
-    body: usize,
-    /// World rotation and position (m) of the last base body at x_ref.
-    rotation: Matrix3<f64>,
-    position: Vector3<f64>,
-    /// World rotation and position (m) of the task frame at x_ref.
-    tool_rotation: Matrix3<f64>,
-    tool_position: Vector3<f64>,
-    /// Mass (kg) and world first moment `Σ mᵢcᵢ` (kg·m) at x_ref of the last base body
-    /// and everything it carries.
-    mass: f64,
-    moment: Vector3<f64>,
-    /// The arm columns of the task frame's Jacobian at x_ref (6 per arm DoF, linear rows
-    /// first, world axes): they turn with ΔR.
-    arm_jacobian: Vec<f64>,
-    /// Per arm joint, `v` with `g_j = −gᵀv` at x_ref (`a × (h − pM)` over its subtree for
-    /// revolute joints, `M a` for prismatic; kg·m², kg·m): at x, `g_j = −(ΔRᵀg)ᵀv`.
-    arm_gravity: Vec<Vector3<f64>>,
-}
-
-impl MovedBase {
-    pub(crate) fn new(model: &Model, frame: usize) -> Self {
-        let (m, nv) = (model.base_dof(), model.dof());
-        let joints = model.joints();
-        let chain = m >= 1
-            && joints[0].parent.is_none()
-            && (1..m).all(|i| joints[i].parent == Some(i - 1))
-            && model.supports(m - 1, nv - 1);
-        let carried = model.frames().get(frame).and_then(|f| f.parent).is_some_and(|b| b + 1 >= m);
-        Self {
-            applies: chain && carried,
-            body: m.saturating_sub(1),
-            rotation: Matrix3::identity(),
-            position: Vector3::zeros(),
-            tool_rotation: Matrix3::identity(),
-            tool_position: Vector3::zeros(),
-            mass: 0.0,
-            moment: Vector3::zeros(),
-            arm_jacobian: vec![0.0; 6 * (nv - m)],
-            arm_gravity: vec![Vector3::zeros(); nv - m],
-        }
-    }
-}
-
 impl Controller {
-    /// Records, after a direct pass that placed every joint, computed the gravity torques
-    /// and every column of the frame Jacobian at the current `self.x`, what
-    /// [`Controller::evaluate_moved_base`] reuses.
-    fn capture_moved_base(&mut self) {
-        let (mv, d, f) = (&mut self.moved, &self.data, self.task.frame());
-        let b = mv.body;
-        mv.rotation = d.joint_rotations[b];
-        mv.position = d.joint_positions[b];
-        mv.tool_rotation = d.frame_rotations[f];
-        mv.tool_position = d.frame_positions[f];
-        mv.mass = d.subtree_masses[b];
-        mv.moment = d.subtree_moments[b];
-        let (m, nv) = (self.model.base_dof(), self.model.dof());
-        for (j, v) in (m..nv).zip(mv.arm_gravity.iter_mut()) {
-            let (mass, a) = (d.subtree_masses[j], d.joint_axes[j]);
-            *v = match self.model.joints()[j].kind {
-                JointKind::Revolute => {
-                    a.cross(&(d.subtree_moments[j] - d.joint_positions[j] * mass))
-                }
-                JointKind::Prismatic => a * mass,
-            };
-        }
-        mv.arm_jacobian.copy_from_slice(&d.jacobian.as_slice()[6 * m..6 * nv]);
-    }
-
-    /// An estimate pass at `self.x` by the rigid-arm shortcut ([`MovedBase`]; needs
-    /// [`Controller::capture_moved_base`] at the same θ): leaves `T(x)` in `self.x_new`.
-    /// With `full` it is the law's evaluation too: the arm columns of the Jacobian, the
-    /// arm's gravity torques and the gravity potential. Places only the base joints: the
-    /// arm joints' placements and the bodies' first moments in `self.data` are left stale
-    /// (the next cycle's first pass places everything again).
-    fn evaluate_moved_base(&mut self, target: &[f64], full: bool) {
-        self.evaluate_moved_base_forces(target, full, false);
-        self.solve_base_stiffness();
-    }
-
-    /// [`Controller::evaluate_moved_base`] without the final solve: leaves `K_b T(x)` in
-    /// `self.x_new`; with `subtrees` also the base joints' subtree masses and first moments
-    /// in `self.data` (what [`crate::gravity::gravity_hessian`] reads, for Newton's passes).
-    fn evaluate_moved_base_forces(&mut self, target: &[f64], full: bool, subtrees: bool) {
-        let m = self.model.base_dof();
-        self.q.rows_mut(0, m).copy_from(&self.x);
-        joint_kinematics_prefix(&self.model, &mut self.data, &self.q, m);
-        let (mv, d) = (&self.moved, &mut self.data);
-        let b = mv.body;
-        let delta_r = d.joint_rotations[b] * mv.rotation.transpose();
-        let delta_p = d.joint_positions[b] - delta_r * mv.position;
-        let f = self.task.frame();
-        d.frame_rotations[f] = delta_r * mv.tool_rotation;
-        d.frame_positions[f] = delta_r * mv.tool_position + delta_p;
-        // g_b down the chain: the carried mass, then each lighter base body's own.
-        let g = self.model.gravity();
-        let (joints, bodies) = (self.model.joints(), self.model.bodies());
-        let mut mass = mv.mass;
-        let mut moment = delta_r * mv.moment + delta_p * mv.mass;
-        for i in (0..m).rev() {
-            let (r, p, a) = (d.joint_rotations[i], d.joint_positions[i], d.joint_axes[i]);
-            if i < b {
-                mass += bodies[i].mass;
-                moment += (p + r * bodies[i].center_of_mass) * bodies[i].mass;
-            }
-            d.gravity_torques[i] = match joints[i].kind {
-                JointKind::Revolute => -g.dot(&a.cross(&(moment - p * mass))),
-                JointKind::Prismatic => -mass * g.dot(&a),
-            };
-            if subtrees {
-                d.subtree_masses[i] = mass;
-                d.subtree_moments[i] = moment;
-            }
-        }
-        // The base columns: every base joint carries the task frame (the chain ends in the
-        // body that carries it), so each column is the joint's own, with no walk.
-        let origin = d.frame_positions[f];
-        let base_columns = d.jacobian.as_mut_slice()[..6 * m].chunks_exact_mut(6);
-        for (i, col) in base_columns.enumerate() {
-            let a = d.joint_axes[i];
-            let lin = match joints[i].kind {
-                JointKind::Revolute => a.cross(&(origin - d.joint_positions[i])),
-                JointKind::Prismatic => a,
-            };
-            let ang = if joints[i].kind == JointKind::Revolute { a } else { Vector3::zeros() };
-            col.copy_from_slice(&[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]);
-        }
-        let nv = self.model.dof();
-        if full {
-            // The arm's columns and gravity torques turn with ΔR; V_g = −gᵀΣmc.
-            let columns = d.jacobian.as_mut_slice()[6 * m..6 * nv].chunks_exact_mut(6);
-            for (col, reference) in columns.zip(mv.arm_jacobian.chunks_exact(6)) {
-                let lin = delta_r * Vector3::new(reference[0], reference[1], reference[2]);
-                let ang = delta_r * Vector3::new(reference[3], reference[4], reference[5]);
-                col.copy_from_slice(&[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]);
-            }
-            let g_ref = delta_r.transpose() * g;
-            for (t, v) in d.gravity_torques.as_mut_slice()[m..nv].iter_mut().zip(&mv.arm_gravity) {
-                *t = -g_ref.dot(v);
-            }
-            self.gravity_potential = -g.dot(&moment);
-        }
-        let columns = if full { nv } else { m };
-        self.task.evaluate_columns(&self.data, target, &mut self.eval, columns);
-        self.full_evaluation = full;
-        for i in 0..m {
-            self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
-        }
-    }
-
-    /// A pass that leaves `K_b T(x)` in `self.x_new` (no solve) with what Newton's Hessian
-    /// reads: the first of a cycle direct (and captured for the shortcut), the later ones
-    /// by the shortcut when the model allows it.
-    pub(super) fn base_forces_pass(&mut self, target: &[f64], full: bool, first: bool) {
-        if self.planar.applies {
-            if first || !self.planar.moved_applies {
-                self.evaluate_planar_forces(target, full, first && self.planar.moved_applies);
-            } else {
-                self.evaluate_planar_moved(target, full);
-            }
-        } else if !self.moved.applies {
-            self.evaluate_base_forces_at_x(target, full);
-        } else if first {
-            self.evaluate_direct(target, full, true);
-            self.capture_moved_base();
-        } else {
-            self.evaluate_moved_base_forces(target, full, true);
-        }
-    }
-
     /// The map `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))` of (8) at base deflection
     /// `x` (m, rad), arm angles `theta` and `target`, written to `out`. Its fixed point is
     /// the quasi-static estimate. Allocation-free.
@@ -411,7 +235,7 @@ impl Controller {
         assert!(x.len() == m && theta.len() == n && out.len() == m, "wrong lengths");
         self.q.rows_mut(m, n).copy_from(theta);
         self.x.copy_from(x);
-        self.evaluate_at_x(target, false);
+        self.base_map(target, Evaluation::Estimate, Cycle::Alone);
         out.copy_from(&self.x_new);
     }
 
@@ -456,9 +280,10 @@ impl Controller {
         }
     }
 
-    /// Runs the iteration; on success the last pass evaluated the law at `self.x` = x̄ with
-    /// `T(x̄)` in `self.x_new`, and the status is `Evaluated`. On failure `self.x` is 0 and
-    /// the status says why.
+    /// Runs the iteration; on success `self.x` = x̄ with `T(x̄)` in `self.x_new`, the
+    /// status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`], and
+    /// `self.law_evaluated` says whether the last pass was the law's (fixed N with
+    /// `final_pass`). On failure `self.x` is 0 and the status says why.
     ///
     /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
     /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate).
@@ -488,24 +313,12 @@ impl Controller {
             }
             // In fixed-N mode the last pass is known in advance and is the law's full
             // evaluation; other passes compute only what T needs.
-            let full = final_pass && fixed && k == cap;
-            if self.planar.applies {
-                if k >= 1 && self.planar.moved_applies {
-                    self.evaluate_planar_moved(target, full);
-                } else {
-                    self.evaluate_planar_forces(target, full, self.planar.moved_applies);
-                }
-                self.solve_base_stiffness();
-            } else if k >= 1 && self.moved.applies {
-                self.evaluate_moved_base(target, full);
-            } else if self.moved.applies {
-                // The first pass: direct, with every Jacobian column for the shortcut.
-                self.evaluate_direct(target, full, true);
-                self.solve_base_stiffness();
-                self.capture_moved_base();
+            let evaluation = if final_pass && fixed && k == cap {
+                Evaluation::Law
             } else {
-                self.evaluate_at_x(target, full);
-            }
+                Evaluation::Estimate
+            };
+            self.base_map(target, evaluation, if k == 0 { Cycle::First } else { Cycle::Later });
             let step = self.k_distance(&self.x_new, &self.x);
             if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
                 self.x.fill(0.0);
@@ -550,7 +363,7 @@ impl Controller {
             // for, even past the rounding level); stopping early is tolerance mode's.
             let done = if fixed { k == cap } else { d.converged || k == cap };
             if done {
-                d.status = EstimateStatus::Evaluated;
+                d.status = EstimateStatus::of_estimate(d.converged);
                 return d;
             }
             self.x.copy_from(&self.x_new);

@@ -95,6 +95,38 @@ pub enum ControllerConfigError {
         /// What is wrong, with the value.
         reason: String,
     },
+    /// [`Controller::set_base_pass`](super::Controller::set_base_pass) with an evaluation
+    /// that does not apply to the model and task.
+    #[error("base pass `{pass}` does not apply to this model and task (these do: {applicable})")]
+    PassDoesNotApply {
+        /// The pass asked for ([`super::BasePass::name`]).
+        pass: &'static str,
+        /// The passes that apply, comma-separated.
+        applicable: String,
+    },
+    /// A gain setter on a controller whose task is a
+    /// [`CustomTask`](super::task::CustomTask), which owns its gains.
+    #[error("the custom task `{task}` owns its gains: build a new controller to change them")]
+    CustomTaskGains {
+        /// The custom task's name.
+        task: &'static str,
+    },
+    /// A custom task's dimension or target length is outside what the controller supports.
+    #[error("custom task `{task}`: {what} is {value}, must be 1 to {max}")]
+    CustomTaskSize {
+        /// The custom task's name.
+        task: &'static str,
+        /// `dim` or `target_len`.
+        what: &'static str,
+        /// Its value.
+        value: usize,
+        /// The largest accepted.
+        max: usize,
+    },
+    /// [`Controller::enable_shadow_check`](super::Controller::enable_shadow_check) in a
+    /// release build, where the check is compiled out.
+    #[error("the shadow check needs a debug build (it is compiled out of release builds)")]
+    ShadowCheckNeedsDebugBuild,
     /// A setting is out of range.
     #[error("setting `{setting}` = {value} is out of range: {reason}")]
     InvalidSetting {

@@ -44,11 +44,15 @@ pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
 mod error;
+mod law;
+mod limiter;
 pub mod newton;
 pub mod nullspace;
 mod output;
+mod pass;
 pub(crate) mod planar;
 pub mod realtime;
+mod rigid_arm;
 mod settings;
 pub mod task;
 
@@ -58,20 +62,23 @@ pub use base_estimate::{
     EstimateStatus, Estimator, EstimatorDiagnostics, Iterations, NewtonFallback, MAX_NEWTON_STEPS,
 };
 pub use error::{ControlError, ControllerConfigError};
+pub use law::MAX_TASK_DIM;
 pub use nullspace::NullSpacePotential;
 pub use output::ControlOutput;
+pub use pass::BasePass;
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
 pub use settings::{ControllerSettings, Variant};
 pub use task::{
-    PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
+    CustomTask, PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
+    MAX_TARGET_LEN,
 };
 
 use crate::data::Data;
 use crate::dynamics::forward::cholesky_in_place;
-use crate::gravity::{gravity_torques, potential_energy};
-use crate::jacobian::frame_jacobian_columns;
-use crate::kinematics::{forward_kinematics, joint_kinematics, update_frame_placement};
+use crate::gravity::gravity_torques;
+use crate::kinematics::{forward_kinematics, joint_kinematics};
 use crate::model::Model;
+use pass::{Cycle, Evaluation};
 
 /// `cos 85°`: a pose error whose quaternion scalar is below this turns by more than 170°
 /// ([`ControlOutput::target_near_half_turn`]).
@@ -114,43 +121,41 @@ pub struct Controller {
     stiffness_inverse: Vec<f64>,
     /// Scratch of length m.
     scratch_m: Vec<f64>,
+    /// The plant coordinates the passes evaluate at: x (the current pass's base
+    /// deflection) then θ (this cycle's arm angles).
     q: DVector<f64>,
+    /// The base deflection of the current pass (m, rad), and the pass's result: `K_b T(x)`
+    /// after [`Controller::base_forces`], `T(x)` after [`Controller::base_map`].
     x: DVector<f64>,
     x_new: DVector<f64>,
+    /// The warm start (the last estimate, when `warm_start`).
     warm: DVector<f64>,
-    /// Newton: `H_0` (m×m), then its Cholesky factor.
-    hessian: DMatrix<f64>,
-    /// Newton: `H_c` (m×m) during assembly.
-    task_hessian: DMatrix<f64>,
-    /// Newton: the residual `K_b x + g_b − (∂V_c/∂x_b)ᵀ` (m).
-    base_residual: DVector<f64>,
-    /// Newton: the step `−H_0⁻¹ r` (m).
-    newton_step: DVector<f64>,
-    /// Newton: the iterate the line search starts from (m).
-    newton_start: DVector<f64>,
-    /// Newton: `1 / K_b[i, i]` (the line-search metric `diag(K_b)⁻¹`; m).
-    stiffness_inverse_diagonal: DVector<f64>,
+    /// Newton's buffers ([`newton`]).
+    newton: newton::NewtonWork,
+    /// How a pass is evaluated ([`BasePass`]; chosen in [`Controller::new`]).
+    pass: BasePass,
     eval: TaskEvaluation,
-    /// Scratch of length n (null-space torques).
-    scratch_n: Vec<f64>,
-    scratch_n2: Vec<f64>,
-    /// Whether the last evaluation was a full one (all columns).
-    full_evaluation: bool,
-    /// The gravity potential V_g(x, θ) (J) of the last full evaluation.
+    /// The law's scratch ([`law::Law`]).
+    law: law::Law,
+    /// Whether the last pass was the law's evaluation ([`pass::Evaluation::Law`]).
+    law_evaluated: bool,
+    /// The gravity potential V_g(x, θ) (J) of the last law evaluation.
     gravity_potential: f64,
-    /// The rigid-arm shortcut of the estimate passes ([`base_estimate::MovedBase`]).
-    moved: base_estimate::MovedBase,
+    /// The rigid-arm shortcut's record ([`rigid_arm::RigidArm`]).
+    rigid_arm: rigid_arm::RigidArm,
     /// The in-plane evaluation of a planar model and task ([`planar::PlanarPath`]).
     planar: planar::PlanarPath,
-    /// The previous output torque, for the rate limit (valid when `has_last_tau`).
-    last_tau: DVector<f64>,
-    has_last_tau: bool,
+    /// The torque limits' state ([`limiter::Limiter`]).
+    limiter: limiter::Limiter,
     output: ControlOutput,
     /// Fault policy, fall-back, blends and the stored target ([`realtime`]).
     rt: realtime::RealtimeState,
     /// A null-space potential sized at construction, for [`Controller::set_nullspace`] on a
     /// controller built without one.
     nullspace_spare: NullSpacePotential,
+    /// The shadow check ([`Controller::enable_shadow_check`]; debug builds).
+    #[cfg(debug_assertions)]
+    shadow: Option<Box<pass::Shadow>>,
 }
 
 fn is_spd(m: &DMatrix<f64>) -> bool {
@@ -184,9 +189,28 @@ impl Controller {
         if task.frame() >= model.frames().len() {
             return Err(ControllerConfigError::UnknownFrame(task.frame()));
         }
-        let k = task.stiffness_matrix();
-        if !is_spd(&k) {
-            return Err(ControllerConfigError::NotPositiveDefinite { what: "task stiffness" });
+        if let Task::Custom(custom) = &task {
+            for (what, value, max) in
+                [("dim", r, MAX_TASK_DIM), ("target_len", task.target_len(), MAX_TARGET_LEN)]
+            {
+                if value == 0 || value > max {
+                    let task = custom.name();
+                    return Err(ControllerConfigError::CustomTaskSize { task, what, value, max });
+                }
+            }
+        }
+        if let Some(k) = task.stiffness() {
+            if k.nrows() != r || k.ncols() != r {
+                return Err(ControllerConfigError::WrongSize {
+                    what: "task stiffness",
+                    expected: r,
+                    rows: k.nrows(),
+                    cols: k.ncols(),
+                });
+            }
+            if !is_spd(&k) {
+                return Err(ControllerConfigError::NotPositiveDefinite { what: "task stiffness" });
+            }
         }
         let d = task.damping();
         if d.nrows() != r || d.ncols() != r {
@@ -264,6 +288,15 @@ impl Controller {
             .map_err(|_| ControllerConfigError::NotPositiveDefinite { what: "base stiffness" })?;
         let n = model.arm_dof();
         let data = Data::new(&model);
+        let rigid_arm = rigid_arm::RigidArm::new(&model, task.frame());
+        let planar = planar::PlanarPath::new(&model, &task);
+        // The fastest evaluation that applies (the in-plane ones are the cheapest).
+        let pass = match (planar.applies, planar.moved_applies, rigid_arm.applies()) {
+            (true, true, _) => BasePass::PlanarRigidArm,
+            (true, false, _) => BasePass::Planar,
+            (false, _, true) => BasePass::RigidArm3d,
+            (false, _, false) => BasePass::Direct3d,
+        };
         let mut stiffness_inverse = vec![0.0; m * m];
         for j in 0..m {
             let mut e = DVector::zeros(m);
@@ -280,21 +313,15 @@ impl Controller {
             x: DVector::zeros(m),
             x_new: DVector::zeros(m),
             warm: DVector::zeros(m),
-            hessian: DMatrix::zeros(m, m),
-            task_hessian: DMatrix::zeros(m, m),
-            base_residual: DVector::zeros(m),
-            newton_step: DVector::zeros(m),
-            newton_start: DVector::zeros(m),
-            stiffness_inverse_diagonal: model.base_stiffness().diagonal().map(|k| 1.0 / k),
+            newton: newton::NewtonWork::new(model.base_stiffness()),
             eval: TaskEvaluation::new(r, nv),
-            scratch_n: vec![0.0; n],
-            scratch_n2: vec![0.0; n],
-            full_evaluation: false,
+            law: law::Law::new(n),
+            law_evaluated: false,
             gravity_potential: 0.0,
-            moved: base_estimate::MovedBase::new(&model, task.frame()),
-            planar: planar::PlanarPath::new(&model, &task),
-            last_tau: DVector::zeros(n),
-            has_last_tau: false,
+            rigid_arm,
+            planar,
+            limiter: limiter::Limiter::new(n),
+            pass,
             rt: realtime::RealtimeState::new(
                 nv,
                 m,
@@ -328,6 +355,9 @@ impl Controller {
                 task_potential: 0.0,
                 diagnostics: EstimatorDiagnostics::default(),
             },
+            #[cfg(debug_assertions)]
+            shadow: pass::Shadow::requested()
+                .then(|| Box::new(pass::Shadow::new(&model, task.dim()))),
             model,
             task,
             settings,
@@ -384,75 +414,8 @@ impl Controller {
             task.angle_center = 0.0;
         }
         self.warm.fill(0.0);
-        self.has_last_tau = false;
+        self.limiter.forget();
         self.rt.reset();
-    }
-
-    /// One evaluation at base deflection `self.x`: kinematics, Jacobian, gravity, task.
-    /// Leaves `T(x)` in `self.x_new`. With `full` false only what `T` needs is computed
-    /// (the base columns of the Jacobian and gradient, no rotational inertias): an
-    /// intermediate estimate pass. The law needs a full pass.
-    fn evaluate_at_x(&mut self, target: &[f64], full: bool) {
-        self.evaluate_base_forces_at_x(target, full);
-        self.solve_base_stiffness();
-    }
-
-    /// `self.x_new ← K_b⁻¹ self.x_new`.
-    fn solve_base_stiffness(&mut self) {
-        let m = self.scratch_m.len();
-        if m == 1 {
-            // One base DoF (the paper's): a product, without the general loops.
-            self.x_new[0] *= self.stiffness_inverse[0];
-            return;
-        }
-        let (inverse, b) = (&self.stiffness_inverse[..m * m], &mut self.scratch_m[..m]);
-        b.copy_from_slice(&self.x_new.as_slice()[..m]);
-        let x = &mut self.x_new.as_mut_slice()[..m];
-        for i in 0..m {
-            let mut s = 0.0;
-            for j in 0..m {
-                s += inverse[j * m + i] * b[j];
-            }
-            x[i] = s;
-        }
-    }
-
-    /// [`Controller::evaluate_at_x`] without the final solve: leaves `K_b T(x) =
-    /// (∂V_c/∂x_b)ᵀ − g_b` (N·m, N) in `self.x_new` (the Newton passes need only that).
-    fn evaluate_base_forces_at_x(&mut self, target: &[f64], full: bool) {
-        if self.planar.applies {
-            self.evaluate_planar_forces(target, full, false);
-        } else {
-            self.evaluate_direct(target, full, full);
-        }
-    }
-
-    /// The direct evaluation behind [`Controller::evaluate_base_forces_at_x`]; with
-    /// `all_jacobian_columns` the frame Jacobian gets every column even when `full` is
-    /// false (the first pass of an estimate by the rigid-arm shortcut).
-    pub(super) fn evaluate_direct(
-        &mut self,
-        target: &[f64],
-        full: bool,
-        all_jacobian_columns: bool,
-    ) {
-        let m = self.model.base_dof();
-        let columns = if full { self.model.dof() } else { m };
-        self.q.rows_mut(0, m).copy_from(&self.x);
-        joint_kinematics(&self.model, &mut self.data, &self.q);
-        let frame = self.task.frame();
-        update_frame_placement(&self.model, &mut self.data, frame);
-        let jacobian_columns = if all_jacobian_columns { self.model.dof() } else { columns };
-        frame_jacobian_columns(&self.model, &mut self.data, frame, jacobian_columns);
-        gravity_torques(&self.model, &mut self.data);
-        self.task.evaluate_columns(&self.data, target, &mut self.eval, columns);
-        self.full_evaluation = full;
-        if full {
-            self.gravity_potential = potential_energy(&self.model, &mut self.data);
-        }
-        for i in 0..m {
-            self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
-        }
     }
 
     /// `‖a − b‖_K = sqrt((a−b)ᵀ K_b (a−b))` (√J) without allocation.
@@ -533,7 +496,7 @@ impl Controller {
             (Variant::Ideal, Some(b)) => self.x.as_mut_slice().copy_from_slice(b),
             (Variant::Proposed, _) => {
                 diag = self.estimate(target, true, false);
-                evaluated = diag.status == EstimateStatus::Evaluated && self.full_evaluation;
+                evaluated = diag.status.estimated() && self.law_evaluated;
                 if self.update_fallback(&diag, dt) {
                     evaluated = false;
                 }
@@ -541,20 +504,13 @@ impl Controller {
         }
         if !evaluated {
             // Keep T(x̄) from the estimate: a re-evaluation at the same x gives the same.
-            self.evaluate_at_x(target, true);
+            self.base_map(target, Evaluation::Law, Cycle::Alone);
             if self.settings.variant != Variant::Proposed {
                 let step = self.k_distance(&self.x_new, &self.x);
                 diag.residual = step;
                 diag.status = EstimateStatus::NotEstimated;
                 diag.converged = self.settings.variant == Variant::Ideal || m == 0;
             }
-        }
-        if diag.status == EstimateStatus::Evaluated {
-            diag.status = if diag.converged {
-                EstimateStatus::Converged
-            } else {
-                EstimateStatus::IterationLimit
-            };
         }
         self.finish(theta_dot, &mut diag);
         self.output.diagnostics = diag;
@@ -567,7 +523,7 @@ impl Controller {
             let e = self.output.task_error[2];
             task.angle_center = if e.abs() > std::f64::consts::FRAC_PI_2 { e } else { 0.0 };
         }
-        self.apply_limits(dt);
+        self.limiter.apply(&self.settings, dt, &mut self.output);
         if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
             self.fixed_base_gravity(theta);
         }
@@ -672,218 +628,25 @@ impl Controller {
         Ok(())
     }
 
-    /// The rate limit (relative to the previous output), then the magnitude limit, on
-    /// `tau`; entries within both limits are left untouched (bit-identical).
-    fn apply_limits(&mut self, period: f64) {
-        let o = &mut self.output;
-        let rate = self.settings.torque_rate_limits.as_deref().filter(|_| self.has_last_tau);
-        let magnitude = self.settings.torque_limits.as_deref();
-        o.saturated = false;
-        if rate.is_none() && magnitude.is_none() {
-            // Nothing to limit: the flags stay cleared and τ untouched.
-            o.rate_limited.fill(false);
-            o.torque_limited.fill(false);
-            self.last_tau.copy_from(&o.tau);
-            self.has_last_tau = true;
-            return;
-        }
-        for i in 0..o.tau.len() {
-            let mut t = o.tau[i];
-            o.rate_limited[i] = false;
-            o.torque_limited[i] = false;
-            if let Some(rate) = rate {
-                let (previous, max_change) = (self.last_tau[i], rate[i] * period);
-                if t > previous + max_change {
-                    t = previous + max_change;
-                    o.rate_limited[i] = true;
-                } else if t < previous - max_change {
-                    t = previous - max_change;
-                    o.rate_limited[i] = true;
-                }
-            }
-            if let Some(limit) = magnitude {
-                if t > limit[i] {
-                    t = limit[i];
-                    o.torque_limited[i] = true;
-                } else if t < -limit[i] {
-                    t = -limit[i];
-                    o.torque_limited[i] = true;
-                }
-            }
-            o.tau[i] = t;
-            o.saturated |= o.rate_limited[i] || o.torque_limited[i];
-        }
-        self.last_tau.copy_from(&o.tau);
-        self.has_last_tau = true;
-    }
-
-    /// Torques from the last evaluation (at `self.x`, with `T(x)` in `x_new`).
+    /// The law at the last evaluation (at `self.x`, with `T(x)` in `x_new`) into the
+    /// output, and the Jacobian's singularity proxy into `diag`.
     fn finish(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
-        // The task dimension is 3 (planar, position) or 6 (pose): as a constant the small
-        // r-sized loops unroll.
-        if self.task.dim() == 3 {
-            self.finish_with::<3>(theta_dot, diag);
-        } else {
-            self.finish_with::<6>(theta_dot, diag);
-        }
-    }
-
-    /// [`Controller::finish`] for task dimension `R`.
-    fn finish_with<const R: usize>(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
-        let o = &mut self.output;
-        o.base_estimate.copy_from(&self.x);
-        o.base_next.copy_from(&self.x_new);
-        o.task_error.copy_from(&self.eval.error);
-        o.target_near_half_turn = self.eval.orientation_scalar < NEAR_HALF_TURN_SCALAR;
-        o.task_potential = self.eval.potential;
-        // V_0 = ½ xᵀK_b x + V_g(x, θ) − V_c(x, θ)
-        let k = self.model.base_stiffness();
-        let mut vk = 0.0;
-        for i in 0..m {
-            for j in 0..m {
-                vk += 0.5 * self.x[i] * k[(i, j)] * self.x[j];
-            }
-        }
-        o.potential_v0 = vk + self.gravity_potential - self.eval.potential;
-        // Task velocity J_m θ̇, then the task force D_d J_m θ̇, then −J_mᵀ times it; on raw
-        // column-major slices (nalgebra's checked indexing costs as much as the products).
-        let jac = &self.eval.jacobian.as_slice()[..R * (m + n)];
-        let arm = &jac[R * m..];
-        let rates = &theta_dot[..n];
-        let mut velocity = [0.0; R];
-        for (col, td) in arm.chunks_exact(R).zip(rates) {
-            for i in 0..R {
-                velocity[i] += col[i] * td;
-            }
-        }
-        let dd = &self.task.damping().as_slice()[..R * R];
-        let mut force = [0.0; R];
-        for (col, v) in dd.chunks_exact(R).zip(velocity) {
-            for i in 0..R {
-                force[i] += col[i] * v;
-            }
-        }
-        let gravity = &self.data.gravity_torques.as_slice()[m..m + n];
-        let gradient = &self.eval.gradient.as_slice()[m..m + n];
-        for (c, col) in arm.chunks_exact(R).enumerate() {
-            let mut s = 0.0;
-            for i in 0..R {
-                s += col[i] * force[i];
-            }
-            o.tau_damping[c] = -s;
-            o.tau_gravity[c] = gravity[c];
-            o.tau_stiffness[c] = -gradient[c];
-        }
-        if let Some(ns) = &self.settings.nullspace {
-            // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
-            let theta = &self.q.as_slice()[m..m + n];
-            let (ks, ds) = (&mut self.scratch_n[..n], &mut self.scratch_n2[..n]);
-            let vn = ns.evaluate(theta, theta_dot, ks, ds);
-            o.nullspace_potential = vn;
-            o.potential_v0 -= vn;
-            for c in 0..n {
-                o.tau_stiffness[c] += ks[c];
-                o.tau_damping[c] += ds[c];
-                o.tau_nullspace[c] = ks[c] + ds[c];
-            }
-        }
-        for c in 0..n {
-            o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
-        }
-        // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
-        let mut jjt = [[0.0; R]; R];
-        for col in arm.chunks_exact(R) {
-            for j in 0..R {
-                for i in j..R {
-                    jjt[j][i] += col[i] * col[j];
-                }
-            }
-        }
-        let mut scale = 1e-300_f64;
-        for (j, column) in jjt.iter().enumerate() {
-            scale = scale.max(column[j]);
-        }
-        diag.jacobian_margin = smallest_pivot(&mut jjt) / scale;
+        let point = law::LawPoint {
+            base_estimate: self.x.as_slice(),
+            base_next: self.x_new.as_slice(),
+            base_stiffness: self.model.base_stiffness(),
+            eval: &self.eval,
+            gravity_torques: &self.data.gravity_torques.as_slice()[m..m + n],
+            gravity_potential: self.gravity_potential,
+            damping: self.task.damping(),
+            theta: &self.q.as_slice()[m..m + n],
+            theta_dot,
+            nullspace: self.settings.nullspace.as_ref(),
+        };
+        let margin = self.law.evaluate(&point, &mut self.output);
+        diag.jacobian_margin = margin;
         diag.singular_jacobian =
-            R <= n && diag.jacobian_margin < self.settings.singularity_threshold;
-    }
-}
-
-/// The smallest pivot `d_j` of the symmetric `R×R` matrix whose lower triangle is
-/// `a[j][i]` (column j, row i ≥ j; overwritten), from the square-root-free factorisation
-/// `L D Lᵀ`: the squares of the Cholesky factor's diagonal, without the square roots. 0
-/// when the matrix is not positive definite (a pivot is not positive and finite).
-fn smallest_pivot<const R: usize>(a: &mut [[f64; R]; R]) -> f64 {
-    let mut smallest = f64::INFINITY;
-    for j in 0..R {
-        // L below the diagonal (l_ij at a[j][i]), D on it.
-        let mut d = a[j][j];
-        for k in 0..j {
-            let l = a[k][j];
-            d -= l * l * a[k][k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return 0.0;
-        }
-        a[j][j] = d;
-        smallest = smallest.min(d);
-        let inv = 1.0 / d;
-        for i in j + 1..R {
-            let mut s = a[j][i];
-            for k in 0..j {
-                s -= a[k][i] * a[k][j] * a[k][k];
-            }
-            a[j][i] = s * inv;
-        }
-    }
-    smallest
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The square-root-free pivots equal the squared diagonal of the Cholesky factor, and a
-    /// matrix that is not positive definite gives 0.
-    /// `smallest_pivot` against the squared diagonal of `cholesky_in_place`, for `R`×`R`
-    /// random SPD matrices, and 0 for indefinite and NaN ones.
-    fn check_smallest_pivot<const R: usize>(next: &mut impl FnMut() -> f64) {
-        for _ in 0..20 {
-            let b = DMatrix::from_fn(R, R + 1, |_, _| next());
-            let a = &b * b.transpose();
-            let mut factor = a.clone();
-            cholesky_in_place(&mut factor).unwrap();
-            let expected = (0..R).map(|i| factor[(i, i)].powi(2)).fold(f64::INFINITY, f64::min);
-            let mut work = [[0.0; R]; R];
-            for (j, column) in work.iter_mut().enumerate() {
-                for (i, v) in column.iter_mut().enumerate() {
-                    *v = a[(i, j)];
-                }
-            }
-            let got = smallest_pivot(&mut work);
-            assert!((got - expected).abs() <= 1e-12 * a.amax(), "R = {R}: {got} vs {expected}");
-        }
-        let mut indefinite = [[0.0; R]; R];
-        for (j, column) in indefinite.iter_mut().enumerate() {
-            column[j] = if j + 1 == R { -1.0 } else { 1.0 };
-        }
-        assert_eq!(smallest_pivot(&mut indefinite), 0.0);
-        let mut nan = [[0.0; R]; R];
-        for (j, column) in nan.iter_mut().enumerate() {
-            column[j] = if j == 0 { f64::NAN } else { 1.0 };
-        }
-        assert_eq!(smallest_pivot(&mut nan), 0.0);
-    }
-
-    /// The square-root-free pivots equal the squared diagonal of the Cholesky factor, and a
-    /// matrix that is not positive definite gives 0.
-    #[test]
-    fn smallest_pivot_is_the_smallest_squared_cholesky_diagonal() {
-        let mut next = crate::math::test_uniforms(0x9E37_79B9_7F4A_7C15_u64);
-        check_smallest_pivot::<1>(&mut next);
-        check_smallest_pivot::<2>(&mut next);
-        check_smallest_pivot::<3>(&mut next);
-        check_smallest_pivot::<6>(&mut next);
+            self.task.dim() <= n && margin < self.settings.singularity_threshold;
     }
 }

@@ -32,6 +32,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::base_estimate::{EstimatorDiagnostics, NewtonFallback};
+use super::pass::{Cycle, Evaluation};
 use super::{Controller, EstimateStatus, Iterations, TaskPotential};
 use crate::dynamics::forward::{cholesky_in_place, cholesky_solve_in_place, DynamicsError};
 use crate::gravity::gravity_hessian;
@@ -45,6 +46,38 @@ const ARMIJO: f64 = 1e-4;
 /// Residuals below this fraction of `‖T(x)‖_K` are at the rounding level (as in the
 /// fixed-point path).
 const ROUNDING: f64 = 1e-12;
+
+/// Newton's own buffers (all m or m×m, sized at construction).
+#[derive(Clone, Debug)]
+pub(super) struct NewtonWork {
+    /// `H_0` (m×m), then its Cholesky factor.
+    pub(super) hessian: DMatrix<f64>,
+    /// `H_c` (m×m) during assembly.
+    task_hessian: DMatrix<f64>,
+    /// The residual `K_b x + g_b − (∂V_c/∂x_b)ᵀ` (N·m, N).
+    residual: DVector<f64>,
+    /// The step `−H_0⁻¹ r` (m, rad).
+    step: DVector<f64>,
+    /// The iterate the line search starts from (m, rad).
+    start: DVector<f64>,
+    /// `1 / K_b[i, i]`: the line-search metric `diag(K_b)⁻¹`.
+    stiffness_inverse_diagonal: DVector<f64>,
+}
+
+impl NewtonWork {
+    /// The buffers for base stiffness `k_b` (m×m; set-up, allocates).
+    pub(super) fn new(k_b: &DMatrix<f64>) -> Self {
+        let m = k_b.nrows();
+        Self {
+            hessian: DMatrix::zeros(m, m),
+            task_hessian: DMatrix::zeros(m, m),
+            residual: DVector::zeros(m),
+            step: DVector::zeros(m),
+            start: DVector::zeros(m),
+            stiffness_inverse_diagonal: k_b.diagonal().map(|k| 1.0 / k),
+        }
+    }
+}
 
 impl Controller {
     /// The residual `r(x) = K_b x + g_b(x, θ) − (∂V_c/∂x_b)ᵀ(x, θ) = (∂V_0/∂x_b)ᵀ`
@@ -64,7 +97,7 @@ impl Controller {
     ) {
         self.evaluate_at_base(x, theta, target, out.len());
         self.residual_from_base_forces();
-        out.copy_from(&self.base_residual);
+        out.copy_from(&self.newton.residual);
     }
 
     /// The Hessian `H_0(x) = ∂²V_0/∂x_b² = K_b + H_g − H_c` (N·m/rad², N/m, N/rad; m×m,
@@ -86,7 +119,7 @@ impl Controller {
         assert!(out.nrows() == m && out.ncols() == m, "out must be {m}×{m}");
         self.evaluate_at_base(x, theta, target, m);
         self.assemble_base_hessian(target);
-        out.copy_from(&self.hessian);
+        out.copy_from(&self.newton.hessian);
     }
 
     #[track_caller]
@@ -104,12 +137,12 @@ impl Controller {
         );
         self.q.rows_mut(m, n).copy_from(theta);
         self.x.copy_from(x);
-        self.evaluate_base_forces_at_x(target, false);
+        self.base_forces(target, Evaluation::Estimate, Cycle::Alone);
     }
 
     /// With `self.x_new` = `K_b T(x)` = `(∂V_c/∂x_b)ᵀ − g_b` (after
-    /// [`Controller::evaluate_base_forces_at_x`]): the residual `r = K_b x − K_b T(x)` into
-    /// `self.base_residual`, and the line-search measures `(‖r‖_D, 10⁻¹² ‖K_b T(x)‖_D)`
+    /// [`Controller::base_forces`]): the residual `r = K_b x − K_b T(x)` into
+    /// `self.newton.residual`, and the line-search measures `(‖r‖_D, 10⁻¹² ‖K_b T(x)‖_D)`
     /// with `D = diag(K_b)⁻¹` (√J; the K_b metric's norm `‖x − T(x)‖_K` for a diagonal
     /// K_b, without a solve), or `None` when they are not finite.
     fn residual_from_base_forces(&mut self) -> Option<(f64, f64)> {
@@ -117,7 +150,7 @@ impl Controller {
         // Zipped slices: no bounds checks (checked (i, j) indexing doubles these loops).
         let k = &self.model.base_stiffness().as_slice()[..m * m];
         let forces = &self.x_new.as_slice()[..m];
-        let r = &mut self.base_residual.as_mut_slice()[..m];
+        let r = &mut self.newton.residual.as_mut_slice()[..m];
         for (r, f) in r.iter_mut().zip(forces) {
             *r = -f;
         }
@@ -127,7 +160,9 @@ impl Controller {
             }
         }
         let (mut res2, mut scale2) = (0.0, 0.0);
-        for ((r, f), w) in r.iter().zip(forces).zip(self.stiffness_inverse_diagonal.as_slice()) {
+        for ((r, f), w) in
+            r.iter().zip(forces).zip(self.newton.stiffness_inverse_diagonal.as_slice())
+        {
             res2 += r * r * w;
             scale2 += f * f * w;
         }
@@ -135,18 +170,21 @@ impl Controller {
         ok.then(|| (res2.sqrt(), ROUNDING * scale2.sqrt().max(f64::MIN_POSITIVE)))
     }
 
-    /// `H_0 = K_b + H_g − H_c` at the last evaluation, into `self.hessian` (unfactored).
+    /// `H_0 = K_b + H_g − H_c` at the last evaluation, into `self.newton.hessian`
+    /// (unfactored): by the in-plane formulas after an in-plane pass, else from the 3-D
+    /// placements.
     fn assemble_base_hessian(&mut self, target: &[f64]) {
-        if self.planar.applies {
+        if self.pass.in_plane() {
             self.planar_base_hessian();
             return;
         }
         let m = self.model.base_dof();
-        gravity_hessian(&self.model, &self.data, m, &mut self.hessian);
-        self.task.potential_hessian(&self.data, target, &self.eval, m, &mut self.task_hessian);
+        let w = &mut self.newton;
+        gravity_hessian(&self.model, &self.data, m, &mut w.hessian);
+        self.task.potential_hessian(&self.data, target, &self.eval, m, &mut w.task_hessian);
         let k = &self.model.base_stiffness().as_slice()[..m * m];
-        let hc = &self.task_hessian.as_slice()[..m * m];
-        for (h, (k, hc)) in self.hessian.as_mut_slice()[..m * m].iter_mut().zip(k.iter().zip(hc)) {
+        let hc = &w.task_hessian.as_slice()[..m * m];
+        for (h, (k, hc)) in w.hessian.as_mut_slice()[..m * m].iter_mut().zip(k.iter().zip(hc)) {
             *h += k - hc;
         }
     }
@@ -156,7 +194,7 @@ impl Controller {
         self.assemble_base_hessian(target);
         // Every lower-triangle entry feeds a pivot, so a non-finite entry shows as a
         // non-finite pivot (H_0 is symmetric by construction).
-        cholesky_in_place(&mut self.hessian).map_err(|e| match e {
+        cholesky_in_place(&mut self.newton.hessian).map_err(|e| match e {
             DynamicsError::SingularMassMatrix { value, .. } if !value.is_finite() => {
                 NewtonFallback::NonFinite
             }
@@ -181,9 +219,9 @@ impl Controller {
 
     /// [`super::Estimator::Newton`] with `steps` steps, with the protocol of
     /// [`Controller::fixed_point_estimate`]: on success the last pass evaluated at
-    /// `self.x` = x̄ (fully when `final_pass`) with `T(x̄)` in `self.x_new` and the status is
-    /// `Evaluated`; on failure the fixed-point iteration's result, with
-    /// `newton_fallback` set.
+    /// `self.x` = x̄ (the law's evaluation when `final_pass`) with `T(x̄)` in `self.x_new`
+    /// and the status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`];
+    /// on failure the fixed-point iteration's result, with `newton_fallback` set.
     pub(super) fn newton_estimate(
         &mut self,
         target: &[f64],
@@ -200,9 +238,10 @@ impl Controller {
         if steps == 0 {
             // x̄ is the start: the reference controller from 0, as N = 0.
             if !final_pass {
+                d.status = EstimateStatus::IterationLimit;
                 return d;
             }
-            self.evaluate_at_x(target, true);
+            self.base_map(target, Evaluation::Law, Cycle::Alone);
             let res = self.k_distance(&self.x_new, &self.x);
             if !res.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
                 return self.newton_fallback(
@@ -214,13 +253,13 @@ impl Controller {
             }
             d.residual = res;
             d.converged = res <= ROUNDING * self.k_norm(&self.x_new);
-            d.status = EstimateStatus::Evaluated;
+            d.status = EstimateStatus::of_estimate(d.converged);
             return d;
         }
         // x⁽⁰⁾: residual and factored Hessian. The passes before the last need only the
         // base forces K_b T(x) (no solve with K_b); the last is the law's full one. After
         // the first, passes take the rigid-arm shortcut when the model allows it.
-        self.base_forces_pass(target, false, true);
+        self.base_forces(target, Evaluation::Estimate, Cycle::First);
         let Some((mut res, mut floor)) = self.residual_from_base_forces() else {
             return self.newton_fallback(
                 target,
@@ -235,14 +274,15 @@ impl Controller {
         let mut k = 0;
         let mut t;
         loop {
-            // Here self.x = x⁽ᵏ⁾, its residual is in base_residual, H_0(x⁽ᵏ⁾) is factored.
+            // Here self.x = x⁽ᵏ⁾, its residual is in newton.residual, H_0(x⁽ᵏ⁾) is factored.
             let at_rounding = res <= floor;
             let last = k + 1 == steps || at_rounding;
+            let w = &mut self.newton;
             for i in 0..self.x.len() {
-                self.newton_step[i] = -self.base_residual[i];
+                w.step[i] = -w.residual[i];
             }
-            cholesky_solve_in_place(&self.hessian, &mut self.newton_step);
-            if self.newton_step.iter().any(|v| !v.is_finite()) {
+            cholesky_solve_in_place(&w.hessian, &mut w.step);
+            if w.step.iter().any(|v| !v.is_finite()) {
                 return self.newton_fallback(
                     target,
                     final_pass,
@@ -250,15 +290,16 @@ impl Controller {
                     NewtonFallback::NonFinite,
                 );
             }
-            self.newton_start.copy_from(&self.x);
+            self.newton.start.copy_from(&self.x);
             t = 1.0;
             let mut halvings = 0;
+            // The last step's pass is the law's evaluation, as in fixed-N mode.
+            let evaluation = Self::evaluation(last && final_pass);
             let (new_res, new_floor) = loop {
                 for i in 0..self.x.len() {
-                    self.x[i] = self.newton_start[i] + t * self.newton_step[i];
+                    self.x[i] = self.newton.start[i] + t * self.newton.step[i];
                 }
-                // The last step's pass is the law's (full) one, as in fixed-N mode.
-                self.base_forces_pass(target, last && final_pass, false);
+                self.base_forces(target, evaluation, Cycle::Later);
                 // A non-finite trial (a step into a singular configuration) is shortened
                 // like one that does not descend.
                 let trial = self.residual_from_base_forces();
@@ -290,8 +331,8 @@ impl Controller {
             }
         }
         d.iterations = k;
-        d.last_step = t * self.k_norm(&self.newton_step);
-        d.status = EstimateStatus::Evaluated;
+        d.last_step = t * self.k_norm(&self.newton.step);
+        d.status = EstimateStatus::of_estimate(res <= floor);
         if !final_pass {
             // Only x̄ is needed (the estimate's rate).
             return d;
@@ -301,7 +342,7 @@ impl Controller {
         cholesky_solve_in_place(&self.stiffness_factor, &mut self.x_new);
         let mut res2 = 0.0;
         for i in 0..self.x.len() {
-            res2 += (self.x[i] - self.x_new[i]) * self.base_residual[i];
+            res2 += (self.x[i] - self.x_new[i]) * self.newton.residual[i];
         }
         d.residual = res2.max(0.0).sqrt();
         if self.x_new.iter().any(|v| !v.is_finite()) || !d.residual.is_finite() {
@@ -313,11 +354,13 @@ impl Controller {
             );
         }
         // The next Newton step with the last factor (H_0 at x⁽ᵏ⁻¹⁾): the first-order error.
-        self.newton_step.copy_from(&self.base_residual);
-        cholesky_solve_in_place(&self.hessian, &mut self.newton_step);
-        let estimate = self.k_norm(&self.newton_step);
+        let w = &mut self.newton;
+        w.step.copy_from(&w.residual);
+        cholesky_solve_in_place(&w.hessian, &mut w.step);
+        let estimate = self.k_norm(&self.newton.step);
         d.error_bound = estimate.is_finite().then_some(estimate);
         d.converged = res <= floor || d.error_bound.is_some_and(|b| b <= tolerance);
+        d.status = EstimateStatus::of_estimate(d.converged);
         d
     }
 

@@ -22,12 +22,12 @@
 //!
 //! No 3-D joint kinematics, no 3×3 products. When the base joints form a chain from the
 //! root whose last body carries the arm and the task frame, the passes after a cycle's
-//! first take the rigid-arm shortcut of [`super::base_estimate::MovedBase`] in the plane:
+//! first take the rigid-arm shortcut of [`super::rigid_arm::RigidArm`] in the plane:
 //! they place only the base joints and turn the carried quantities by the base body's
 //! change of angle. On the paper's model an estimate pass costs about 1,200 instructions
 //! directly and 300 by the shortcut, against 2,400 and 1,450 in 3-D. The results equal the 3-D evaluation to round-off (the tests
-//! compare both on random planar chains and trees to 1e-12). The estimate and the law
-//! take this path; Newton's passes, whose Hessian reads the 3-D placements, do not.
+//! compare both on random planar chains and trees to 1e-12). Newton's Hessian has its
+//! in-plane version too ([`Controller::planar_base_hessian`]).
 
 use nalgebra::{DVector, Vector2, Vector3};
 
@@ -258,19 +258,19 @@ fn planar_gradient(k: &[f64], eval: &mut TaskEvaluation, columns: usize, full: b
 }
 
 impl super::Controller {
-    /// An estimate pass (or with `full` the law's evaluation) at `self.x` in the plane
+    /// A pass ([`super::BasePass::Planar`], and the first of a cycle for
+    /// [`super::BasePass::PlanarRigidArm`]) at `self.x` (in `self.q`) in the plane
     /// ([`PlanarPath`]; needs `self.planar.applies`): leaves `K_b T(x)` in `self.x_new`,
     /// the task evaluation in `self.eval` (Jacobian and gradient columns of the base, or
-    /// of every DoF with `full`), the gravity torques of the same DoF in
-    /// `self.data.gravity_torques` and, with `full`, `V_g` in `self.gravity_potential`.
+    /// of every DoF with `law`), the gravity torques of the same DoF in
+    /// `self.data.gravity_torques` and, with `law`, `V_g` in `self.gravity_potential`.
     /// The 3-D placements in `self.data` are left as they were. With `capture` (needs
-    /// `moved_applies`) it also records what [`Controller::evaluate_planar_moved`] reuses.
-    pub(super) fn evaluate_planar_forces(&mut self, target: &[f64], full: bool, capture: bool) {
+    /// `moved_applies`) it also records what [`Controller::planar_rigid_arm_forces`] reuses.
+    pub(super) fn planar_forces(&mut self, target: &[f64], law: bool, capture: bool) {
         let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
-            return self.evaluate_direct(target, full, full);
+            return self.direct_forces(target, Self::evaluation(law), law);
         };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
-        self.q.rows_mut(0, m).copy_from(&self.x);
         place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
         let path = &mut self.planar;
         let joints = &plane.joints[..nv];
@@ -291,7 +291,7 @@ impl super::Controller {
                 None => total += moments[i],
             }
         }
-        let columns = if full { nv } else { m };
+        let columns = if law { nv } else { m };
         let g = path.gravity;
         let torques = &mut self.data.gravity_torques.as_mut_slice()[..columns];
         for (i, t) in torques.iter_mut().enumerate() {
@@ -344,27 +344,26 @@ impl super::Controller {
         }
         let center = task.angle_center;
         write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
-        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
-        if full {
+        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, law);
+        if law {
             self.gravity_potential = -g.dot(&total) + path.potential_offset;
         }
-        self.full_evaluation = full;
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
     }
 
-    /// [`Controller::evaluate_planar_forces`] by the rigid-arm shortcut in the plane (needs
-    /// `moved_applies` and a capturing pass at the same θ): places only the base joints; the
+    /// [`Controller::planar_forces`] by the rigid-arm shortcut in the plane (a later pass of
+    /// [`super::BasePass::PlanarRigidArm`]; needs `moved_applies` and a capturing pass at
+    /// the same θ): places only the base joints; the
     /// last base body turns by `Δ = φ_b(x) − φ_b(x_ref)` about its new origin, and the task
     /// frame, the carried first moment, the arm's Jacobian columns and gravity vectors
     /// with it.
-    pub(super) fn evaluate_planar_moved(&mut self, target: &[f64], full: bool) {
+    pub(super) fn planar_rigid_arm_forces(&mut self, target: &[f64], law: bool) {
         let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
-            return self.evaluate_direct(target, full, full);
+            return self.direct_forces(target, Self::evaluation(law), law);
         };
         let (m, nv) = (self.model.base_dof(), self.model.dof());
-        self.q.rows_mut(0, m).copy_from(&self.x);
         place_in_plane_prefix(plane, &mut self.data, &self.q, m);
         let path = &mut self.planar;
         let mv = &path.reference;
@@ -403,7 +402,7 @@ impl super::Controller {
             };
             write_column(&path.task, &lin, ang, &mut jacobian[3 * i..3 * i + 3]);
         }
-        if full {
+        if law {
             // The arm's columns and gravity torques turn with Δ (gravity turned back by it).
             let back = Vector2::new(delta.x, -delta.y);
             let g_back = rotate(back, &g);
@@ -425,11 +424,10 @@ impl super::Controller {
             self.gravity_potential = -g.dot(&moment) + path.potential_offset;
         }
         path.tool = tool;
-        let columns = if full { nv } else { m };
+        let columns = if law { nv } else { m };
         let center = task.angle_center;
         write_error(&path.task, &tool, tool_angle, center, target, self.eval.error.as_mut_slice());
-        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, full);
-        self.full_evaluation = full;
+        planar_gradient(task.stiffness.as_slice(), &mut self.eval, columns, law);
         for i in 0..m {
             self.x_new[i] = self.eval.gradient[i] - self.data.gravity_torques[i];
         }
@@ -454,7 +452,7 @@ impl super::Controller {
         let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
             // Unreachable (see `planar_parts`): K_b alone, a positive definite Hessian
             // that keeps Newton's step a descent direction.
-            self.hessian.copy_from(self.model.base_stiffness());
+            self.newton.hessian.copy_from(self.model.base_stiffness());
             return;
         };
         let path = &self.planar;
@@ -467,7 +465,7 @@ impl super::Controller {
         let force = path.task[0] * ke[0] + path.task[1] * ke[1];
         let jac = &self.eval.jacobian.as_slice()[..3 * m];
         let kb = &self.model.base_stiffness().as_slice()[..m * m];
-        let h = &mut self.hessian.as_mut_slice()[..m * m];
+        let h = &mut self.newton.hessian.as_mut_slice()[..m * m];
         for b in 0..m {
             let (wb, jb) = (&work[b], &jac[3 * b..3 * b + 3]);
             // K J_b, for the J_aᵀ K J_b term.

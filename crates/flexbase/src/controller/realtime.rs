@@ -568,8 +568,7 @@ impl Controller {
             let t = (1.0 - s) * self.rt.fault_tau[i] + s * self.output.tau[i];
             self.output.tau[i] = t;
         }
-        self.reapply_magnitude_limit();
-        self.last_tau.copy_from(&self.output.tau);
+        self.limiter.apply_magnitude(&self.settings, &mut self.output);
     }
 
     /// What a good step did (after [`Controller::after_good_step`]).
@@ -634,10 +633,9 @@ impl Controller {
             o.saturated = false;
             o.torque_limited.fill(false);
             o.rate_limited.fill(false);
-            self.last_tau.fill(0.0);
-            self.has_last_tau = true;
+            self.limiter.record(&self.output.tau);
         } else {
-            self.apply_limits(dt);
+            self.limiter.apply(&self.settings, dt, &mut self.output);
         }
         let rt = &mut self.rt;
         rt.fault_tau.copy_from_slice(self.output.tau.as_slice());
@@ -666,22 +664,6 @@ impl Controller {
                 TorqueOutput::Total => o.tau[i],
                 TorqueOutput::WithoutFixedBaseGravity => o.tau[i] - o.tau_fixed_base_gravity[i],
             };
-        }
-    }
-
-    /// After a recovery blend: the magnitude limit again (a convex blend of two limited
-    /// torques is within it already, except after a limit change; this keeps it exact).
-    fn reapply_magnitude_limit(&mut self) {
-        if let Some(limit) = self.settings.torque_limits.as_deref() {
-            let o = &mut self.output;
-            for i in 0..o.tau.len() {
-                let t = o.tau[i].clamp(-limit[i], limit[i]);
-                if t != o.tau[i] {
-                    o.tau[i] = t;
-                    o.torque_limited[i] = true;
-                    o.saturated = true;
-                }
-            }
         }
     }
 
@@ -741,6 +723,7 @@ impl Controller {
         stiffness: &[f64],
         blend_time: f64,
     ) -> Result<(), ControllerConfigError> {
+        self.check_builtin_gains()?;
         let r = self.task.dim();
         self.check_gain("task stiffness", stiffness, r, false, blend_time)?;
         if let Task::Pose(_) = self.task {
@@ -778,6 +761,7 @@ impl Controller {
         damping: &[f64],
         blend_time: f64,
     ) -> Result<(), ControllerConfigError> {
+        self.check_builtin_gains()?;
         let r = self.task.dim();
         self.check_gain("task damping", damping, r, false, blend_time)?;
         let rt = &mut self.rt;
@@ -786,7 +770,9 @@ impl Controller {
         rt.damping_blend.start(&current[..r * r], damping, blend_time);
         rt.mixed = current;
         if blend_time == 0.0 {
-            task_damping_mut(&mut self.task).as_mut_slice().copy_from_slice(damping);
+            if let Some(d) = task_damping_mut(&mut self.task) {
+                d.as_mut_slice().copy_from_slice(damping);
+            }
         }
         Ok(())
     }
@@ -883,6 +869,14 @@ impl Controller {
         Ok(())
     }
 
+    /// A custom task owns its gains: the setters refuse them.
+    fn check_builtin_gains(&self) -> Result<(), ControllerConfigError> {
+        match &self.task {
+            Task::Custom(t) => Err(ControllerConfigError::CustomTaskGains { task: t.name() }),
+            _ => Ok(()),
+        }
+    }
+
     /// Advances the gain blends by `dt` and writes the blended gains into the task and the
     /// null-space potential.
     #[inline]
@@ -904,8 +898,9 @@ impl Controller {
         }
         if self.rt.damping_blend.active {
             let s = self.rt.damping_blend.advance(dt);
-            let d = task_damping_mut(&mut self.task);
-            self.rt.damping_blend.mix(s, d.as_mut_slice());
+            if let Some(d) = task_damping_mut(&mut self.task) {
+                self.rt.damping_blend.mix(s, d.as_mut_slice());
+            }
         }
         if self.rt.nullspace_blend.active {
             let s = self.rt.nullspace_blend.advance(dt);
@@ -948,6 +943,7 @@ fn normalize_quaternion(q: &mut [f64]) {
 /// The task stiffness as r×r column-major into `out`.
 fn read_task_stiffness(task: &Task, out: &mut [f64]) {
     match task {
+        Task::Custom(_) => {}
         Task::Planar(t) => out.copy_from_slice(t.stiffness.as_slice()),
         Task::Position(t) => out.copy_from_slice(t.stiffness.as_slice()),
         Task::Pose(t) => {
@@ -965,6 +961,7 @@ fn read_task_stiffness(task: &Task, out: &mut [f64]) {
 /// Writes an r×r column-major stiffness into the task (the pose task's diagonal blocks).
 fn write_task_stiffness(task: &mut Task, k: &[f64]) {
     match task {
+        Task::Custom(_) => {}
         Task::Planar(t) => t.stiffness.as_mut_slice().copy_from_slice(k),
         Task::Position(t) => t.stiffness.as_mut_slice().copy_from_slice(k),
         Task::Pose(t) => {
@@ -978,10 +975,12 @@ fn write_task_stiffness(task: &mut Task, k: &[f64]) {
     }
 }
 
-fn task_damping_mut(task: &mut Task) -> &mut nalgebra::DMatrix<f64> {
+/// The built-in task's damping (a custom task owns its gains: `None`).
+fn task_damping_mut(task: &mut Task) -> Option<&mut nalgebra::DMatrix<f64>> {
     match task {
-        Task::Planar(t) => &mut t.damping,
-        Task::Position(t) => &mut t.damping,
-        Task::Pose(t) => &mut t.damping,
+        Task::Planar(t) => Some(&mut t.damping),
+        Task::Position(t) => Some(&mut t.damping),
+        Task::Pose(t) => Some(&mut t.damping),
+        _ => None,
     }
 }

@@ -102,6 +102,12 @@ pub trait TaskPotential {
     fn target_is_valid(&self, target: &[f64]) -> bool {
         target.len() == self.target_len() && target.iter().all(|v| v.is_finite())
     }
+    /// The stiffness `K_d` (r×r) when the potential is the quadratic `½eᵀK_d e`: the
+    /// controller then checks it positive definite. `None` (the default) for other
+    /// potentials, whose convexity is the implementer's to ensure.
+    fn stiffness(&self) -> Option<DMatrix<f64>> {
+        None
+    }
 }
 
 /// The paper's planar task: two position coordinates of the tool in a plane and its
@@ -577,8 +583,10 @@ impl TaskPotential for SpatialPoseTask {
     }
 }
 
-/// One of the built-in task potentials.
+/// The task potential a [`super::Controller`] makes compliant: one of the built-in ones,
+/// or a user's own ([`Task::Custom`]).
 #[derive(Clone, Debug)]
+#[non_exhaustive]
 pub enum Task {
     /// The paper's planar pose task.
     Planar(PlanarPoseTask),
@@ -586,25 +594,79 @@ pub enum Task {
     Pose(SpatialPoseTask),
     /// Position only.
     Position(PositionTask),
+    /// A user-defined potential ([`CustomTask`]).
+    Custom(CustomTask),
+}
+
+/// A user-defined task potential: any [`TaskPotential`] of dimension 1 to
+/// [`super::MAX_TASK_DIM`] with at most [`MAX_TARGET_LEN`] target coordinates, shared by the
+/// controller's clones (it is evaluated through `&self`).
+///
+/// **Contract** (what the built-in tasks do too): [`TaskPotential::evaluate_columns`] and
+/// [`TaskPotential::potential_hessian`] read only the placement of the task frame
+/// ([`Data::frame_placement`] of [`TaskPotential::frame`]: `frame_rotations`,
+/// `frame_positions`) and the first `columns` columns of `data.jacobian` (the frame's
+/// world-aligned Jacobian, linear rows first); the rigid-arm shortcut
+/// ([`super::BasePass::RigidArm3d`]) updates exactly those, and leaves the arm's own
+/// placements stale within a cycle. `V_c` must be a potential (its gradient is what the
+/// law commands) with a positive definite Hessian at the target for the stability results
+/// to hold; `damping` must be symmetric positive definite (checked). The shadow check
+/// ([`super::Controller::enable_shadow_check`]) verifies the contract on a run.
+///
+/// The cost: one indirect call per evaluation, against the built-ins' direct ones
+/// (measured in `benches/control.rs`, the header's custom-task rows).
+#[derive(Clone)]
+pub struct CustomTask {
+    potential: std::sync::Arc<dyn TaskPotential + Send + Sync>,
+    name: &'static str,
+}
+
+/// The most target coordinates a task may have (a pose's 7, with one to spare).
+pub const MAX_TARGET_LEN: usize = 8;
+
+impl CustomTask {
+    /// Wraps `potential`; `name` names it in reports and errors (e.g. `"line"`).
+    pub fn new(name: &'static str, potential: impl TaskPotential + Send + Sync + 'static) -> Self {
+        Self { potential: std::sync::Arc::new(potential), name }
+    }
+
+    /// The name given to [`CustomTask::new`].
+    pub fn name(&self) -> &'static str {
+        self.name
+    }
+}
+
+impl std::fmt::Debug for CustomTask {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CustomTask")
+            .field("name", &self.name)
+            .field("dim", &self.potential.dim())
+            .field("frame", &self.potential.frame())
+            .finish_non_exhaustive()
+    }
 }
 
 impl Task {
+    #[inline]
     fn inner(&self) -> &dyn TaskPotential {
         match self {
             Task::Planar(t) => t,
             Task::Pose(t) => t,
             Task::Position(t) => t,
+            Task::Custom(t) => &*t.potential,
         }
     }
-    /// Short name: `planar`, `pose` or `position`.
+    /// Short name: `planar`, `pose`, `position`, or the custom task's name.
     pub fn kind_name(&self) -> &'static str {
         match self {
             Task::Planar(_) => "planar",
             Task::Pose(_) => "pose",
             Task::Position(_) => "position",
+            Task::Custom(t) => t.name,
         }
     }
-    /// The stiffness as an r×r matrix (pose: block-diagonal K_t, K_o).
+    /// The stiffness as an r×r matrix (pose: block-diagonal K_t, K_o; a custom task: its
+    /// [`TaskPotential::stiffness`], or zeros when it has none).
     pub fn stiffness_matrix(&self) -> DMatrix<f64> {
         match self {
             Task::Planar(t) => t.stiffness.clone(),
@@ -614,6 +676,10 @@ impl Task {
                 k.view_mut((0, 0), (3, 3)).copy_from(&t.translational_stiffness);
                 k.view_mut((3, 3), (3, 3)).copy_from(&t.rotational_stiffness);
                 k
+            }
+            Task::Custom(t) => {
+                let r = t.potential.dim();
+                t.potential.stiffness().unwrap_or_else(|| DMatrix::zeros(r, r))
             }
         }
     }
@@ -659,5 +725,11 @@ impl TaskPotential for Task {
     }
     fn target_is_valid(&self, target: &[f64]) -> bool {
         self.inner().target_is_valid(target)
+    }
+    fn stiffness(&self) -> Option<DMatrix<f64>> {
+        match self {
+            Task::Custom(t) => t.potential.stiffness(),
+            _ => Some(self.stiffness_matrix()),
+        }
     }
 }

@@ -28,6 +28,9 @@ pub struct Trace {
     r: usize,
     target_len: usize,
     planar: bool,
+    /// Whether the task is the spatial pose (then `e_r` is the rotation angle); a position
+    /// or custom task's `e_t` is the norm of its error, `e_r` 0.
+    pose: bool,
 }
 
 /// One row to record.
@@ -74,25 +77,32 @@ impl Trace {
         for j in &plant.joints()[..m] {
             col(format!("base_estimate_{}", j.name), units(j.kind).0);
         }
-        let (target_names, error_names): (&[&str], &[&str]) = match task {
-            Task::Planar(_) => (&["u", "w", "angle"], &["u", "w", "angle"]),
-            Task::Pose(_) => {
-                (&["x", "y", "z", "qw", "qx", "qy", "qz"], &["x", "y", "z", "rx", "ry", "rz"])
-            }
-            Task::Position(_) => (&["x", "y", "z"], &["x", "y", "z"]),
+        // A custom task's coordinates are numbered, in its own units ("1").
+        let numbered = |len: usize| (0..len).map(|i| i.to_string()).collect::<Vec<_>>();
+        let named = |names: &[&str]| names.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let (target_names, error_names) = match task {
+            Task::Planar(_) => (named(&["u", "w", "angle"]), named(&["u", "w", "angle"])),
+            Task::Pose(_) => (
+                named(&["x", "y", "z", "qw", "qx", "qy", "qz"]),
+                named(&["x", "y", "z", "rx", "ry", "rz"]),
+            ),
+            Task::Position(_) => (named(&["x", "y", "z"]), named(&["x", "y", "z"])),
+            _ => (numbered(task.target_len()), numbered(r)),
         };
+        let custom = !matches!(task, Task::Planar(_) | Task::Pose(_) | Task::Position(_));
         let target_unit = |s: &str| match s {
             "angle" | "rx" | "ry" | "rz" => "rad",
             "qw" | "qx" | "qy" | "qz" => "1",
+            _ if custom => "1",
             _ => "m",
         };
-        for s in target_names {
+        for s in &target_names {
             col(format!("target_{s}"), target_unit(s));
         }
-        for s in error_names {
+        for s in &error_names {
             col(format!("error_{s}"), target_unit(s));
         }
-        for s in error_names {
+        for s in &error_names {
             col(format!("controller_error_{s}"), target_unit(s));
         }
         col("e_t".into(), "m");
@@ -114,6 +124,7 @@ impl Trace {
             r,
             target_len: task.target_len(),
             planar: matches!(task, Task::Planar(_)),
+            pose: matches!(task, Task::Pose(_)),
         }
     }
 
@@ -171,7 +182,7 @@ impl Trace {
         }
         let (e_t, e_r) = if self.planar {
             ((e[0] * e[0] + e[1] * e[1]).sqrt(), e[2])
-        } else if self.r == 6 {
+        } else if self.pose {
             (
                 (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
                 // 2ε ≈ ϑ for small angles; the exact angle is 2 asin(|ε|).

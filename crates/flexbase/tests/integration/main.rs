@@ -15,5 +15,6 @@ mod planar;
 mod pose_half_turn;
 mod properties;
 mod realtime;
+mod shadow;
 mod simulation;
 mod sweep;
