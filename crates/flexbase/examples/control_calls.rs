@@ -10,7 +10,9 @@
 //!
 //! Usage: `control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant|closed_loop> <iterations>
 //! [ESTIMATOR]`; the control step uses N = 3 (N = 5 on bench_6p7 and panda_6dof, with the pose task), or
-//! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps).
+//! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps); a
+//! `+custom` suffix (e.g. `fixed:5+custom`) wraps the task in a [`CustomTask`] that delegates
+//! every call to the built-in one, which measures what a user-defined task costs.
 //! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
 
 #[path = "../benches/support/bench_models.rs"]
@@ -22,10 +24,53 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use control_setups::{control_setup_with, ControlSetup, PlantRk4};
-use flexbase::controller::Estimator;
+use flexbase::controller::{
+    Controller, CustomTask, Estimator, Task, TaskEvaluation, TaskPotential,
+};
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
-use flexbase::Model;
+use flexbase::{Data, Model};
+use nalgebra::DMatrix;
+
+/// A user-defined task that delegates to a built-in one (the cost of the indirection).
+struct Delegate(Task);
+
+impl TaskPotential for Delegate {
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn target_len(&self) -> usize {
+        self.0.target_len()
+    }
+    fn frame(&self) -> usize {
+        self.0.frame()
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        self.0.target_at(data, out)
+    }
+    fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, columns: usize) {
+        self.0.evaluate_columns(d, t, e, columns)
+    }
+    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
+        self.0.target_power(eval, target, rate)
+    }
+    fn potential_hessian(
+        &self,
+        d: &Data,
+        t: &[f64],
+        e: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        self.0.potential_hessian(d, t, e, dof, out)
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        self.0.damping()
+    }
+    fn stiffness(&self) -> Option<DMatrix<f64>> {
+        self.0.stiffness()
+    }
+}
 
 #[inline(never)]
 fn call_control(s: &mut ControlSetup) {
@@ -70,6 +115,10 @@ fn main() -> ExitCode {
             let default_n =
                 if args[1].contains("6p7") || args[1].contains("panda") { 5 } else { 3 };
             let spec = args.get(4).map(String::as_str).unwrap_or("");
+            let (spec, custom) = match spec.strip_suffix("+custom") {
+                Some(spec) => (spec, true),
+                None => (spec, false),
+            };
             let number = |prefix: &str| spec.strip_prefix(prefix).and_then(|v| v.parse().ok());
             let (n, estimator) = if spec.is_empty() {
                 (default_n, Estimator::FixedPoint)
@@ -82,6 +131,12 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             };
             let mut s = control_setup_with(&args[1], model, n, estimator);
+            if custom {
+                let c = &s.controller;
+                let task = Task::Custom(CustomTask::new("delegate", Delegate(c.task().clone())));
+                let settings = c.settings().clone();
+                s.controller = Controller::new(c.model().clone(), task, settings).unwrap();
+            }
             for _ in 0..iterations {
                 call_control(&mut s);
             }

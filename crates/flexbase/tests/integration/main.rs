@@ -3,6 +3,7 @@
 mod audit;
 mod common;
 mod controller;
+mod custom_task;
 mod fuzz_targets;
 mod golden;
 mod hardening;
