@@ -44,6 +44,7 @@ pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
 mod error;
+mod fault;
 mod law;
 mod limiter;
 pub mod newton;

@@ -243,21 +243,8 @@ pub(super) struct RealtimeState {
     /// Scratch for the blended gains (the largest of r·r and 2n² + n), and for a goal.
     mixed: Vec<f64>,
     goal_scratch: Vec<f64>,
-    /// Whether a good cycle has happened since construction or reset.
-    has_good: bool,
-    /// The last good cycle's torque (total, after limits), gravity compensation g_m(x̄, θ)
-    /// and fixed-base gravity g_m(0, θ) (zeros unless [`TorqueOutput::WithoutFixedBaseGravity`]).
-    good_tau: Vec<f64>,
-    good_gravity: Vec<f64>,
-    good_fixed_gravity: Vec<f64>,
-    /// The torque (total) of the last faulty cycle, the start of the recovery blend.
-    fault_tau: Vec<f64>,
-    /// Consecutive faulty cycles, and the time spent in the ramp (s).
-    fault_cycles: u32,
-    ramp_elapsed: f64,
-    /// Recovery blend: time since good samples returned (s), active flag.
-    recovery_elapsed: f64,
-    recovering: bool,
+    /// The fault policy's memory ([`super::fault::Faults`]).
+    pub(super) faults: super::fault::Faults,
     /// Continuous fall-back: in fall-back; the cross-fade's progress (1: done) since the
     /// last switch; the reported weight; the law's base point at the switch (m).
     pub(super) fallback_active: bool,
@@ -288,15 +275,7 @@ impl RealtimeState {
             check: vec![0.0; (r * r).max(n * n)],
             mixed: vec![0.0; (r * r).max(2 * n * n + n)],
             goal_scratch: vec![0.0; 2 * n * n + n],
-            has_good: false,
-            good_tau: vec![0.0; n],
-            good_gravity: vec![0.0; n],
-            good_fixed_gravity: vec![0.0; n],
-            fault_tau: vec![0.0; n],
-            fault_cycles: 0,
-            ramp_elapsed: 0.0,
-            recovery_elapsed: 0.0,
-            recovering: false,
+            faults: super::fault::Faults::new(n),
             fallback_active: false,
             fallback_fade: 1.0,
             fallback_weight: 0.0,
@@ -316,10 +295,7 @@ impl RealtimeState {
 
     /// Forgets faults, fall-back and recovery (blends keep going).
     pub(super) fn reset(&mut self) {
-        self.has_good = false;
-        self.fault_cycles = 0;
-        self.ramp_elapsed = 0.0;
-        self.recovering = false;
+        self.faults.reset();
         self.fallback_active = false;
         self.fallback_fade = 1.0;
         self.fallback_weight = 0.0;
@@ -530,52 +506,24 @@ impl Controller {
     /// After a good law step: the recovery blend and the record of the good cycle.
     #[inline]
     pub(super) fn after_good_step(&mut self, dt: f64) {
-        if self.rt.recovering {
-            self.recovery_blend(dt);
+        let faults = &mut self.rt.faults;
+        if faults.recovering() {
+            let recovery = self.settings.recovery_time;
+            if faults.recover(dt, recovery, self.output.tau.as_mut_slice()) {
+                self.limiter.apply_magnitude(&self.settings, &mut self.output);
+            }
         }
-        let (o, rt) = (&self.output, &mut self.rt);
-        rt.has_good = true;
-        if rt.fault_cycles != 0 {
-            rt.fault_cycles = 0;
-            rt.ramp_elapsed = 0.0;
-        }
-        // A loop on equal-length slices, not copy_from_slice: for a few joints a memcpy
-        // call costs more (measured: 5,341 against 5,305 instructions per paper step).
-        let n = rt.good_tau.len();
-        let (tau, gravity) = (&o.tau.as_slice()[..n], &o.tau_gravity.as_slice()[..n]);
-        let (good_tau, good_gravity) = (&mut rt.good_tau[..n], &mut rt.good_gravity[..n]);
-        #[allow(clippy::manual_memcpy)]
-        for i in 0..n {
-            good_tau[i] = tau[i];
-            good_gravity[i] = gravity[i];
-        }
-        if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
-            rt.good_fixed_gravity.copy_from_slice(o.tau_fixed_base_gravity.as_slice());
-        }
-    }
-
-    /// The blend from the last fault torque back to the law's, after faults.
-    fn recovery_blend(&mut self, dt: f64) {
-        let n = self.model.arm_dof();
-        self.rt.recovery_elapsed += dt;
-        let recovery = self.settings.recovery_time;
-        let s = if recovery > 0.0 { (self.rt.recovery_elapsed / recovery).min(1.0) } else { 1.0 };
-        if s >= 1.0 {
-            self.rt.recovering = false;
-            return;
-        }
-        for i in 0..n {
-            let t = (1.0 - s) * self.rt.fault_tau[i] + s * self.output.tau[i];
-            self.output.tau[i] = t;
-        }
-        self.limiter.apply_magnitude(&self.settings, &mut self.output);
+        let o = &self.output;
+        let fixed = (self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity)
+            .then(|| o.tau_fixed_base_gravity.as_slice());
+        faults.record_good(o.tau.as_slice(), o.tau_gravity.as_slice(), fixed);
     }
 
     /// What a good step did (after [`Controller::after_good_step`]).
     fn good_step_info(&self, overrun: bool) -> StepInfo {
         let d = &self.output.diagnostics;
         StepInfo {
-            fault_action: if self.rt.recovering {
+            fault_action: if self.rt.faults.recovering() {
                 FaultAction::Recovering
             } else {
                 FaultAction::None
@@ -593,57 +541,33 @@ impl Controller {
         }
     }
 
-    /// A faulty cycle: the policy's torque (total) into the output, the law's parts zeroed.
+    /// A faulty cycle: the policy's command ([`super::fault::Faults::command`]; total) into
+    /// the output, limited, the law's parts zeroed.
     pub(super) fn fault_step(&mut self, dt: f64, overrun: bool) -> StepInfo {
-        let n = self.model.arm_dof();
         let rt = &mut self.rt;
-        rt.fault_cycles = rt.fault_cycles.saturating_add(1);
         let o = &mut self.output;
         o.tau_gravity.fill(0.0);
         o.tau_stiffness.fill(0.0);
         o.tau_damping.fill(0.0);
         o.tau_nullspace.fill(0.0);
-        o.tau_fixed_base_gravity.copy_from_slice(&rt.good_fixed_gravity);
+        o.tau_fixed_base_gravity.copy_from_slice(rt.faults.good_fixed_gravity());
         o.diagnostics = Default::default();
-        let action = match self.settings.fault_policy {
-            _ if !rt.has_good => FaultAction::Zero,
-            FaultPolicy::Zero => FaultAction::Zero,
-            FaultPolicy::HoldThenGravity { hold_cycles, ramp_time } => {
-                if rt.fault_cycles <= hold_cycles {
-                    o.tau.as_mut_slice().copy_from_slice(&rt.good_tau);
-                    FaultAction::Hold
-                } else {
-                    rt.ramp_elapsed += dt;
-                    let s =
-                        if ramp_time > 0.0 { (rt.ramp_elapsed / ramp_time).min(1.0) } else { 1.0 };
-                    for i in 0..n {
-                        o.tau[i] = (1.0 - s) * rt.good_tau[i] + s * rt.good_gravity[i];
-                    }
-                    if s >= 1.0 {
-                        FaultAction::Gravity
-                    } else {
-                        FaultAction::RampToGravity
-                    }
-                }
-            }
-        };
+        let action = rt.faults.command(self.settings.fault_policy, dt, o.tau.as_mut_slice());
         if action == FaultAction::Zero {
-            o.tau.fill(0.0);
+            // Zero at once: past the rate limit.
             o.tau_fixed_base_gravity.fill(0.0);
             o.saturated = false;
             o.torque_limited.fill(false);
             o.rate_limited.fill(false);
-            self.limiter.record(&self.output.tau);
+            self.limiter.record(&o.tau);
         } else {
             self.limiter.apply(&self.settings, dt, &mut self.output);
         }
         let rt = &mut self.rt;
-        rt.fault_tau.copy_from_slice(self.output.tau.as_slice());
-        rt.recovering = true;
-        rt.recovery_elapsed = 0.0;
+        rt.faults.end_fault(self.output.tau.as_slice());
         StepInfo {
             fault_action: action,
-            fault_cycles: rt.fault_cycles,
+            fault_cycles: rt.faults.fault_cycles(),
             overrun,
             status: EstimateStatus::NotEstimated,
             iterations: 0,
