@@ -168,6 +168,7 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         match controller.settings().estimator {
             Estimator::FixedPoint => println!("estimator             fixed point"),
             Estimator::Newton { steps } => println!("estimator             Newton, {steps} steps"),
+            other => println!("estimator             {}", other.name()),
         }
         if let Some(f) = d.newton_fallback {
             println!("newton fallback       {} (fixed point used)", f.name());
@@ -187,7 +188,7 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
 fn estimator(args: &TorqueArgs, scenario: Estimator) -> Result<Estimator, Failure> {
     let scenario_steps = match scenario {
         Estimator::Newton { steps } => Some(steps),
-        Estimator::FixedPoint => None,
+        _ => None,
     };
     match (args.estimator.as_deref(), args.newton_steps) {
         (None, None) => Ok(scenario),

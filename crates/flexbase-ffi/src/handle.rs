@@ -516,6 +516,6 @@ fn estimate_status(s: EstimateStatus) -> FlexbaseEstimateStatus {
         EstimateStatus::IterationLimit => FlexbaseEstimateStatus::IterationLimit,
         EstimateStatus::NotContracting => FlexbaseEstimateStatus::NotContracting,
         EstimateStatus::NonFinite => FlexbaseEstimateStatus::NonFinite,
-        _ => FlexbaseEstimateStatus::NotEstimated,
+        EstimateStatus::NotEstimated => FlexbaseEstimateStatus::NotEstimated,
     }
 }

@@ -121,6 +121,7 @@ fn main() -> ExitCode {
                 Estimator::Newton { steps } => {
                     format!("Newton, {steps} step{}", if steps == 1 { "" } else { "s" })
                 }
+                other => other.name().to_string(),
             };
             let cost = match &control_calls {
                 None => "—".to_string(),

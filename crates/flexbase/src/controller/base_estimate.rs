@@ -70,6 +70,7 @@ impl Iterations {
 
 /// Which method computes the base estimate x̄_b.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Estimator {
     /// The paper's contraction (8), (9), run as [`Iterations`] says.
     #[default]
@@ -138,7 +139,8 @@ impl NewtonFallback {
 
 /// Outcome of the base estimate in one cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[non_exhaustive]
+// Not #[non_exhaustive]: the C ABI mirrors it one to one (FlexbaseEstimateStatus), and a
+// new status must fail to compile there rather than map to an old one.
 pub enum EstimateStatus {
     /// Converged within the tolerance.
     Converged,

@@ -87,6 +87,8 @@ impl Default for FaultPolicy {
 /// What the fault policy did in a step ([`StepInfo::fault_action`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[repr(u8)]
+// Not #[non_exhaustive]: the C ABI mirrors it one to one (FlexbaseFaultAction), and a new
+// action must fail to compile there rather than map to an old one.
 pub enum FaultAction {
     /// A good sample: the law's torque.
     #[default]

@@ -8,6 +8,7 @@ use super::{
 
 /// Which base deflection the control law is evaluated at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+// Not #[non_exhaustive]: the paper's three controllers, a closed set that callers match.
 pub enum Variant {
     /// The paper's controller: the quasi-static estimate x̄_b(θ).
     #[default]
