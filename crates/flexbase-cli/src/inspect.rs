@@ -91,8 +91,8 @@ pub fn run(args: &InspectArgs) -> Result<(), Failure> {
 
     let mut data = Data::new(&model);
     forward_kinematics(&model, &mut data, &q);
-    let position = data.frame_positions[frame];
-    let rotation = data.frame_rotations[frame];
+    let position = data.frame_positions()[frame];
+    let rotation = data.frame_rotations()[frame];
     let jacobian = frame_jacobian(&model, &mut data, frame).clone();
     let gravity = gravity_torques(&model, &mut data).clone();
     let potential = potential_energy(&model, &mut data);

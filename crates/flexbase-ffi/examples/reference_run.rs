@@ -49,7 +49,7 @@ fn main() -> Result<()> {
         };
         line("q", sim.q().as_slice());
         line("q_dot", sim.q_dot().as_slice());
-        line("tool", data.frame_positions[tool].as_slice());
+        line("tool", data.frame_positions()[tool].as_slice());
     }
     Ok(())
 }

@@ -209,8 +209,8 @@ impl PyModel {
         let mut data = Data::new(&self.inner);
         flexbase::forward_kinematics(&self.inner, &mut data, &q);
         Ok((
-            convert::vector3(py, &data.frame_positions[f]),
-            convert::matrix3(py, &data.frame_rotations[f]),
+            convert::vector3(py, &data.frame_positions()[f]),
+            convert::matrix3(py, &data.frame_rotations()[f]),
         ))
     }
 

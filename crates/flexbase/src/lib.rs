@@ -25,7 +25,7 @@
 //! let mut data = Data::new(&model);
 //! let q = DVector::from_vec(vec![0.0, -0.493617, 1.739343, 1.895866]);
 //! forward_kinematics(&model, &mut data, &q);
-//! let tool = data.frame_positions[model.tool_frame().unwrap()];
+//! let tool = data.frame_positions()[model.tool_frame().unwrap()];
 //! assert!((tool.x + 0.2369).abs() < 1e-4 && (tool.y - 1.4).abs() < 1e-4);
 //! ```
 

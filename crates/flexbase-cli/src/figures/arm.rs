@@ -42,8 +42,8 @@ impl ArmPicture {
         let mut picture =
             ArmPicture { column: Vec::new(), links: Vec::new(), joints: Vec::new(), tool: origin };
         for (i, joint) in model.joints().iter().enumerate() {
-            let start = joint.parent.map_or(origin, |p| xy(&data.joint_positions[p]));
-            let end = xy(&data.joint_positions[i]);
+            let start = joint.parent.map_or(origin, |p| xy(&data.joint_positions()[p]));
+            let end = xy(&data.joint_positions()[i]);
             let on_base = i < m || joint.parent.map_or(true, |p| p < m);
             if on_base {
                 picture.column.push([start, end]);
@@ -55,8 +55,8 @@ impl ArmPicture {
             }
         }
         let frame = &model.frames()[tool_frame];
-        let start = frame.parent.map_or(origin, |p| xy(&data.joint_positions[p]));
-        picture.tool = xy(&data.frame_positions[tool_frame]);
+        let start = frame.parent.map_or(origin, |p| xy(&data.joint_positions()[p]));
+        picture.tool = xy(&data.frame_positions()[tool_frame]);
         picture.links.push([start, picture.tool]);
         picture
     }

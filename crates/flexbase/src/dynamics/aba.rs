@@ -45,7 +45,7 @@ use crate::spatial::{Motion, SpatialInertia};
 /// `data.velocities` and `data.accelerations` hold the bodies' spatial velocities and
 /// accelerations (gravity included as a base acceleration) on return. A planar model
 /// ([`Model::plane_normal`]) runs the planar recursion of [`crate::dynamics::planar_aba`],
-/// with the same results to round-off (its work buffers are `data.aba.planar`).
+/// with the same results to round-off (its work buffers are internal to [`Data`]).
 ///
 /// ```
 /// use flexbase::{aba, builtin, forward_dynamics, Data};
@@ -370,33 +370,33 @@ fn recursion(
 
 /// Work buffers of [`aba`], one entry per joint, sized by [`Data::new`].
 #[derive(Clone, Debug)]
-pub struct AbaWork {
+pub(crate) struct AbaWork {
     /// Articulated-body inertia `Iᴬᵢ` about the world origin, world axes, rows and columns
     /// ordered (angular, linear) as [`Motion`] (kg·m², kg·m, kg).
-    pub articulated: Vec<Matrix6<f64>>,
+    pub(crate) articulated: Vec<Matrix6<f64>>,
     /// Articulated bias force `pᴬᵢ` (N·m about the world origin, N).
-    pub bias: Vec<Vector6<f64>>,
+    pub(crate) bias: Vec<Vector6<f64>>,
     /// Velocity-product acceleration `cᵢ = v_λ × Sᵢ q̇ᵢ` (rad/s², m/s²).
-    pub bias_acceleration: Vec<Vector6<f64>>,
+    pub(crate) bias_acceleration: Vec<Vector6<f64>>,
     /// `Uᵢ = Iᴬᵢ Sᵢ`.
-    pub u: Vec<Vector6<f64>>,
+    pub(crate) u: Vec<Vector6<f64>>,
     /// `1 / Dᵢ`, `Dᵢ = Sᵢᵀ Iᴬᵢ Sᵢ` the articulated joint inertia.
-    pub d_inv: Vec<f64>,
+    pub(crate) d_inv: Vec<f64>,
     /// `uᵢ = τᵢ − Sᵢᵀ pᴬᵢ` (N·m, N).
-    pub u_scalar: Vec<f64>,
+    pub(crate) u_scalar: Vec<f64>,
     /// Whether `cᵢ` is exactly zero (a root joint, or a prismatic joint on a parent that
     /// does not rotate), so that `Iᴬᵢ cᵢ` is skipped.
-    pub c_zero: Vec<bool>,
+    pub(crate) c_zero: Vec<bool>,
     /// Whether `Iᴬᵢ` and `pᴬᵢ` hold a value yet in this call (a massive body, or a
     /// massless one after its first child).
-    pub filled: Vec<bool>,
+    pub(crate) filled: Vec<bool>,
     /// Buffers of the planar path, used instead of the above for a planar model.
-    pub planar: PlanarAbaWork,
+    pub(crate) planar: PlanarAbaWork,
 }
 
 impl AbaWork {
     /// Buffers for `nv` joints.
-    pub fn new(nv: usize) -> Self {
+    pub(crate) fn new(nv: usize) -> Self {
         Self {
             articulated: vec![Matrix6::zeros(); nv],
             bias: vec![Vector6::zeros(); nv],

@@ -36,69 +36,69 @@ use crate::spatial::Motion;
 /// are `(ω, v₁, v₂)` and forces `(τ, f₁, f₂)` in the model's plane (see the
 /// [module docs](self)).
 #[derive(Clone, Debug)]
-pub struct PlanarAbaWork {
+pub(crate) struct PlanarAbaWork {
     /// One entry per joint, in DoF order (one array, so a pass reads one place per joint).
-    pub joints: Vec<PlanarJointWork>,
+    pub(crate) joints: Vec<PlanarJointWork>,
 }
 
 /// The planar ABA quantities of one joint and the body it carries.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PlanarJointWork {
+pub(crate) struct PlanarJointWork {
     /// The joint origin in the plane (m, world axes e1, e2).
-    pub position: Vector2<f64>,
+    pub(crate) position: Vector2<f64>,
     /// The body's centre of mass in the plane (m, world axes e1, e2).
-    pub center_of_mass: Vector2<f64>,
+    pub(crate) center_of_mass: Vector2<f64>,
     /// A prismatic joint's axis in the plane (unit, world axes e1, e2); zero if revolute.
-    pub slide: Vector2<f64>,
+    pub(crate) slide: Vector2<f64>,
     /// `(cos φ, sin φ)` of the body's angle φ (rad) about n from its q = 0 orientation
     /// (placements computed in the plane only).
-    pub turn: Vector2<f64>,
+    pub(crate) turn: Vector2<f64>,
     /// That angle φ (rad).
-    pub angle: f64,
+    pub(crate) angle: f64,
     /// Planar motion subspace `Sᵢ` of the joint, world origin.
-    pub subspace: Vector3<f64>,
+    pub(crate) subspace: Vector3<f64>,
     /// Planar velocity `vᵢ` of the body (rad/s, m/s at the world origin).
-    pub velocity: Vector3<f64>,
+    pub(crate) velocity: Vector3<f64>,
     /// Linear part of the velocity-product acceleration `cᵢ = v_λ × Sᵢ q̇ᵢ` (m/s²; its
     /// angular part is zero in the plane).
-    pub bias_acceleration: Vector2<f64>,
+    pub(crate) bias_acceleration: Vector2<f64>,
     /// Planar articulated-body inertia `Iᴬᵢ` about the world origin (kg·m², kg·m, kg).
-    pub articulated: Symmetric3,
+    pub(crate) articulated: Symmetric3,
     /// Planar articulated bias force `pᴬᵢ` (N·m about the world origin, N).
-    pub bias: Vector3<f64>,
+    pub(crate) bias: Vector3<f64>,
     /// `Uᵢ = Iᴬᵢ Sᵢ`.
-    pub u: Vector3<f64>,
+    pub(crate) u: Vector3<f64>,
     /// `1 / Dᵢ`, `Dᵢ = Sᵢᵀ Iᴬᵢ Sᵢ` the articulated joint inertia.
-    pub d_inv: f64,
+    pub(crate) d_inv: f64,
     /// `uᵢ = τᵢ − Sᵢᵀ pᴬᵢ` (N·m, N).
-    pub u_scalar: f64,
+    pub(crate) u_scalar: f64,
     /// Planar acceleration of the body, gravity included as a base acceleration (rad/s²,
     /// m/s² at the world origin).
-    pub acceleration: Vector3<f64>,
+    pub(crate) acceleration: Vector3<f64>,
 }
 
 /// A symmetric 3×3 planar inertia acting on a motion `(ω, v₁, v₂)` and giving a force
 /// `(τ, f₁, f₂)`, stored as its upper triangle (kg·m², kg·m, kg).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Symmetric3 {
+pub(crate) struct Symmetric3 {
     /// `τ` per `ω` (kg·m²).
-    pub ww: f64,
+    pub(crate) ww: f64,
     /// `τ` per `v₁`, equal to `f₁` per `ω` (kg·m).
-    pub wx: f64,
+    pub(crate) wx: f64,
     /// `τ` per `v₂`, equal to `f₂` per `ω` (kg·m).
-    pub wy: f64,
+    pub(crate) wy: f64,
     /// `f₁` per `v₁` (kg).
-    pub xx: f64,
+    pub(crate) xx: f64,
     /// `f₁` per `v₂`, equal to `f₂` per `v₁` (kg).
-    pub xy: f64,
+    pub(crate) xy: f64,
     /// `f₂` per `v₂` (kg).
-    pub yy: f64,
+    pub(crate) yy: f64,
 }
 
 impl Symmetric3 {
     /// The force `I m` of the motion `m`.
     #[inline(always)]
-    pub fn mul(&self, m: &Vector3<f64>) -> Vector3<f64> {
+    pub(crate) fn mul(&self, m: &Vector3<f64>) -> Vector3<f64> {
         Vector3::new(
             self.ww * m.x + self.wx * m.y + self.wy * m.z,
             self.wx * m.x + self.xx * m.y + self.xy * m.z,
@@ -107,7 +107,7 @@ impl Symmetric3 {
     }
     /// The force `I (0, x, y)` of a translation.
     #[inline(always)]
-    pub fn mul_linear(&self, x: f64, y: f64) -> Vector3<f64> {
+    pub(crate) fn mul_linear(&self, x: f64, y: f64) -> Vector3<f64> {
         Vector3::new(
             self.wx * x + self.wy * y,
             self.xx * x + self.xy * y,
@@ -118,7 +118,7 @@ impl Symmetric3 {
 
 impl PlanarAbaWork {
     /// Buffers for `nv` joints.
-    pub fn new(nv: usize) -> Self {
+    pub(crate) fn new(nv: usize) -> Self {
         Self { joints: vec![PlanarJointWork::default(); nv] }
     }
 }

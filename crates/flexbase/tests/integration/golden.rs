@@ -28,8 +28,8 @@ fn check_model(model: &Model, fixture: &str) {
             (vec_of(&case["q"]), vec_of(&case["v"]), vec_of(&case["a"]), vec_of(&case["tau"]));
         let n = model.dof();
         forward_kinematics(model, &mut data, &q);
-        let p = data.frame_positions[frame];
-        let r = data.frame_rotations[frame];
+        let p = data.frame_positions()[frame];
+        let r = data.frame_rotations()[frame];
         for i in 0..3 {
             assert_close(
                 &format!("case {c} frame position {i}"),
@@ -50,7 +50,7 @@ fn check_model(model: &Model, fixture: &str) {
             for i in 0..3 {
                 assert_close(
                     &format!("case {c} joint {k} position"),
-                    data.joint_positions[k][i],
+                    data.joint_positions()[k][i],
                     jp[i].as_f64().unwrap(),
                     TOL,
                 );

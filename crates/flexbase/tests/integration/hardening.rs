@@ -545,7 +545,7 @@ fn a_10000_link_chain_does_not_overflow_the_stack() {
     let q = DVector::zeros(3);
     flexbase::kinematics::forward_kinematics(&model, &mut data, &q);
     let last = model.frame_index("l9999").unwrap();
-    let p = data.frame_positions[last];
+    let p = data.frame_positions()[last];
     assert!((p.x - 100.0).abs() < 1e-9 && p.y.abs() < 1e-9, "{p}");
 }
 

@@ -101,9 +101,9 @@ fn frame_jacobian_matches_finite_differences_of_kinematics() {
                 for i in 0..n {
                     let e = unit(n, i) * H;
                     forward_kinematics(&model, &mut data, &(&q + &e));
-                    let (pp, rp) = (data.frame_positions[f], data.frame_rotations[f]);
+                    let (pp, rp) = (data.frame_positions()[f], data.frame_rotations()[f]);
                     forward_kinematics(&model, &mut data, &(&q - &e));
-                    let (pm, rm) = (data.frame_positions[f], data.frame_rotations[f]);
+                    let (pm, rm) = (data.frame_positions()[f], data.frame_rotations()[f]);
                     let lin = (pp - pm) / (2.0 * H);
                     let ang = log_rotation(&(rp * rm.transpose())) / (2.0 * H);
                     worst = worst.max((jac.fixed_view::<3, 1>(0, i) - lin).amax());
@@ -220,7 +220,7 @@ fn kinetic_energy_matches_body_by_body_sum() {
         for (q, v, _) in states(&model, 9) {
             let pose = |data: &mut Data, q: &DVector<f64>| {
                 forward_kinematics(&model, data, q);
-                (data.joint_rotations.clone(), data.joint_positions.clone())
+                (data.joint_rotations().to_vec(), data.joint_positions().to_vec())
             };
             let (rp, pp) = pose(&mut data, &(&q + &v * H));
             let (rm, pm) = pose(&mut data, &(&q - &v * H));
@@ -449,8 +449,8 @@ fn snapshot(
     let mut out: Vec<f64> = Vec::new();
     forward_kinematics(model, data, q);
     for f in 0..model.frames().len() {
-        out.extend(data.frame_positions[f].iter());
-        out.extend(data.frame_rotations[f].iter());
+        out.extend(data.frame_positions()[f].iter());
+        out.extend(data.frame_rotations()[f].iter());
         out.extend(frame_jacobian(model, data, f).iter());
     }
     out.extend(gravity_torques(model, data).iter());
@@ -459,9 +459,9 @@ fn snapshot(
     out.extend(rnea(model, data, q, v, a).iter());
     out.extend(nonlinear_effects(model, data, q, v).iter());
     out.extend(mass_matrix(model, data, q).iter());
-    let tau = data.tau.clone();
+    let tau = data.tau().clone();
     out.extend(forward_dynamics(model, data, q, v, &tau).unwrap().iter());
-    out.extend(data.mass_factor.iter());
+    out.extend(data.mass_factor().iter());
     out.into_iter().map(f64::to_bits).collect()
 }
 

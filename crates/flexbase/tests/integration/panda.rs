@@ -79,9 +79,10 @@ fn urdf_kinematics_match_the_modified_dh_table() {
                 );
             }
             t *= Translation3::new(0.0, 0.0, FLANGE);
-            let dp = (data.frame_positions[flange] - t.translation.vector).amax();
-            let dr = (data.frame_rotations[flange] - t.rotation.to_rotation_matrix().into_inner())
-                .amax();
+            let dp = (data.frame_positions()[flange] - t.translation.vector).amax();
+            let dr = (data.frame_rotations()[flange]
+                - t.rotation.to_rotation_matrix().into_inner())
+            .amax();
             assert!(
                 dp < 1e-12 && dr < 1e-12,
                 "{} θ = {theta}: Δp {dp:e} m, ΔR {dr:e}",

@@ -56,10 +56,10 @@ fn check_planar(model: &Model, seed: u64) -> f64 {
         // The 6-D body velocities and accelerations the general path leaves.
         for i in 0..n {
             for (x, y) in [
-                (planar.velocities[i].angular, general.velocities[i].angular),
-                (planar.velocities[i].linear, general.velocities[i].linear),
-                (planar.accelerations[i].angular, general.accelerations[i].angular),
-                (planar.accelerations[i].linear, general.accelerations[i].linear),
+                (planar.velocities()[i].angular, general.velocities()[i].angular),
+                (planar.velocities()[i].linear, general.velocities()[i].linear),
+                (planar.accelerations()[i].angular, general.accelerations()[i].angular),
+                (planar.accelerations()[i].linear, general.accelerations()[i].linear),
             ] {
                 let e = (x - y).amax() / y.amax().max(1.0);
                 assert!(e <= 1e-11, "{}: body {i} motion differs by {e:e}", model.name());
@@ -325,7 +325,7 @@ impl Reference {
         frame_jacobian(model, &mut self.data, task.frame());
         gravity_torques(model, &mut self.data);
         task.evaluate(&self.data, target, &mut self.eval);
-        let forces = self.eval.gradient.rows(0, m) - self.data.gravity_torques.rows(0, m);
+        let forces = self.eval.gradient.rows(0, m) - self.data.gravity_torques().rows(0, m);
         model.base_stiffness().clone().cholesky().unwrap().solve(&forces)
     }
     /// `H_0 = K_b + H_g − H_c` (m×m) at the configuration of the last [`Reference::map`].
@@ -376,7 +376,7 @@ fn planar_controller_case(
     // A tool axis whose world direction at q = 0 has at least half its length in the plane.
     let tool_axis = loop {
         let a = rng.unit_vector();
-        let r = data.frame_rotations[frame] * a;
+        let r = data.frame_rotations()[frame] * a;
         if (r - n * n.dot(&r)).norm() > 0.5 {
             break a;
         }
@@ -503,7 +503,7 @@ fn the_controllers_in_plane_evaluation_equals_the_3d_one() {
                     let next = reference.map(&model, &task, &x, &theta, &target);
                     let (data, eval) = (&mut reference.data, &reference.eval);
                     let jm = eval.jacobian.columns(m, n);
-                    let expected_tau = data.gravity_torques.rows(m, n)
+                    let expected_tau = data.gravity_torques().rows(m, n)
                         - eval.gradient.rows(m, n)
                         - jm.transpose() * (task.damping() * (jm * &theta_dot));
                     let scale = expected_tau.amax().max(1.0);

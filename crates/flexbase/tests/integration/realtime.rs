@@ -225,7 +225,7 @@ fn fixed_base_gravity(model: &Model, theta: &DVector<f64>) -> DVector<f64> {
     let mut data = Data::new(model);
     forward_kinematics(model, &mut data, &q);
     gravity_torques(model, &mut data);
-    data.gravity_torques.rows(m, theta.len()).into_owned()
+    data.gravity_torques().rows(m, theta.len()).into_owned()
 }
 
 #[test]
