@@ -67,6 +67,10 @@ pub fn build(spec: &ScenarioSpec, dir: Option<&Path>) -> Result<Scenario, Failur
             }
             .load()?
         }
+        // `ModelRef` is non-exhaustive: a way of naming a model this CLI does not know.
+        other => {
+            return Err(Failure::input(format!("`model`: unsupported model reference {other:?}")))
+        }
     };
     spec.build(model).input_context(|| "scenario".to_string())
 }

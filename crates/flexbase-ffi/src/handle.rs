@@ -98,6 +98,8 @@ fn load_model(spec: &ScenarioSpec, dir: Option<&str>) -> Result<Model, (Flexbase
                     .map_err(|e| config_error(format!("model file `{label}`: {e}")))
             }
         }
+        // `ModelRef` is non-exhaustive: a way of naming a model this library does not know.
+        other => Err(config_error(format!("`model`: unsupported model reference {other:?}"))),
     }
 }
 

@@ -45,6 +45,10 @@ fn build(spec: &ScenarioSpec, dir: Option<&Path>) -> PyResult<Scenario> {
             let overlay = overlay.map(|o| rel(&o));
             load_model_path(&rel(&path).to_string_lossy(), overlay.as_deref())?
         }
+        // `ModelRef` is non-exhaustive: a way of naming a model these bindings do not know.
+        other => {
+            return Err(errors::input("model", format!("unsupported model reference {other:?}")))
+        }
     };
     spec.build(model).map_err(|e| errors::input("scenario", e))
 }
@@ -435,10 +439,7 @@ impl PyScenario {
     /// "rk4" or "semi_implicit_euler".
     #[getter]
     fn integrator(&self) -> &'static str {
-        match self.inner.settings.integrator {
-            Integrator::Rk4 => "rk4",
-            Integrator::SemiImplicitEuler => "semi_implicit_euler",
-        }
+        self.inner.settings.integrator.name()
     }
     /// The frame the external wrench acts at (plant frame name).
     #[getter]

@@ -23,6 +23,7 @@ use crate::Model;
 
 /// The measurement a design is for.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Measurement {
     /// Base deflection, with the noise per base coordinate (m, rad).
     Base {

@@ -12,6 +12,7 @@ use crate::model::{JointKind, Model};
 
 /// The shape of the estimated `K_b`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum StiffnessStructure {
     /// Every entry of the symmetric matrix (m(m+1)/2 unknowns): couplings included.
     #[default]

@@ -110,6 +110,7 @@ pub(crate) fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
 
 /// Where the scenario's model comes from.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum ModelRef {
     /// A built-in model name (`paper`).
     Builtin(String),

@@ -9,6 +9,7 @@ use super::{invalid, ScenarioError};
 /// A matrix given as a diagonal list or as rows.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(untagged)]
+#[non_exhaustive]
 pub enum RawMatrix {
     /// Diagonal entries.
     Diagonal(Vec<f64>),

@@ -31,12 +31,24 @@ pub use trace::Trace;
 
 /// Fixed-step integrator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[non_exhaustive]
 pub enum Integrator {
     /// Classic 4th-order Runge–Kutta.
     #[default]
     Rk4,
     /// Semi-implicit (symplectic) Euler: velocity first, then position.
     SemiImplicitEuler,
+}
+
+impl Integrator {
+    /// The name of the scenario file's `simulation.integrator`: `rk4` or
+    /// `semi_implicit_euler` (as in [`RunSummary`]).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Integrator::Rk4 => "rk4",
+            Integrator::SemiImplicitEuler => "semi_implicit_euler",
+        }
+    }
 }
 
 /// When the controller is evaluated.

@@ -3,6 +3,7 @@
 
 /// The time shape `s(t)` of a [`Signal`] (dimensionless, 0 before the start).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Shape {
     /// `s = 0` (the signal is its offset).
     Constant,

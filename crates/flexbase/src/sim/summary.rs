@@ -6,7 +6,7 @@ use nalgebra::DVector;
 use serde::Serialize;
 
 use crate::controller::{ControllerSettings, Estimator, Iterations, Variant};
-use crate::sim::{ControlMode, Integrator, SimulationSettings, Trace};
+use crate::sim::{ControlMode, SimulationSettings, Trace};
 
 /// A finished run's summary. Serialises to the `summary.json` run object without
 /// `wall_time_s` and `real_time_factor`, which the caller measures. Non-finite values are
@@ -112,10 +112,7 @@ impl RunSummary {
             settings: RunSettings {
                 duration: settings.duration,
                 step: settings.step,
-                integrator: match settings.integrator {
-                    Integrator::Rk4 => "rk4",
-                    Integrator::SemiImplicitEuler => "semi_implicit_euler",
-                },
+                integrator: settings.integrator.name(),
                 control: match settings.control {
                     ControlMode::Continuous => "continuous".to_string(),
                     ControlMode::Sampled { rate } => format!("sampled at {rate} Hz"),

@@ -489,6 +489,7 @@ fn planned_postures_carry_more_information_and_predict_the_fit_uncertainty() {
                 let y = synth::tool_poses(&model, &chosen, 1e-4, Some(1e-4), 3).unwrap();
                 tool_fit::fit(&model, &params, &chosen, &y, &ToolFitSettings::default())
             }
+            other => panic!("no synthetic fit for {other:?}"),
         }
         .unwrap();
         let s = fit.covariance.reduced_chi2.sqrt();

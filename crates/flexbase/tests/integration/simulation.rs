@@ -102,6 +102,7 @@ fn shipped_scenarios_parse_and_build() {
                 }
                 .unwrap_or_else(|e| panic!("{}: {file}: {e}", path.display()))
             }
+            other => panic!("{}: unsupported model reference {other:?}", path.display()),
         };
         spec.build(model).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
