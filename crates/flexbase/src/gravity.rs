@@ -8,7 +8,7 @@ use crate::model::{JointKind, Model};
 
 /// The gravity potential energy `V_g = −Σ m_k gᵀ c_k` (J), zero with every centre of mass
 /// at the world origin. Reads the last [`crate::forward_kinematics`]; also stored in
-/// `data.potential_energy`.
+/// [`Data::potential_energy`].
 pub fn potential_energy(model: &Model, data: &mut Data) -> f64 {
     ensure_first_moments(model, data);
     let g = model.gravity();
@@ -19,7 +19,7 @@ pub fn potential_energy(model: &Model, data: &mut Data) -> f64 {
 
 /// The gravity torques `g(q) = (∂V_g/∂q)ᵀ` (N·m, N): the joint torques that hold the
 /// chain still against gravity. Reads the last [`crate::forward_kinematics`]; written to
-/// `data.gravity_torques`.
+/// [`Data::gravity_torques`].
 ///
 /// For joint j with world axis a_j through p_j, and M_j, H_j the mass and first moment
 /// of its subtree: revolute `g_j = −gᵀ(a_j × (H_j − M_j p_j))`, prismatic `g_j = −M_j gᵀa_j`.

@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use crate::data::{Data, Jacobian};
 use crate::model::{JointKind, Model};
 
-/// Fills `data.jacobian` (6×nv) with the Jacobian of frame `frame`: rows 0–2 map q̇ to the
+/// Fills [`Data::jacobian`] (6×nv) with the Jacobian of frame `frame`: rows 0–2 map q̇ to the
 /// linear velocity of the frame origin (m/s), rows 3–5 to the angular velocity (rad/s),
 /// both in world axes. Reads the placements of the last [`crate::forward_kinematics`].
 ///

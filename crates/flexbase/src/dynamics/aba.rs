@@ -41,8 +41,8 @@ use crate::spatial::{Motion, SpatialInertia};
 /// Joint accelerations `q̈ = M(q)⁻¹ (τ − h(q, q̇))` (rad/s², m/s²) for joint torques `tau`
 /// (N·m, N) by the articulated-body algorithm; the same result as
 /// [`crate::forward_dynamics`] to round-off, without forming M. Runs the joint placements
-/// of [`crate::forward_kinematics`] itself (not the named frames). Result in `data.ddq`;
-/// `data.velocities` and `data.accelerations` hold the bodies' spatial velocities and
+/// of [`crate::forward_kinematics`] itself (not the named frames). Result in [`Data::ddq`];
+/// [`Data::velocities`] and [`Data::accelerations`] hold the bodies' spatial velocities and
 /// accelerations (gravity included as a base acceleration) on return. A planar model
 /// ([`Model::plane_normal`]) runs the planar recursion of [`crate::dynamics::planar_aba`],
 /// with the same results to round-off (its work buffers are internal to [`Data`]).
@@ -123,12 +123,12 @@ fn planar<'d>(
     Ok(&data.ddq)
 }
 
-/// [`aba`] when only the accelerations are wanted: `data.ddq` as [`aba`] leaves it, but
+/// [`aba`] when only the accelerations are wanted: [`Data::ddq`] as [`aba`] leaves it, but
 /// for a planar model ([`Model::plane_normal`]) the joint placements are computed in the
 /// plane from `q` alone — one `sin_cos` per revolute joint and 2-D offsets, no 3×3
 /// products — and **neither the 3-D placements in `data` (`joint_rotations`,
 /// `joint_positions`, `joint_axes`) nor the 6-D body velocities and accelerations
-/// (`data.velocities`, `data.accelerations`) are updated**. Other models run [`aba`],
+/// ([`Data::velocities`], [`Data::accelerations`]) are updated**. Other models run [`aba`],
 /// which updates them all. The simulator's intermediate RK4 stages use it; results equal
 /// [`aba`]'s to round-off.
 ///

@@ -9,7 +9,7 @@ use crate::model::Model;
 /// The joint-space mass matrix `M(q)` (kg, kg·m, kg·m²), full and symmetric, by the
 /// composite rigid-body algorithm. Updates the joint placements of
 /// [`crate::forward_kinematics`] itself (not the named frames). Result in
-/// `data.mass_matrix`.
+/// [`Data::mass_matrix`].
 #[track_caller]
 pub fn mass_matrix<'d>(model: &Model, data: &'d mut Data, q: &DVector<f64>) -> &'d DMatrix<f64> {
     joint_kinematics(model, data, q);

@@ -7,8 +7,8 @@ use crate::model::Model;
 use crate::spatial::Motion;
 
 /// The kinetic energy `½ q̇ᵀ M(q) q̇` (J), from the bodies' spatial velocities. Reads the
-/// last [`crate::forward_kinematics`]; writes `data.velocities` and
-/// `data.kinetic_energy`.
+/// last [`crate::forward_kinematics`]; writes [`Data::velocities`] and
+/// [`Data::kinetic_energy`].
 #[track_caller]
 pub fn kinetic_energy(model: &Model, data: &mut Data, v: &DVector<f64>) -> f64 {
     crate::kinematics::ensure_dynamics_quantities(model, data);

@@ -24,7 +24,7 @@ pub enum DynamicsError {
 
 /// Joint accelerations `q̈ = M⁻¹(τ − h)` (rad/s², m/s²) for joint torques `tau`. Computes
 /// M by CRBA and h by RNEA with one shared forward-kinematics pass, factors M in place
-/// (`data.mass_factor`) and solves. Result in `data.ddq`.
+/// ([`Data::mass_factor`]) and solves. Result in [`Data::ddq`].
 ///
 /// # Errors
 /// [`DynamicsError::SingularMassMatrix`] if M is not numerically positive definite.

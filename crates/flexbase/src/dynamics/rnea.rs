@@ -10,7 +10,7 @@ use crate::spatial::Motion;
 /// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` (N·m, N) by the recursive
 /// Newton–Euler algorithm; gravity enters as an upward acceleration of the world. Runs
 /// the joint placements of [`crate::forward_kinematics`] itself (not the named frames).
-/// Result in `data.tau`.
+/// Result in [`Data::tau`].
 ///
 /// ```
 /// use flexbase::{builtin, Data, rnea};
@@ -79,7 +79,7 @@ pub(crate) fn rnea_after_kinematics(
 }
 
 /// The nonlinear effects `h(q, q̇) = C(q, q̇) q̇ + g(q)` (N·m, N): RNEA with q̈ = 0.
-/// Result in `data.nonlinear_effects`.
+/// Result in [`Data::nonlinear_effects`].
 #[track_caller]
 pub fn nonlinear_effects<'d>(
     model: &Model,
