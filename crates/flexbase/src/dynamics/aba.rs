@@ -41,11 +41,11 @@ use crate::spatial::{Motion, SpatialInertia};
 /// Joint accelerations `q̈ = M(q)⁻¹ (τ − h(q, q̇))` (rad/s², m/s²) for joint torques `tau`
 /// (N·m, N) by the articulated-body algorithm; the same result as
 /// [`crate::forward_dynamics`] to round-off, without forming M. Runs the joint placements
-/// of [`crate::forward_kinematics`] itself (not the named frames). Result in `data.ddq`;
-/// `data.velocities` and `data.accelerations` hold the bodies' spatial velocities and
+/// of [`crate::forward_kinematics`] itself (not the named frames). Result in [`Data::ddq`];
+/// [`Data::velocities`] and [`Data::accelerations`] hold the bodies' spatial velocities and
 /// accelerations (gravity included as a base acceleration) on return. A planar model
 /// ([`Model::plane_normal`]) runs the planar recursion of [`crate::dynamics::planar_aba`],
-/// with the same results to round-off (its work buffers are `data.aba.planar`).
+/// with the same results to round-off (its work buffers are internal to [`Data`]).
 ///
 /// ```
 /// use flexbase::{aba, builtin, forward_dynamics, Data};
@@ -123,12 +123,12 @@ fn planar<'d>(
     Ok(&data.ddq)
 }
 
-/// [`aba`] when only the accelerations are wanted: `data.ddq` as [`aba`] leaves it, but
+/// [`aba`] when only the accelerations are wanted: [`Data::ddq`] as [`aba`] leaves it, but
 /// for a planar model ([`Model::plane_normal`]) the joint placements are computed in the
 /// plane from `q` alone — one `sin_cos` per revolute joint and 2-D offsets, no 3×3
 /// products — and **neither the 3-D placements in `data` (`joint_rotations`,
 /// `joint_positions`, `joint_axes`) nor the 6-D body velocities and accelerations
-/// (`data.velocities`, `data.accelerations`) are updated**. Other models run [`aba`],
+/// ([`Data::velocities`], [`Data::accelerations`]) are updated**. Other models run [`aba`],
 /// which updates them all. The simulator's intermediate RK4 stages use it; results equal
 /// [`aba`]'s to round-off.
 ///
@@ -370,33 +370,33 @@ fn recursion(
 
 /// Work buffers of [`aba`], one entry per joint, sized by [`Data::new`].
 #[derive(Clone, Debug)]
-pub struct AbaWork {
+pub(crate) struct AbaWork {
     /// Articulated-body inertia `Iᴬᵢ` about the world origin, world axes, rows and columns
     /// ordered (angular, linear) as [`Motion`] (kg·m², kg·m, kg).
-    pub articulated: Vec<Matrix6<f64>>,
+    pub(crate) articulated: Vec<Matrix6<f64>>,
     /// Articulated bias force `pᴬᵢ` (N·m about the world origin, N).
-    pub bias: Vec<Vector6<f64>>,
+    pub(crate) bias: Vec<Vector6<f64>>,
     /// Velocity-product acceleration `cᵢ = v_λ × Sᵢ q̇ᵢ` (rad/s², m/s²).
-    pub bias_acceleration: Vec<Vector6<f64>>,
+    pub(crate) bias_acceleration: Vec<Vector6<f64>>,
     /// `Uᵢ = Iᴬᵢ Sᵢ`.
-    pub u: Vec<Vector6<f64>>,
+    pub(crate) u: Vec<Vector6<f64>>,
     /// `1 / Dᵢ`, `Dᵢ = Sᵢᵀ Iᴬᵢ Sᵢ` the articulated joint inertia.
-    pub d_inv: Vec<f64>,
+    pub(crate) d_inv: Vec<f64>,
     /// `uᵢ = τᵢ − Sᵢᵀ pᴬᵢ` (N·m, N).
-    pub u_scalar: Vec<f64>,
+    pub(crate) u_scalar: Vec<f64>,
     /// Whether `cᵢ` is exactly zero (a root joint, or a prismatic joint on a parent that
     /// does not rotate), so that `Iᴬᵢ cᵢ` is skipped.
-    pub c_zero: Vec<bool>,
+    pub(crate) c_zero: Vec<bool>,
     /// Whether `Iᴬᵢ` and `pᴬᵢ` hold a value yet in this call (a massive body, or a
     /// massless one after its first child).
-    pub filled: Vec<bool>,
+    pub(crate) filled: Vec<bool>,
     /// Buffers of the planar path, used instead of the above for a planar model.
-    pub planar: PlanarAbaWork,
+    pub(crate) planar: PlanarAbaWork,
 }
 
 impl AbaWork {
     /// Buffers for `nv` joints.
-    pub fn new(nv: usize) -> Self {
+    pub(crate) fn new(nv: usize) -> Self {
         Self {
             articulated: vec![Matrix6::zeros(); nv],
             bias: vec![Vector6::zeros(); nv],
