@@ -80,7 +80,7 @@ impl TaskPotential for Horizontal {
         e.error[1] = p.y - t[1];
         let force = self.stiffness * nalgebra::Vector2::new(e.error[0], e.error[1]);
         e.potential = 0.5 * (e.error[0] * force.x + e.error[1] * force.y);
-        let jac = &d.jacobian;
+        let jac = d.jacobian();
         for c in 0..columns {
             e.jacobian[(0, c)] = jac[(0, c)];
             e.jacobian[(1, c)] = jac[(1, c)];
@@ -104,7 +104,7 @@ impl TaskPotential for Horizontal {
         // move the tool make the support test unnecessary.
         let f2 = self.stiffness * nalgebra::Vector2::new(e.error[0], e.error[1]);
         let force = Vector3::new(f2.x, f2.y, 0.0);
-        let jac = &d.jacobian;
+        let jac = d.jacobian();
         let col = |c: usize| {
             (
                 Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]),
