@@ -80,8 +80,23 @@ enum Command {
     Identify(identify::IdentifyArgs),
 }
 
+/// `FLEXBASE_SHADOW_CHECK=1` asks every controller to repeat its fast evaluation passes by
+/// the direct one (`Controller::enable_shadow_check`), which only a debug build compiles:
+/// a release build refuses the variable rather than run unchecked.
+fn shadow_check_available() -> Result<(), Failure> {
+    let asked = std::env::var_os("FLEXBASE_SHADOW_CHECK").is_some_and(|v| v == "1");
+    if asked && !cfg!(debug_assertions) {
+        return Err(Failure::input(
+            "FLEXBASE_SHADOW_CHECK=1: the shadow check is compiled only into debug builds \
+             (`cargo run` without `--release`); unset it to run this release build",
+        ));
+    }
+    Ok(())
+}
+
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
+    shadow_check_available()?;
     match cli.command {
         Command::Inspect(args) => inspect::run(&args),
         Command::Torque(args) => torque::run(&args),

@@ -1728,3 +1728,48 @@ fn a_study_samples_plants_from_an_identified_covariance() {
         &["/nonexistent/identify.json"],
     );
 }
+
+/// `FLEXBASE_SHADOW_CHECK=1` (issue 16): the test build of the binary (debug assertions on)
+/// runs a Panda simulation with every fast evaluation pass repeated by the direct one, and
+/// its summary equals the unchecked run's (the check only compares). A release build
+/// refuses the variable with exit code 2 (not testable from this debug build).
+#[test]
+fn the_shadow_check_runs_a_simulation_through_the_binary() {
+    let dir = temp_dir("shadow");
+    let text = std::fs::read_to_string(scenario_file("panda6_reach_proposed.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 0.3")
+        .replace("\"../models/", &format!("\"{}/", model_file("").trim_end_matches('/')));
+    assert!(text.contains("duration = 0.3"), "the scenario's duration line moved");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let mut summaries = Vec::new();
+    for shadow in ["1", "0"] {
+        let out_dir = dir.join(format!("out-{shadow}"));
+        let out = Command::new(env!("CARGO_BIN_EXE_flexbase"))
+            .args(["simulate", scenario.to_str().unwrap(), "--out", out_dir.to_str().unwrap()])
+            .env("FLEXBASE_SHADOW_CHECK", shadow)
+            .output()
+            .unwrap();
+        let err = stderr(&out);
+        if cfg!(debug_assertions) || shadow == "0" {
+            assert_eq!(out.status.code(), Some(0), "shadow {shadow}: {err}");
+            summaries.push(std::fs::read_to_string(out_dir.join("summary.json")).unwrap());
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{err}");
+            assert!(err.contains("FLEXBASE_SHADOW_CHECK=1"), "{err}");
+        }
+    }
+    if summaries.len() == 2 {
+        let strip = |s: &str| {
+            let mut v: Value = serde_json::from_str(s).unwrap();
+            v.as_object_mut().unwrap().retain(|k, _| k == "runs");
+            for run in v["runs"].as_array_mut().unwrap() {
+                run.as_object_mut().unwrap().retain(|k, _| !k.contains("time") && k != "wall");
+            }
+            v
+        };
+        assert_eq!(strip(&summaries[0]), strip(&summaries[1]));
+    }
+}

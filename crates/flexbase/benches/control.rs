@@ -37,6 +37,28 @@
 //! | plant RK4 step, paper model (planar) | 7,049 | | |
 //! | closed-loop step, paper simulation 1 (`closed_loop`) | 14,037 | | |
 //!
+//! **Session of 2026-12-16, third (issue 16: one evaluation abstraction, the law, limiter and
+//! fault policy as parts, user-defined tasks).** Same commands against a release build of
+//! the previous tree (ad64f79) made the same day:
+//!
+//! | call | before | after |
+//! |---|---:|---:|
+//! | control step, paper model, N = 3 | 5,328 | 5,437 (+2.0 %) |
+//! | control step, bench_1p3, N = 3 | 5,331 | 5,440 (+2.0 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,629 | 33,579 (−0.1 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 34,030 | 33,982 (−0.1 %) |
+//! | control step, bench_6p7, N = 3 | 24,741 | 24,536 (−0.8 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,444 (−1.3 %) |
+//! | control step, paper model, Newton 2 steps | 6,084 | 6,174 (+1.5 %) |
+//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,251 (+0.3 %) |
+//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,817 (+1.1 % on the built-in) |
+//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,214 (+1.1 %) |
+//!
+//! Of the paper step's +109, about 70 are the one dispatch site (callgrind: `base_forces`
+//! is now a call with a match per pass, four passes a cycle; `#[inline]` did not change
+//! it); the rest, and the gains on bench_6p7, are inlining and layout, not analysed
+//! further. All within the issue's 3 %.
+//!
 //! **Session of 2026-12-16 (issue 13, the real-time API; issue 15, the audit and the
 //! law's discontinuities).** The step now records the good cycle for the fault policy,
 //! checks the fall-back's cross-fade and the gain blends by flags, and follows the planar

@@ -20,12 +20,26 @@
 //! The [`Variant::Reference`] controller ignores the base (`x̄ ≡ 0`, identical to N = 0);
 //! the [`Variant::Ideal`] one is handed the true deflection (for comparison only).
 //!
-//! Files: this one holds [`Controller`] and its step; `settings` ([`ControllerSettings`],
-//! [`Variant`]), `error` ([`ControlError`], [`ControllerConfigError`]) and `output`
-//! ([`ControlOutput`]) its types; [`base_estimate`] and [`newton`] the estimators, `planar`
-//! the in-plane evaluation, [`task`] the task potentials, [`nullspace`], [`energy`] (the
-//! audit's power terms), [`realtime`] (the slice step, setters and fault policy) and
-//! [`assumptions`] (Assumptions 1 and 2).
+//! One cycle, part by part (each in its own file, with typed inputs and outputs):
+//!
+//! 1. the **estimate** ([`base_estimate`]: the fixed point; [`newton`]: Newton, which owns
+//!    its buffers) calls *passes*, evaluations of `T(x, θ)` at one base deflection;
+//! 2. a **pass** is computed the way the controller's [`BasePass`] says, chosen once in
+//!    [`Controller::new`] and dispatched in one place (`pass.rs`): the general 3-D
+//!    evaluation, the rigid-arm shortcut (`rigid_arm.rs`) or their in-plane versions
+//!    (`planar.rs`); what a pass computes and where it stands in its cycle are typed
+//!    (estimate or law; alone, first or later), not flags;
+//! 3. the **law** (`law.rs`) turns the evaluation at x̄ into τ and its parts;
+//! 4. the **limiter** (`limiter.rs`) applies the rate and magnitude limits;
+//! 5. on a cycle without a usable sample the **fault policy** (`fault.rs`) commands instead.
+//!
+//! This file holds [`Controller`], its construction and the step that runs the parts;
+//! `settings` ([`ControllerSettings`], [`Variant`]), `error` ([`ControlError`],
+//! [`ControllerConfigError`]) and `output` ([`ControlOutput`]) its types; [`task`] the task
+//! potentials (built-in, or a user's own: [`Task::Custom`]), [`nullspace`], [`energy`] (the
+//! audit's power terms), [`realtime`] (the slice step, setters, fall-back and the fault
+//! policy's rationale) and [`assumptions`] (Assumptions 1 and 2). `docs/controller.md`
+//! walks through the design.
 //!
 //! ```
 //! use flexbase::builtin;
