@@ -58,6 +58,7 @@ pub mod assumptions;
 pub mod base_estimate;
 pub mod energy;
 mod error;
+mod fallback;
 mod fault;
 mod law;
 mod limiter;
@@ -548,54 +549,19 @@ impl Controller {
         Ok(())
     }
 
-    /// The continuous fall-back ([`realtime`]): updates its state from this cycle's
-    /// estimate and, during a cross-fade, sets `self.x` between the law's point when the
-    /// mode last switched and this mode's goal (the fresh estimate, or 0 in fall-back).
-    /// Returns whether `self.x` was changed (the law must then be evaluated there).
+    /// The continuous fall-back ([`fallback`]) after this cycle's estimate: whether it
+    /// moved `self.x` away from the fresh estimate.
     fn update_fallback(&mut self, diag: &EstimatorDiagnostics, dt: f64) -> bool {
         let failed =
             matches!(diag.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
-        let rt = &mut self.rt;
-        if !failed && !rt.fallback_active && rt.fallback_fade >= 1.0 {
-            // The paper's law at the fresh estimate (the common case).
-            return false;
-        }
-        let leave = self.settings.divergence_ratio - self.settings.fallback_hysteresis;
-        let switch = if failed {
-            !rt.fallback_active
-        } else {
-            rt.fallback_active && !matches!(diag.contraction_estimate, Some(rho) if rho >= leave)
+        let settings = fallback::FallbackSettings {
+            divergence_ratio: self.settings.divergence_ratio,
+            hysteresis: self.settings.fallback_hysteresis,
+            blend_time: self.settings.fallback_blend_time,
         };
-        if switch {
-            rt.fallback_active = !rt.fallback_active;
-            // The last cycle's law point (the output is not yet overwritten).
-            rt.fallback_from.copy_from(&self.output.base_estimate);
-            rt.fallback_fade = 0.0;
-        }
-        let blend = self.settings.fallback_blend_time;
-        let change = if blend > 0.0 { dt / blend } else { 1.0 };
-        rt.fallback_fade = (rt.fallback_fade + change).min(1.0);
-        let c = rt.fallback_fade;
-        let changed = if rt.fallback_active {
-            // Towards x̄ = 0 (the estimate is not usable).
-            for i in 0..self.x.len() {
-                self.x[i] = if c >= 1.0 { 0.0 } else { (1.0 - c) * rt.fallback_from[i] };
-            }
-            true
-        } else if c < 1.0 {
-            for i in 0..self.x.len() {
-                self.x[i] = (1.0 - c) * rt.fallback_from[i] + c * self.x[i];
-            }
-            true
-        } else {
-            false
-        };
-        rt.fallback_weight = match (rt.fallback_active, c >= 1.0) {
-            (true, _) => c,
-            (false, false) => 1.0 - c,
-            (false, true) => 0.0,
-        };
-        changed
+        let last = &self.output.base_estimate;
+        let contraction = diag.contraction_estimate;
+        self.rt.fallback.update(&settings, failed, contraction, last, dt, &mut self.x)
     }
 
     /// `g_m(0, θ)`, the fixed-base arm's gravity torque, into the output (a pass on its own

@@ -247,12 +247,8 @@ pub(super) struct RealtimeState {
     goal_scratch: Vec<f64>,
     /// The fault policy's memory ([`super::fault::Faults`]).
     pub(super) faults: super::fault::Faults,
-    /// Continuous fall-back: in fall-back; the cross-fade's progress (1: done) since the
-    /// last switch; the reported weight; the law's base point at the switch (m).
-    pub(super) fallback_active: bool,
-    pub(super) fallback_fade: f64,
-    pub(super) fallback_weight: f64,
-    pub(super) fallback_from: DVector<f64>,
+    /// The continuous fall-back ([`super::fallback::Fallback`]).
+    pub(super) fallback: super::fallback::Fallback,
     /// A second data for g_m(0, θ) (only with `WithoutFixedBaseGravity`).
     pub(super) fixed_data: Option<Box<Data>>,
     pub(super) fixed_q: DVector<f64>,
@@ -278,10 +274,7 @@ impl RealtimeState {
             mixed: vec![0.0; (r * r).max(2 * n * n + n)],
             goal_scratch: vec![0.0; 2 * n * n + n],
             faults: super::fault::Faults::new(n),
-            fallback_active: false,
-            fallback_fade: 1.0,
-            fallback_weight: 0.0,
-            fallback_from: DVector::zeros(m),
+            fallback: super::fallback::Fallback::new(m),
             fixed_data: fixed.map(Box::new),
             fixed_q: DVector::zeros(nv),
         }
@@ -298,10 +291,7 @@ impl RealtimeState {
     /// Forgets faults, fall-back and recovery (blends keep going).
     pub(super) fn reset(&mut self) {
         self.faults.reset();
-        self.fallback_active = false;
-        self.fallback_fade = 1.0;
-        self.fallback_weight = 0.0;
-        self.fallback_from.fill(0.0);
+        self.fallback.reset();
     }
 }
 
@@ -536,8 +526,8 @@ impl Controller {
             iterations: d.iterations,
             converged: d.converged,
             saturated: self.output.saturated,
-            fallback_weight: self.rt.fallback_weight,
-            in_fallback: self.rt.fallback_active,
+            fallback_weight: self.rt.fallback.weight(),
+            in_fallback: self.rt.fallback.active(),
             blending: self.rt.blending(),
             target_near_half_turn: self.output.target_near_half_turn,
         }
@@ -575,8 +565,8 @@ impl Controller {
             iterations: 0,
             converged: false,
             saturated: self.output.saturated,
-            fallback_weight: rt.fallback_weight,
-            in_fallback: rt.fallback_active,
+            fallback_weight: rt.fallback.weight(),
+            in_fallback: rt.fallback.active(),
             blending: rt.blending(),
             target_near_half_turn: false,
         }
