@@ -69,6 +69,7 @@ mod pass;
 pub(crate) mod planar;
 pub mod realtime;
 mod rigid_arm;
+mod setters;
 mod settings;
 pub mod task;
 

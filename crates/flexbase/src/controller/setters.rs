@@ -1,0 +1,433 @@
+//! Gain and target changes between steps ([`Controller::set_target`],
+//! [`Controller::set_task_stiffness`], [`Controller::set_task_damping`],
+//! [`Controller::set_nullspace`]): validated in place (sizes, finite, SPD), nothing changed
+//! on an error, and optionally reached over a blend time by a C¹ smoothstep, advanced once
+//! per step. Allocation-free (scratch sized in [`Controller::new`]).
+
+use nalgebra::DVector;
+
+use super::task::Task;
+use super::{ControlError, Controller, ControllerConfigError, TaskPotential};
+
+/// A blend of a value from `from` to `goal` over `duration` seconds.
+#[derive(Clone, Debug)]
+pub(super) struct Blend {
+    from: Vec<f64>,
+    goal: Vec<f64>,
+    elapsed: f64,
+    duration: f64,
+    pub(super) active: bool,
+}
+
+impl Blend {
+    pub(super) fn new(len: usize) -> Self {
+        Self {
+            from: vec![0.0; len],
+            goal: vec![0.0; len],
+            elapsed: 0.0,
+            duration: 0.0,
+            active: false,
+        }
+    }
+
+    /// Starts a blend from `current` to `goal` (both of the blend's length).
+    pub(super) fn start(&mut self, current: &[f64], goal: &[f64], duration: f64) {
+        self.from.copy_from_slice(current);
+        self.goal.copy_from_slice(goal);
+        self.elapsed = 0.0;
+        self.duration = duration;
+        self.active = duration > 0.0;
+    }
+
+    /// Advances by `dt` and returns the blend fraction in [0, 1] (C¹ smoothstep); ends the
+    /// blend at 1.
+    pub(super) fn advance(&mut self, dt: f64) -> f64 {
+        if !self.active {
+            return 1.0;
+        }
+        self.elapsed += dt;
+        let u = (self.elapsed / self.duration).clamp(0.0, 1.0);
+        if u >= 1.0 {
+            self.active = false;
+            return 1.0;
+        }
+        u * u * (3.0 - 2.0 * u)
+    }
+
+    /// `out = (1 − s)·from + s·goal`.
+    pub(super) fn mix(&self, s: f64, out: &mut [f64]) {
+        for ((o, a), b) in out.iter_mut().zip(&self.from).zip(&self.goal) {
+            *o = if s >= 1.0 { *b } else { (1.0 - s) * a + s * b };
+        }
+    }
+}
+
+/// Whether the symmetric `r×r` column-major `a` is positive definite (`semi`: positive
+/// semi-definite to `1e-12·max|a|`), by a Cholesky factorisation in `work` (r·r); finite and
+/// symmetric to `1e-12·max|a|`. Allocation-free.
+fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64]) -> bool {
+    if a.len() != r * r || a.iter().any(|v| !v.is_finite()) {
+        return false;
+    }
+    let scale = a.iter().fold(0.0_f64, |s, v| s.max(v.abs())).max(1e-300);
+    for j in 0..r {
+        for i in 0..r {
+            if (a[j * r + i] - a[i * r + j]).abs() > 1e-12 * scale {
+                return false;
+            }
+        }
+    }
+    let shift = if semi { 1e-12 * scale } else { 0.0 };
+    let w = &mut work[..r * r];
+    w.copy_from_slice(a);
+    for j in 0..r {
+        let mut d = w[j * r + j] + shift;
+        for k in 0..j {
+            d -= w[k * r + j] * w[k * r + j];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let l = d.sqrt();
+        w[j * r + j] = l;
+        for i in j + 1..r {
+            let mut s = w[j * r + i];
+            for k in 0..j {
+                s -= w[k * r + i] * w[k * r + j];
+            }
+            w[j * r + i] = s / l;
+        }
+    }
+    true
+}
+
+fn check_blend_time(setting: &'static str, blend_time: f64) -> Result<(), ControllerConfigError> {
+    if blend_time.is_finite() && blend_time >= 0.0 {
+        Ok(())
+    } else {
+        Err(ControllerConfigError::InvalidSetting {
+            setting,
+            value: blend_time,
+            reason: "blend time must be finite and non-negative (s)",
+        })
+    }
+}
+
+impl Controller {
+    /// The stored target (task coordinates): the last one given, or where a
+    /// [`Controller::set_target`] blend is now; `None` before any.
+    pub fn stored_target(&self) -> Option<&[f64]> {
+        self.rt.has_target.then_some(&self.rt.target[..])
+    }
+
+    /// Sets the stored target (task coordinates, as [`Controller::step`]) that steps without
+    /// a target use, reached over `blend_time` (s) by a C¹ smoothstep from the current stored
+    /// target (linear in position and angle, normalised-linear in the quaternion of a pose
+    /// target); `blend_time = 0`, or no stored target yet, sets it at once. Allocation-free.
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite value or a non-unit quaternion (`target`), or a blend
+    /// time that is not finite and non-negative (`blend_time`); nothing is changed then.
+    pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> Result<(), ControlError> {
+        self.check_target(target)?;
+        let len = target.len();
+        if !(blend_time.is_finite() && blend_time >= 0.0) {
+            return Err(ControlError::NonFiniteInput { input: "blend_time" });
+        }
+        if !self.rt.has_target || blend_time == 0.0 {
+            self.rt.target.copy_from_slice(target);
+            self.rt.has_target = true;
+            self.rt.target_blend.active = false;
+            return Ok(());
+        }
+        let rt = &mut self.rt;
+        let mut goal = [0.0; 8];
+        goal[..len].copy_from_slice(target);
+        if let Task::Pose(_) = self.task {
+            // The shorter way round: q and −q are the same orientation.
+            let dot: f64 = (3..7).map(|i| rt.target[i] * goal[i]).sum();
+            if dot < 0.0 {
+                goal[3..7].iter_mut().for_each(|v| *v = -*v);
+            }
+        }
+        let current = std::mem::take(&mut rt.target);
+        rt.target_blend.start(&current, &goal[..len], blend_time);
+        rt.target = current;
+        Ok(())
+    }
+
+    /// Sets the task stiffness `K_d` (r×r column-major; N/m, N·m/rad; planar and position
+    /// tasks 3×3, the pose task 6×6 block-diagonal translational then rotational), reached
+    /// over `blend_time` (s) by a smoothstep blend (a convex combination of SPD matrices stays
+    /// SPD). Validated in place: symmetric positive definite and finite. Allocation-free.
+    /// A blend makes the controller's potential time-varying: the passivity storage and the
+    /// simulator's energy audit do not account for it.
+    ///
+    /// # Errors
+    /// The wrong size, not SPD, or a bad blend time; nothing is changed then.
+    pub fn set_task_stiffness(
+        &mut self,
+        stiffness: &[f64],
+        blend_time: f64,
+    ) -> Result<(), ControllerConfigError> {
+        self.check_builtin_gains()?;
+        let r = self.task.dim();
+        self.check_gain("task stiffness", stiffness, r, false, blend_time)?;
+        if let Task::Pose(_) = self.task {
+            for j in 0..6 {
+                for i in 0..6 {
+                    if (i < 3) != (j < 3) && stiffness[j * 6 + i] != 0.0 {
+                        return Err(ControllerConfigError::InvalidSetting {
+                            setting: "task stiffness",
+                            value: stiffness[j * 6 + i],
+                            reason: "the pose task's stiffness is block-diagonal (translational, rotational): off-diagonal blocks must be 0",
+                        });
+                    }
+                }
+            }
+        }
+        let rt = &mut self.rt;
+        let mut current = std::mem::take(&mut rt.mixed);
+        read_task_stiffness(&self.task, &mut current[..r * r]);
+        rt.stiffness_blend.start(&current[..r * r], stiffness, blend_time);
+        rt.mixed = current;
+        if blend_time == 0.0 {
+            write_task_stiffness(&mut self.task, stiffness);
+        }
+        Ok(())
+    }
+
+    /// Sets the task damping `D_d` (r×r column-major; N·s/m, N·m·s/rad), over `blend_time`
+    /// (s) as [`Controller::set_task_stiffness`]. Validated in place: symmetric positive
+    /// definite and finite. Allocation-free.
+    ///
+    /// # Errors
+    /// The wrong size, not SPD, or a bad blend time; nothing is changed then.
+    pub fn set_task_damping(
+        &mut self,
+        damping: &[f64],
+        blend_time: f64,
+    ) -> Result<(), ControllerConfigError> {
+        self.check_builtin_gains()?;
+        let r = self.task.dim();
+        self.check_gain("task damping", damping, r, false, blend_time)?;
+        let rt = &mut self.rt;
+        let mut current = std::mem::take(&mut rt.mixed);
+        current[..r * r].copy_from_slice(&self.task.damping().as_slice()[..r * r]);
+        rt.damping_blend.start(&current[..r * r], damping, blend_time);
+        rt.mixed = current;
+        if blend_time == 0.0 {
+            if let Some(d) = task_damping_mut(&mut self.task) {
+                d.as_mut_slice().copy_from_slice(damping);
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets the null-space potential ([`super::nullspace`]): `K_n` (n×n column-major, SPD;
+    /// N·m/rad), `D_n` (n×n, positive semi-definite; N·m·s/rad) and the posture `θ_n` (n;
+    /// rad), over `blend_time` (s) as [`Controller::set_task_stiffness`]. A controller built
+    /// without one gets one, blended in from zero gains at the new posture. Allocation-free.
+    ///
+    /// # Errors
+    /// Wrong sizes, `K_n` not SPD, `D_n` not PSD, a non-finite posture or a bad blend time;
+    /// nothing is changed then.
+    pub fn set_nullspace(
+        &mut self,
+        stiffness: &[f64],
+        damping: &[f64],
+        posture: &[f64],
+        blend_time: f64,
+    ) -> Result<(), ControllerConfigError> {
+        let n = self.model.arm_dof();
+        self.check_gain("nullspace stiffness", stiffness, n, false, blend_time)?;
+        self.check_gain("nullspace damping", damping, n, true, blend_time)?;
+        if posture.len() != n {
+            return Err(ControllerConfigError::WrongLimitLength {
+                setting: "nullspace posture",
+                expected: n,
+                got: posture.len(),
+            });
+        }
+        if let Some((joint, &value)) = posture.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ControllerConfigError::InvalidLimit {
+                setting: "nullspace posture",
+                joint,
+                value,
+            });
+        }
+        let nn = n * n;
+        let len = 2 * nn + n;
+        let rt = &mut self.rt;
+        let (mut current, mut goal) =
+            (std::mem::take(&mut rt.mixed), std::mem::take(&mut rt.goal_scratch));
+        match &self.settings.nullspace {
+            Some(ns) => {
+                current[..nn].copy_from_slice(ns.stiffness.as_slice());
+                current[nn..2 * nn].copy_from_slice(ns.damping.as_slice());
+                current[2 * nn..len].copy_from_slice(ns.posture.as_slice());
+            }
+            None => {
+                current[..2 * nn].fill(0.0);
+                current[2 * nn..len].copy_from_slice(posture);
+            }
+        }
+        goal[..nn].copy_from_slice(stiffness);
+        goal[nn..2 * nn].copy_from_slice(damping);
+        goal[2 * nn..len].copy_from_slice(posture);
+        rt.nullspace_blend.start(&current[..len], &goal[..len], blend_time);
+        rt.mixed = current;
+        rt.goal_scratch = goal;
+        if self.settings.nullspace.is_none() {
+            // The spare sized at construction: no allocation here.
+            let mut spare = std::mem::replace(&mut self.nullspace_spare, empty_nullspace());
+            spare.stiffness.fill(0.0);
+            spare.damping.fill(0.0);
+            spare.posture.as_mut_slice().copy_from_slice(posture);
+            self.settings.nullspace = Some(spare);
+        }
+        if blend_time == 0.0 {
+            self.apply_nullspace_mix(1.0);
+        }
+        Ok(())
+    }
+
+    /// Validates an r×r gain in place (`semi`: PSD instead of SPD) and a blend time.
+    fn check_gain(
+        &mut self,
+        what: &'static str,
+        a: &[f64],
+        r: usize,
+        semi: bool,
+        blend_time: f64,
+    ) -> Result<(), ControllerConfigError> {
+        check_blend_time(what, blend_time)?;
+        if a.len() != r * r {
+            return Err(ControllerConfigError::WrongSize {
+                what,
+                expected: r,
+                rows: a.len(),
+                cols: 1,
+            });
+        }
+        if !is_spd_in_place(a, r, semi, &mut self.rt.check) {
+            return Err(ControllerConfigError::NotPositiveDefinite { what });
+        }
+        Ok(())
+    }
+
+    /// A custom task owns its gains: the setters refuse them.
+    fn check_builtin_gains(&self) -> Result<(), ControllerConfigError> {
+        match &self.task {
+            Task::Custom(t) => Err(ControllerConfigError::CustomTaskGains { task: t.name() }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Advances the gain blends by `dt` and writes the blended gains into the task and the
+    /// null-space potential.
+    #[inline]
+    pub(super) fn advance_gain_blends(&mut self, dt: f64) {
+        if self.rt.gain_blending() {
+            self.advance_active_gain_blends(dt);
+        }
+    }
+
+    #[inline(never)]
+    fn advance_active_gain_blends(&mut self, dt: f64) {
+        let r = self.task.dim();
+        if self.rt.stiffness_blend.active {
+            let s = self.rt.stiffness_blend.advance(dt);
+            let mut mixed = std::mem::take(&mut self.rt.mixed);
+            self.rt.stiffness_blend.mix(s, &mut mixed[..r * r]);
+            write_task_stiffness(&mut self.task, &mixed[..r * r]);
+            self.rt.mixed = mixed;
+        }
+        if self.rt.damping_blend.active {
+            let s = self.rt.damping_blend.advance(dt);
+            if let Some(d) = task_damping_mut(&mut self.task) {
+                self.rt.damping_blend.mix(s, d.as_mut_slice());
+            }
+        }
+        if self.rt.nullspace_blend.active {
+            let s = self.rt.nullspace_blend.advance(dt);
+            self.apply_nullspace_mix(s);
+        }
+    }
+
+    fn apply_nullspace_mix(&mut self, s: f64) {
+        let Some(ns) = self.settings.nullspace.as_mut() else { return };
+        let n = ns.posture.len();
+        let nn = n * n;
+        let mut mixed = std::mem::take(&mut self.rt.mixed);
+        self.rt.nullspace_blend.mix(s, &mut mixed[..2 * nn + n]);
+        ns.stiffness.as_mut_slice().copy_from_slice(&mixed[..nn]);
+        ns.damping.as_mut_slice().copy_from_slice(&mixed[nn..2 * nn]);
+        ns.posture.as_mut_slice().copy_from_slice(&mixed[2 * nn..2 * nn + n]);
+        self.rt.mixed = mixed;
+        if s >= 1.0 {
+            self.rt.nullspace_blend.active = false;
+        }
+    }
+}
+
+/// A null-space potential of no size (no allocation).
+pub(super) fn empty_nullspace() -> super::NullSpacePotential {
+    super::NullSpacePotential {
+        stiffness: nalgebra::DMatrix::zeros(0, 0),
+        damping: nalgebra::DMatrix::zeros(0, 0),
+        posture: DVector::zeros(0),
+    }
+}
+
+pub(super) fn normalize_quaternion(q: &mut [f64]) {
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm > 0.0 && norm.is_finite() {
+        q.iter_mut().for_each(|v| *v /= norm);
+    }
+}
+
+/// The task stiffness as r×r column-major into `out`.
+fn read_task_stiffness(task: &Task, out: &mut [f64]) {
+    match task {
+        Task::Custom(_) => {}
+        Task::Planar(t) => out.copy_from_slice(t.stiffness.as_slice()),
+        Task::Position(t) => out.copy_from_slice(t.stiffness.as_slice()),
+        Task::Pose(t) => {
+            out.fill(0.0);
+            for j in 0..3 {
+                for i in 0..3 {
+                    out[j * 6 + i] = t.translational_stiffness[(i, j)];
+                    out[(j + 3) * 6 + i + 3] = t.rotational_stiffness[(i, j)];
+                }
+            }
+        }
+    }
+}
+
+/// Writes an r×r column-major stiffness into the task (the pose task's diagonal blocks).
+fn write_task_stiffness(task: &mut Task, k: &[f64]) {
+    match task {
+        Task::Custom(_) => {}
+        Task::Planar(t) => t.stiffness.as_mut_slice().copy_from_slice(k),
+        Task::Position(t) => t.stiffness.as_mut_slice().copy_from_slice(k),
+        Task::Pose(t) => {
+            for j in 0..3 {
+                for i in 0..3 {
+                    t.translational_stiffness[(i, j)] = k[j * 6 + i];
+                    t.rotational_stiffness[(i, j)] = k[(j + 3) * 6 + i + 3];
+                }
+            }
+        }
+    }
+}
+
+/// The built-in task's damping (a custom task owns its gains: `None`).
+fn task_damping_mut(task: &mut Task) -> Option<&mut nalgebra::DMatrix<f64>> {
+    match task {
+        Task::Planar(t) => Some(&mut t.damping),
+        Task::Position(t) => Some(&mut t.damping),
+        Task::Pose(t) => Some(&mut t.damping),
+        _ => None,
+    }
+}
