@@ -43,18 +43,19 @@
 //!
 //! | call | before | after |
 //! |---|---:|---:|
-//! | control step, paper model, N = 3 | 5,328 | 5,437 (+2.0 %) |
-//! | control step, bench_1p3, N = 3 | 5,331 | 5,440 (+2.0 %) |
-//! | control step, bench_6p7, pose task, N = 5 | 33,629 | 33,579 (−0.1 %) |
-//! | control step, panda_6dof, pose task, N = 5 | 34,030 | 33,982 (−0.1 %) |
-//! | control step, bench_6p7, N = 3 | 24,741 | 24,536 (−0.8 %) |
-//! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,444 (−1.3 %) |
-//! | control step, paper model, Newton 2 steps | 6,084 | 6,174 (+1.5 %) |
-//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,251 (+0.3 %) |
-//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,817 (+1.1 % on the built-in) |
-//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,214 (+1.1 %) |
+//! | control step, paper model, N = 3 | 5,328 | 5,453 (+2.3 %) |
+//! | control step, bench_1p3, N = 3 | 5,331 | 5,456 (+2.3 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,629 | 33,555 (−0.2 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 34,030 | 33,946 (−0.2 %) |
+//! | control step, bench_6p7, N = 3 | 24,741 | 24,607 (−0.5 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,532 (−1.0 %) |
+//! | control step, paper model, Newton 2 steps | 6,084 | 6,202 (+1.9 %) |
+//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,267 (+0.5 %) |
+//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,910 (+1.1 % on the built-in) |
+//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,305 (+1.1 %) |
+//! | control step, bench_6p7, Newton 2 steps, `CustomTask` | | 30,806 (+0.9 %) |
 //!
-//! Of the paper step's +109, about 70 are the one dispatch site (callgrind: `base_forces`
+//! Of the paper step's +125, about 70 are the one dispatch site (callgrind: `base_forces`
 //! is now a call with a match per pass, four passes a cycle; `#[inline]` did not change
 //! it); the rest, and the gains on bench_6p7, are inlining and layout, not analysed
 //! further. All within the 3 %.

@@ -56,6 +56,14 @@ impl Fallback {
         self.weight
     }
 
+    /// Whether a cycle whose estimate did not fail (`failed` false) leaves everything as
+    /// it is: not in fall-back and no cross-fade running (the common case, checked inline
+    /// before [`Fallback::update`]).
+    #[inline]
+    pub(super) fn idle(&self, failed: bool) -> bool {
+        !failed && !self.active && self.fade >= 1.0
+    }
+
     /// One cycle: from whether the estimate `failed` and its contraction estimate, the
     /// last cycle's law point `last` and the period `dt` (s), updates the state and, during
     /// a cross-fade or in fall-back, overwrites `x` (the fresh estimate) with the law's base
@@ -69,7 +77,7 @@ impl Fallback {
         dt: f64,
         x: &mut DVector<f64>,
     ) -> bool {
-        if !failed && !self.active && self.fade >= 1.0 {
+        if self.idle(failed) {
             // The paper's law at the fresh estimate (the common case).
             return false;
         }

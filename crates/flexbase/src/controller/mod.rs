@@ -552,9 +552,13 @@ impl Controller {
 
     /// The continuous fall-back ([`fallback`]) after this cycle's estimate: whether it
     /// moved `self.x` away from the fresh estimate.
+    #[inline]
     fn update_fallback(&mut self, diag: &EstimatorDiagnostics, dt: f64) -> bool {
         let failed =
             matches!(diag.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
+        if self.rt.fallback.idle(failed) {
+            return false;
+        }
         let settings = fallback::FallbackSettings {
             divergence_ratio: self.settings.divergence_ratio,
             hysteresis: self.settings.fallback_hysteresis,
