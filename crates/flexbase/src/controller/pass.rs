@@ -312,7 +312,12 @@ impl Shadow {
 fn agree(pass: BasePass, q: &DVector<f64>, what: &str, a: &[f64], b: &[f64]) {
     let scale = a.iter().chain(b).fold(1.0_f64, |s, v| s.max(v.abs()));
     let angles = q.iter().fold(1.0_f64, |s, v| s.max(v.abs()));
-    let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    // NaN on one side only is a disagreement (f64::max would skip it).
+    let worst = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| if x.is_nan() != y.is_nan() { f64::INFINITY } else { (x - y).abs() })
+        .fold(0.0, f64::max);
     assert!(
         worst <= 1e-9 * scale * angles,
         "shadow check: the {} pass's {what} differs from the direct pass's by {worst:e} \

@@ -636,6 +636,34 @@ impl CustomTask {
     }
 }
 
+impl CustomTask {
+    /// After the user's evaluation: buffers of another size than the controller gave it
+    /// (a broken contract) are replaced by ones of the right size full of NaN, so the step
+    /// reports [`super::ControlError::NonFiniteOutput`] and the fault policy commands,
+    /// instead of an out-of-bounds panic later (this allocates, on that error only).
+    #[cold]
+    fn repair(shape: (usize, usize), eval: &mut TaskEvaluation) {
+        let (r, dof) = shape;
+        *eval = TaskEvaluation::new(r, dof);
+        eval.error.fill(f64::NAN);
+        eval.jacobian.fill(f64::NAN);
+        eval.gradient.fill(f64::NAN);
+        eval.potential = f64::NAN;
+    }
+
+    #[inline]
+    fn check_shape(&self, shape: (usize, usize), eval: &mut TaskEvaluation) {
+        let (r, dof) = shape;
+        let kept = eval.error.len() == r
+            && eval.gradient.len() == dof
+            && eval.jacobian.nrows() == r
+            && eval.jacobian.ncols() == dof;
+        if !kept {
+            Self::repair(shape, eval);
+        }
+    }
+}
+
 impl std::fmt::Debug for CustomTask {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CustomTask")
@@ -705,6 +733,12 @@ impl TaskPotential for Task {
         eval: &mut TaskEvaluation,
         columns: usize,
     ) {
+        if let Task::Custom(t) = self {
+            let shape = (eval.error.len(), eval.gradient.len());
+            t.potential.evaluate_columns(data, target, eval, columns);
+            t.check_shape(shape, eval);
+            return;
+        }
         self.inner().evaluate_columns(data, target, eval, columns)
     }
     fn potential_hessian(
@@ -715,6 +749,16 @@ impl TaskPotential for Task {
         dof: usize,
         out: &mut DMatrix<f64>,
     ) {
+        if let Task::Custom(t) = self {
+            // A resized `out` (a broken contract) becomes NaN of the right size: Newton
+            // then falls back to the fixed point (`NewtonFallback::NonFinite`).
+            let shape = out.shape();
+            t.potential.potential_hessian(data, target, eval, dof, out);
+            if out.shape() != shape {
+                *out = DMatrix::from_element(shape.0, shape.1, f64::NAN);
+            }
+            return;
+        }
         self.inner().potential_hessian(data, target, eval, dof, out)
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {

@@ -315,3 +315,108 @@ fn bad_custom_tasks_and_gain_changes_are_refused_by_name() {
         assert_eq!(err, ControllerConfigError::CustomTaskGains { task: "horizontal" });
     }
 }
+
+/// A custom task that breaks the contract by resizing its buffers does not panic the step:
+/// the step reports a non-finite output and the fault policy commands (holding the last
+/// good torque), and Newton falls back to the fixed point when the Hessian is resized.
+#[test]
+fn a_custom_task_that_resizes_its_buffers_is_a_fault_not_a_panic() {
+    use flexbase::controller::ControlError;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    struct Resizing(Horizontal, AtomicBool);
+    impl TaskPotential for Resizing {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn target_len(&self) -> usize {
+            2
+        }
+        fn frame(&self) -> usize {
+            self.0.frame
+        }
+        fn target_at(&self, data: &Data, out: &mut [f64]) {
+            self.0.target_at(data, out)
+        }
+        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
+            self.0.evaluate_columns(d, t, e, c);
+            if self.1.load(Ordering::Relaxed) {
+                e.error = DVector::zeros(5);
+            }
+        }
+        fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
+            self.0.target_power(e, t, r)
+        }
+        fn potential_hessian(
+            &self,
+            _d: &Data,
+            _t: &[f64],
+            _e: &TaskEvaluation,
+            _dof: usize,
+            out: &mut DMatrix<f64>,
+        ) {
+            *out = DMatrix::zeros(1, 1);
+        }
+        fn damping(&self) -> &DMatrix<f64> {
+            &self.0.damping
+        }
+    }
+    let model = panda_mobile_3dof();
+    let task = Resizing(
+        Horizontal {
+            frame: tool(&model),
+            stiffness: Matrix2::identity() * 300.0,
+            damping: DMatrix::identity(2, 2) * 20.0,
+        },
+        AtomicBool::new(false),
+    );
+    let broken = std::sync::Arc::new(task);
+    struct Shared(std::sync::Arc<Resizing>);
+    impl TaskPotential for Shared {
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn target_len(&self) -> usize {
+            self.0.target_len()
+        }
+        fn frame(&self) -> usize {
+            self.0.frame()
+        }
+        fn target_at(&self, data: &Data, out: &mut [f64]) {
+            self.0.target_at(data, out)
+        }
+        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
+            self.0.evaluate_columns(d, t, e, c)
+        }
+        fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
+            self.0.target_power(e, t, r)
+        }
+        fn potential_hessian(
+            &self,
+            d: &Data,
+            t: &[f64],
+            e: &TaskEvaluation,
+            dof: usize,
+            out: &mut DMatrix<f64>,
+        ) {
+            self.0.potential_hessian(d, t, e, dof, out)
+        }
+        fn damping(&self) -> &DMatrix<f64> {
+            self.0.damping()
+        }
+    }
+    let settings =
+        ControllerSettings { estimator: Estimator::Newton { steps: 2 }, ..Default::default() };
+    let task = Task::Custom(CustomTask::new("resizing", Shared(broken.clone())));
+    let mut c = Controller::new(model.clone(), task, settings).unwrap();
+    let theta = ready(&model);
+    let goal = c.target_at(&theta);
+    let zero = DVector::zeros(model.arm_dof());
+    // The resized Hessian: Newton falls back to the fixed point, the step succeeds.
+    let good = c.step(&theta, &zero, &goal, None).unwrap().clone();
+    assert!(good.diagnostics.newton_fallback.is_some(), "{:?}", good.diagnostics);
+    // The resized evaluation: a fault, the last good torque held, no panic.
+    broken.1.store(true, Ordering::Relaxed);
+    let err = c.step(&theta, &zero, &goal, None).unwrap_err();
+    assert_eq!(err, ControlError::NonFiniteOutput);
+    assert_eq!(c.output().tau, good.tau, "the default policy holds the last good torque");
+}
