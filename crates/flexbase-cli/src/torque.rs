@@ -1,9 +1,10 @@
 //! `flexbase torque SCENARIO --theta … [--theta-dot …] [--target …] [--base-deflection …]
 //! [--variant …] [--iterations N] [--estimator fixed_point|newton] [--newton-steps N]
+//! [--base-pass NAME]
 //! [--json]`: one control step of the scenario's controller.
 
 use flexbase::controller::{
-    Controller, ControllerSettings, Estimator, Iterations, TaskPotential, Variant,
+    BasePass, Controller, ControllerSettings, Estimator, Iterations, TaskPotential, Variant,
 };
 use nalgebra::DVector;
 use serde_json::json;
@@ -46,6 +47,11 @@ pub struct TorqueArgs {
     /// `estimator = "newton"`; default the scenario's, else 2).
     #[arg(long = "newton-steps")]
     pub newton_steps: Option<usize>,
+    /// The evaluation strategy instead of the fastest that applies: direct_3d,
+    /// rigid_arm_3d, planar or planar_rigid_arm (the torques agree to rounding; for
+    /// comparison).
+    #[arg(long = "base-pass")]
+    pub base_pass: Option<String>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -91,6 +97,14 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
     settings.estimator = estimator(args, settings.estimator)?;
     let mut controller = Controller::new(base.model().clone(), base.task().clone(), settings)
         .input_context(|| "controller settings".to_string())?;
+    if let Some(name) = &args.base_pass {
+        let pass = BasePass::from_name(name).ok_or_else(|| {
+            Failure::input(format!(
+                "--base-pass: `{name}` is not direct_3d, rigid_arm_3d, planar or planar_rigid_arm"
+            ))
+        })?;
+        controller.set_base_pass(pass).map_err(|e| Failure::input(format!("--base-pass: {e}")))?;
+    }
     let model = controller.model().clone();
     let (m, n) = (model.base_dof(), model.arm_dof());
     let theta = joint_vector("--theta", Some(&args.theta), n)?;
@@ -134,6 +148,7 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "task_error": v(&out.task_error),
             "status": d.status.name(),
             "estimator": controller.settings().estimator.name(),
+            "base_pass": controller.base_pass().name(),
             "newton_fallback": d.newton_fallback.map(|f| f.name()),
             "error_bound": d.error_bound,
             "singular_jacobian": d.singular_jacobian,
@@ -170,6 +185,7 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             Estimator::Newton { steps } => println!("estimator             Newton, {steps} steps"),
             other => println!("estimator             {}", other.name()),
         }
+        println!("base pass             {}", controller.base_pass().name());
         if let Some(f) = d.newton_fallback {
             println!("newton fallback       {} (fixed point used)", f.name());
         }

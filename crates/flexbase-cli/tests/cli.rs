@@ -1773,3 +1773,33 @@ fn the_shadow_check_runs_a_simulation_through_the_binary() {
         assert_eq!(strip(&summaries[0]), strip(&summaries[1]));
     }
 }
+
+/// `torque --base-pass` (issue 16): every pass that applies gives the same torques to
+/// rounding and names itself in `base_pass`; an unknown name or a pass that does not apply
+/// is an input error naming the flag and the passes that do.
+#[test]
+fn torque_base_pass_picks_the_evaluation_and_refuses_what_does_not_apply() {
+    let default = json_ok(&["torque", "paper", "--theta=-0.49,1.74,1.9", "--json"]);
+    assert_eq!(default["base_pass"], "planar_rigid_arm");
+    let tau = |v: &Value| -> Vec<f64> {
+        v["tau"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect()
+    };
+    let reference = tau(&default);
+    for pass in ["direct_3d", "rigid_arm_3d", "planar", "planar_rigid_arm"] {
+        let v =
+            json_ok(&["torque", "paper", "--theta=-0.49,1.74,1.9", "--base-pass", pass, "--json"]);
+        assert_eq!(v["base_pass"], pass);
+        for (a, b) in tau(&v).iter().zip(&reference) {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{pass}: {a} vs {b}");
+        }
+    }
+    fails_with_input_error(
+        &["torque", "paper", "--theta=-0.49,1.74,1.9", "--base-pass", "bogus"],
+        &["--base-pass", "`bogus`", "direct_3d"],
+    );
+    let panda = scenario_file("panda6_reach_proposed.toml");
+    fails_with_input_error(
+        &["torque", &panda, "--theta=0,-0.785,0,-2.356,0,1.571,0.785", "--base-pass", "planar"],
+        &["--base-pass", "`planar` does not apply", "direct_3d, rigid_arm_3d"],
+    );
+}

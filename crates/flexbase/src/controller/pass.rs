@@ -59,6 +59,11 @@ impl BasePass {
         }
     }
 
+    /// The pass named `name` ([`BasePass::name`]), or `None`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        BasePass::ALL.into_iter().find(|p| p.name() == name)
+    }
+
     /// Whether the pass works in the model's plane (Newton's Hessian then takes the
     /// in-plane formulas too).
     pub fn in_plane(&self) -> bool {
