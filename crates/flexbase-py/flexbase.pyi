@@ -319,6 +319,17 @@ class Controller:
     def reset(self) -> None:
         """Forget the warm-start state."""
     @property
+    def base_pass(self) -> Literal["direct_3d", "rigid_arm_3d", "planar", "planar_rigid_arm"]:
+        """The evaluation strategy (default the fastest that applies; the torques agree
+        to rounding). Settable; ValueError when unknown or not applicable."""
+    @base_pass.setter
+    def base_pass(
+        self, name: Literal["direct_3d", "rigid_arm_3d", "planar", "planar_rigid_arm"]
+    ) -> None: ...
+    @property
+    def applicable_passes(self) -> List[str]:
+        """The evaluation strategies that apply to this model and task."""
+    @property
     def variant(self) -> Variant: ...
     @property
     def iterations(self) -> int: ...

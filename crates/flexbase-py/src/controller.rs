@@ -4,11 +4,12 @@
 use std::time::Instant;
 
 use flexbase::controller::{
-    ControlError, ControlOutput, Controller, EstimatorDiagnostics, Iterations, TaskPotential,
-    Variant,
+    BasePass, ControlError, ControlOutput, Controller, EstimatorDiagnostics, Iterations,
+    TaskPotential, Variant,
 };
 use nalgebra::DVector;
 use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -304,6 +305,28 @@ impl PyController {
         self.inner.reset();
     }
 
+    /// The evaluation strategy: "direct_3d", "rigid_arm_3d", "planar" or
+    /// "planar_rigid_arm" (default the fastest that applies; the torques agree to rounding).
+    #[getter]
+    fn base_pass(&self) -> &'static str {
+        self.inner.base_pass().name()
+    }
+    /// Picks the evaluation strategy by name; ValueError when unknown or when it does not
+    /// apply to this model and task (the message names those that do).
+    #[setter]
+    fn set_base_pass(&mut self, name: &str) -> PyResult<()> {
+        let pass = BasePass::from_name(name).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "base_pass: `{name}` is not direct_3d, rigid_arm_3d, planar or planar_rigid_arm"
+            ))
+        })?;
+        self.inner.set_base_pass(pass).map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))
+    }
+    /// The evaluation strategies that apply to this model and task.
+    #[getter]
+    fn applicable_passes(&self) -> Vec<&'static str> {
+        self.inner.applicable_passes().iter().map(BasePass::name).collect()
+    }
     /// "proposed", "reference" or "ideal".
     #[getter]
     fn variant(&self) -> &'static str {

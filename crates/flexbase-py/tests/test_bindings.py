@@ -181,3 +181,25 @@ def test_run_failure_raises_run_error():
     with pytest.raises(flexbase.RunError):
         flexbase.simulate(s)
     assert issubclass(flexbase.RunError, RuntimeError)
+
+
+def test_base_pass_picks_the_evaluation_and_refuses_what_does_not_apply(repo):
+    """Issue 16: every evaluation strategy gives the same torques to rounding; an unknown
+    or inapplicable one is a ValueError naming those that apply."""
+    c = flexbase.Controller("paper")
+    assert c.base_pass == "planar_rigid_arm"
+    assert c.applicable_passes == ["direct_3d", "rigid_arm_3d", "planar", "planar_rigid_arm"]
+    theta = flexbase.PAPER_INITIAL_POSTURE
+    reference = c.step(theta, [0.1, -0.2, 0.3]).tau
+    for name in c.applicable_passes:
+        other = flexbase.Controller("paper")
+        other.base_pass = name
+        assert other.base_pass == name
+        tau = other.step(theta, [0.1, -0.2, 0.3]).tau
+        assert np.allclose(tau, reference, rtol=1e-12, atol=1e-12), name
+    with pytest.raises(ValueError, match="`bogus` is not direct_3d"):
+        c.base_pass = "bogus"
+    panda = flexbase.Controller(str(repo / "scenarios" / "panda6_reach_proposed.toml"))
+    assert panda.applicable_passes == ["direct_3d", "rigid_arm_3d"]
+    with pytest.raises(ValueError, match="does not apply"):
+        panda.base_pass = "planar"
