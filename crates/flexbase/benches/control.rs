@@ -51,9 +51,9 @@
 //! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,532 (−1.0 %) |
 //! | control step, paper model, Newton 2 steps | 6,084 | 6,202 (+1.9 %) |
 //! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,267 (+0.5 %) |
-//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,910 (+1.1 % on the built-in) |
-//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,305 (+1.1 %) |
-//! | control step, bench_6p7, Newton 2 steps, `CustomTask` | | 30,806 (+0.9 %) |
+//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,981 (+1.3 % on the built-in) |
+//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,382 (+1.3 %) |
+//! | control step, bench_6p7, Newton 2 steps, `CustomTask` | | 30,905 (+1.2 %) |
 //!
 //! Of the paper step's +125, about 70 are the one dispatch site (callgrind: `base_forces`
 //! is now a call with a match per pass, four passes a cycle; `#[inline]` did not change

@@ -11,8 +11,8 @@
 //! Usage: `control_calls <paper|bench_1p3|bench_6p7|panda_6dof> <control|plant|closed_loop> <iterations>
 //! [ESTIMATOR]`; the control step uses N = 3 (N = 5 on bench_6p7 and panda_6dof, with the pose task), or
 //! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps); a
-//! `+custom` suffix (e.g. `fixed:5+custom`) wraps the task in a [`CustomTask`] that delegates
-//! every call to the built-in one, which measures what a user-defined task costs.
+//! `+custom` suffix (e.g. `fixed:5+custom`) wraps the built-in task in a [`CustomTask`],
+//! which measures what the indirection of a user-defined task costs.
 //! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
 
 #[path = "../benches/support/bench_models.rs"]
@@ -24,53 +24,10 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use control_setups::{control_setup_with, ControlSetup, PlantRk4};
-use flexbase::controller::{
-    Controller, CustomTask, Estimator, Task, TaskEvaluation, TaskPotential,
-};
+use flexbase::controller::{Controller, CustomTask, Estimator, Task};
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
-use flexbase::{Data, Model};
-use nalgebra::DMatrix;
-
-/// A user-defined task that delegates to a built-in one (the cost of the indirection).
-struct Delegate(Task);
-
-impl TaskPotential for Delegate {
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn target_len(&self) -> usize {
-        self.0.target_len()
-    }
-    fn frame(&self) -> usize {
-        self.0.frame()
-    }
-    fn target_at(&self, data: &Data, out: &mut [f64]) {
-        self.0.target_at(data, out)
-    }
-    fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, columns: usize) {
-        self.0.evaluate_columns(d, t, e, columns)
-    }
-    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
-        self.0.target_power(eval, target, rate)
-    }
-    fn potential_hessian(
-        &self,
-        d: &Data,
-        t: &[f64],
-        e: &TaskEvaluation,
-        dof: usize,
-        out: &mut DMatrix<f64>,
-    ) {
-        self.0.potential_hessian(d, t, e, dof, out)
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        self.0.damping()
-    }
-    fn stiffness(&self) -> Option<DMatrix<f64>> {
-        self.0.stiffness()
-    }
-}
+use flexbase::Model;
 
 #[inline(never)]
 fn call_control(s: &mut ControlSetup) {
@@ -133,7 +90,8 @@ fn main() -> ExitCode {
             let mut s = control_setup_with(&args[1], model, n, estimator);
             if custom {
                 let c = &s.controller;
-                let task = Task::Custom(CustomTask::new("delegate", Delegate(c.task().clone())));
+                // The built-in task behind the custom indirection (a Task is a TaskPotential).
+                let task = Task::Custom(CustomTask::new("delegate", c.task().clone()));
                 let settings = c.settings().clone();
                 s.controller = Controller::new(c.model().clone(), task, settings).unwrap();
             }

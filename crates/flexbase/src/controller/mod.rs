@@ -175,6 +175,22 @@ pub struct Controller {
     shadow: Option<Box<pass::Shadow>>,
 }
 
+/// A task gain (`what`) must be r×r and symmetric positive definite.
+fn check_task_gain(
+    what: &'static str,
+    k: &DMatrix<f64>,
+    r: usize,
+) -> Result<(), ControllerConfigError> {
+    if k.nrows() != r || k.ncols() != r {
+        let (rows, cols) = k.shape();
+        return Err(ControllerConfigError::WrongSize { what, expected: r, rows, cols });
+    }
+    if !is_spd(k) {
+        return Err(ControllerConfigError::NotPositiveDefinite { what });
+    }
+    Ok(())
+}
+
 fn is_spd(m: &DMatrix<f64>) -> bool {
     let n = m.nrows();
     if m.ncols() != n || m.iter().any(|v| !v.is_finite()) {
@@ -217,30 +233,9 @@ impl Controller {
             }
         }
         if let Some(k) = task.stiffness() {
-            if k.nrows() != r || k.ncols() != r {
-                return Err(ControllerConfigError::WrongSize {
-                    what: "task stiffness",
-                    expected: r,
-                    rows: k.nrows(),
-                    cols: k.ncols(),
-                });
-            }
-            if !is_spd(&k) {
-                return Err(ControllerConfigError::NotPositiveDefinite { what: "task stiffness" });
-            }
+            check_task_gain("task stiffness", &k, r)?;
         }
-        let d = task.damping();
-        if d.nrows() != r || d.ncols() != r {
-            return Err(ControllerConfigError::WrongSize {
-                what: "task damping",
-                expected: r,
-                rows: d.nrows(),
-                cols: d.ncols(),
-            });
-        }
-        if !is_spd(d) {
-            return Err(ControllerConfigError::NotPositiveDefinite { what: "task damping" });
-        }
+        check_task_gain("task damping", task.damping(), r)?;
         if let Task::Planar(p) = &task {
             let ok = (p.axis_u.norm() - 1.0).abs() < 1e-9
                 && (p.axis_w.norm() - 1.0).abs() < 1e-9

@@ -598,7 +598,8 @@ pub enum Task {
     Custom(CustomTask),
 }
 
-/// A user-defined task potential: any [`TaskPotential`] of dimension 1 to
+/// A user-defined task potential: any [`TaskPotential`] (a built-in [`Task`] too, which
+/// is how `examples/control_calls.rs` measures the indirection) of dimension 1 to
 /// [`super::MAX_TASK_DIM`] with at most [`MAX_TARGET_LEN`] target coordinates, shared by the
 /// controller's clones (it is evaluated through `&self`).
 ///
@@ -619,6 +620,48 @@ pub enum Task {
 pub struct CustomTask {
     potential: std::sync::Arc<dyn TaskPotential + Send + Sync>,
     name: &'static str,
+}
+
+/// A shared potential is a potential (so an `Arc` the caller keeps, e.g. to change the
+/// potential's interior state between steps, can be given to [`CustomTask::new`]).
+impl<T: TaskPotential + ?Sized> TaskPotential for std::sync::Arc<T> {
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn target_len(&self) -> usize {
+        (**self).target_len()
+    }
+    fn frame(&self) -> usize {
+        (**self).frame()
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        (**self).target_at(data, out)
+    }
+    fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, columns: usize) {
+        (**self).evaluate_columns(d, t, e, columns)
+    }
+    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
+        (**self).target_power(eval, target, rate)
+    }
+    fn potential_hessian(
+        &self,
+        data: &Data,
+        target: &[f64],
+        eval: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        (**self).potential_hessian(data, target, eval, dof, out)
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        (**self).damping()
+    }
+    fn target_is_valid(&self, target: &[f64]) -> bool {
+        (**self).target_is_valid(target)
+    }
+    fn stiffness(&self) -> Option<DMatrix<f64>> {
+        (**self).stiffness()
+    }
 }
 
 /// The most target coordinates a task may have (a pose's 7, with one to spare).

@@ -1,5 +1,5 @@
-//! A user's own task potential ([`Task::Custom`], issue 16): a delegating wrapper gives the
-//! built-in task's torques bit for bit; a genuinely new potential (the tool's horizontal
+//! A user's own task potential ([`Task::Custom`], issue 16): a built-in task behind the
+//! custom indirection gives its torques bit for bit; a genuinely new potential (the tool's horizontal
 //! position only, r = 2) runs through every estimator and pass, its Hessian matches the
 //! residual's differences, and bad custom tasks are refused by name.
 
@@ -11,46 +11,6 @@ use flexbase::{Data, Model};
 use nalgebra::{DMatrix, DVector, Matrix2, Vector3};
 
 use crate::common::{panda_mobile_3dof, panda_mobile_6dof, Rng};
-
-/// A task that delegates every call to a built-in one.
-struct Delegate(Task);
-
-impl TaskPotential for Delegate {
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn target_len(&self) -> usize {
-        self.0.target_len()
-    }
-    fn frame(&self) -> usize {
-        self.0.frame()
-    }
-    fn target_at(&self, data: &Data, out: &mut [f64]) {
-        self.0.target_at(data, out)
-    }
-    fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, columns: usize) {
-        self.0.evaluate_columns(d, t, e, columns)
-    }
-    fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
-        self.0.target_power(eval, target, rate)
-    }
-    fn potential_hessian(
-        &self,
-        d: &Data,
-        t: &[f64],
-        e: &TaskEvaluation,
-        dof: usize,
-        out: &mut DMatrix<f64>,
-    ) {
-        self.0.potential_hessian(d, t, e, dof, out)
-    }
-    fn damping(&self) -> &DMatrix<f64> {
-        self.0.damping()
-    }
-    fn stiffness(&self) -> Option<DMatrix<f64>> {
-        self.0.stiffness()
-    }
-}
 
 /// The tool's horizontal position (world x, y; m) held by `V = ½eᵀK e`, height and
 /// orientation free: r = 2, written from the frame's placement and Jacobian alone.
@@ -130,6 +90,62 @@ impl TaskPotential for Horizontal {
     }
 }
 
+/// [`Horizontal`] breaking the contract on demand: another dimension, a resized error
+/// buffer (switched on between steps), a resized Hessian.
+struct Broken {
+    inner: Horizontal,
+    dim: usize,
+    resize_error: std::sync::atomic::AtomicBool,
+    resize_hessian: bool,
+}
+
+impl Broken {
+    fn new(inner: Horizontal, dim: usize) -> Self {
+        Self { inner, dim, resize_error: false.into(), resize_hessian: false }
+    }
+}
+
+impl TaskPotential for Broken {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+    fn target_len(&self) -> usize {
+        2
+    }
+    fn frame(&self) -> usize {
+        self.inner.frame
+    }
+    fn target_at(&self, data: &Data, out: &mut [f64]) {
+        self.inner.target_at(data, out)
+    }
+    fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
+        self.inner.evaluate_columns(d, t, e, c);
+        if self.resize_error.load(std::sync::atomic::Ordering::Relaxed) {
+            e.error = DVector::zeros(5);
+        }
+    }
+    fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
+        self.inner.target_power(e, t, r)
+    }
+    fn potential_hessian(
+        &self,
+        d: &Data,
+        t: &[f64],
+        e: &TaskEvaluation,
+        dof: usize,
+        out: &mut DMatrix<f64>,
+    ) {
+        if self.resize_hessian {
+            *out = DMatrix::zeros(1, 1);
+        } else {
+            self.inner.potential_hessian(d, t, e, dof, out)
+        }
+    }
+    fn damping(&self) -> &DMatrix<f64> {
+        &self.inner.damping
+    }
+}
+
 fn tool(model: &Model) -> usize {
     model.frame_index("tool").unwrap_or(model.frames().len() - 1)
 }
@@ -163,7 +179,8 @@ fn a_delegating_custom_task_equals_the_built_in_bit_for_bit() {
         stiffness: DMatrix::from_diagonal(&DVector::from_vec(vec![900.0, 700.0, 1100.0])),
         damping: DMatrix::identity(3, 3) * 30.0,
     });
-    let custom = Task::Custom(CustomTask::new("wrapped_position", Delegate(builtin.clone())));
+    // A Task is itself a TaskPotential: the built-in behind the custom indirection.
+    let custom = Task::Custom(CustomTask::new("wrapped_position", builtin.clone()));
     assert_eq!(custom.kind_name(), "wrapped_position");
     let mut rng = Rng::new(16);
     for settings in [
@@ -255,47 +272,14 @@ fn a_new_custom_potential_runs_through_every_estimator_and_pass() {
 #[test]
 fn bad_custom_tasks_and_gain_changes_are_refused_by_name() {
     let model = panda_mobile_3dof();
-    struct Wide(Horizontal, usize);
-    impl TaskPotential for Wide {
-        fn dim(&self) -> usize {
-            self.1
-        }
-        fn target_len(&self) -> usize {
-            2
-        }
-        fn frame(&self) -> usize {
-            self.0.frame
-        }
-        fn target_at(&self, data: &Data, out: &mut [f64]) {
-            self.0.target_at(data, out)
-        }
-        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
-            self.0.evaluate_columns(d, t, e, c)
-        }
-        fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
-            self.0.target_power(e, t, r)
-        }
-        fn potential_hessian(
-            &self,
-            d: &Data,
-            t: &[f64],
-            e: &TaskEvaluation,
-            dof: usize,
-            out: &mut DMatrix<f64>,
-        ) {
-            self.0.potential_hessian(d, t, e, dof, out)
-        }
-        fn damping(&self) -> &DMatrix<f64> {
-            &self.0.damping
-        }
-    }
     let part = |damping: DMatrix<f64>| Horizontal {
         frame: tool(&model),
         stiffness: Matrix2::identity() * 100.0,
         damping,
     };
     for dim in [0, 7] {
-        let task = Task::Custom(CustomTask::new("wide", Wide(part(DMatrix::identity(2, 2)), dim)));
+        let task =
+            Task::Custom(CustomTask::new("wide", Broken::new(part(DMatrix::identity(2, 2)), dim)));
         let err = Controller::new(model.clone(), task, Default::default()).unwrap_err();
         assert_eq!(
             err,
@@ -322,91 +306,23 @@ fn bad_custom_tasks_and_gain_changes_are_refused_by_name() {
 #[test]
 fn a_custom_task_that_resizes_its_buffers_is_a_fault_not_a_panic() {
     use flexbase::controller::ControlError;
-    use std::sync::atomic::{AtomicBool, Ordering};
-    struct Resizing(Horizontal, AtomicBool);
-    impl TaskPotential for Resizing {
-        fn dim(&self) -> usize {
-            2
-        }
-        fn target_len(&self) -> usize {
-            2
-        }
-        fn frame(&self) -> usize {
-            self.0.frame
-        }
-        fn target_at(&self, data: &Data, out: &mut [f64]) {
-            self.0.target_at(data, out)
-        }
-        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
-            self.0.evaluate_columns(d, t, e, c);
-            if self.1.load(Ordering::Relaxed) {
-                e.error = DVector::zeros(5);
-            }
-        }
-        fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
-            self.0.target_power(e, t, r)
-        }
-        fn potential_hessian(
-            &self,
-            _d: &Data,
-            _t: &[f64],
-            _e: &TaskEvaluation,
-            _dof: usize,
-            out: &mut DMatrix<f64>,
-        ) {
-            *out = DMatrix::zeros(1, 1);
-        }
-        fn damping(&self) -> &DMatrix<f64> {
-            &self.0.damping
-        }
-    }
+    use std::sync::atomic::Ordering;
     let model = panda_mobile_3dof();
-    let task = Resizing(
+    let mut task = Broken::new(
         Horizontal {
             frame: tool(&model),
             stiffness: Matrix2::identity() * 300.0,
             damping: DMatrix::identity(2, 2) * 20.0,
         },
-        AtomicBool::new(false),
+        2,
     );
+    task.resize_hessian = true;
+    // The test keeps a handle to break the contract between steps (an Arc of a potential
+    // is a potential).
     let broken = std::sync::Arc::new(task);
-    struct Shared(std::sync::Arc<Resizing>);
-    impl TaskPotential for Shared {
-        fn dim(&self) -> usize {
-            self.0.dim()
-        }
-        fn target_len(&self) -> usize {
-            self.0.target_len()
-        }
-        fn frame(&self) -> usize {
-            self.0.frame()
-        }
-        fn target_at(&self, data: &Data, out: &mut [f64]) {
-            self.0.target_at(data, out)
-        }
-        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
-            self.0.evaluate_columns(d, t, e, c)
-        }
-        fn target_power(&self, e: &TaskEvaluation, t: &[f64], r: &[f64]) -> f64 {
-            self.0.target_power(e, t, r)
-        }
-        fn potential_hessian(
-            &self,
-            d: &Data,
-            t: &[f64],
-            e: &TaskEvaluation,
-            dof: usize,
-            out: &mut DMatrix<f64>,
-        ) {
-            self.0.potential_hessian(d, t, e, dof, out)
-        }
-        fn damping(&self) -> &DMatrix<f64> {
-            self.0.damping()
-        }
-    }
     let settings =
         ControllerSettings { estimator: Estimator::Newton { steps: 2 }, ..Default::default() };
-    let task = Task::Custom(CustomTask::new("resizing", Shared(broken.clone())));
+    let task = Task::Custom(CustomTask::new("resizing", broken.clone()));
     let mut c = Controller::new(model.clone(), task, settings).unwrap();
     let theta = ready(&model);
     let goal = c.target_at(&theta);
@@ -415,7 +331,7 @@ fn a_custom_task_that_resizes_its_buffers_is_a_fault_not_a_panic() {
     let good = c.step(&theta, &zero, &goal, None).unwrap().clone();
     assert!(good.diagnostics.newton_fallback.is_some(), "{:?}", good.diagnostics);
     // The resized evaluation: a fault, the last good torque held, no panic.
-    broken.1.store(true, Ordering::Relaxed);
+    broken.resize_error.store(true, Ordering::Relaxed);
     let err = c.step(&theta, &zero, &goal, None).unwrap_err();
     assert_eq!(err, ControlError::NonFiniteOutput);
     assert_eq!(c.output().tau, good.tau, "the default policy holds the last good torque");
