@@ -43,22 +43,23 @@
 //!
 //! | call | before | after |
 //! |---|---:|---:|
-//! | control step, paper model, N = 3 | 5,328 | 5,453 (+2.3 %) |
-//! | control step, bench_1p3, N = 3 | 5,331 | 5,456 (+2.3 %) |
-//! | control step, bench_6p7, pose task, N = 5 | 33,629 | 33,555 (−0.2 %) |
-//! | control step, panda_6dof, pose task, N = 5 | 34,030 | 33,946 (−0.2 %) |
-//! | control step, bench_6p7, N = 3 | 24,741 | 24,607 (−0.5 %) |
-//! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,532 (−1.0 %) |
+//! | control step, paper model, N = 3 | 5,328 | 5,457 (+2.4 %) |
+//! | control step, bench_1p3, N = 3 | 5,331 | 5,460 (+2.4 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,629 | 33,185 (−1.3 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 34,030 | 33,582 (−1.3 %) |
+//! | control step, bench_6p7, N = 3 | 24,741 | 24,373 (−1.5 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,848 | 30,466 (−1.2 %) |
 //! | control step, paper model, Newton 2 steps | 6,084 | 6,202 (+1.9 %) |
-//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,267 (+0.5 %) |
-//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,981 (+1.3 % on the built-in) |
-//! | control step, panda_6dof, N = 5, `CustomTask` | | 34,382 (+1.3 %) |
-//! | control step, bench_6p7, Newton 2 steps, `CustomTask` | | 30,905 (+1.2 %) |
+//! | closed-loop step, paper simulation 1 (`closed_loop`, no audit) | 14,203 | 14,277 (+0.5 %) |
+//! | control step, bench_6p7, N = 5, task as a `CustomTask` (`fixed:5+custom`) | | 33,478 (+0.9 % on the built-in) |
+//! | control step, panda_6dof, N = 5, `CustomTask` | | 33,881 (+0.9 %) |
+//! | control step, bench_6p7, Newton 2 steps, `CustomTask` | | 30,698 (+0.8 %) |
 //!
-//! Of the paper step's +125, about 70 are the one dispatch site (callgrind: `base_forces`
+//! Of the paper step's +129, about 70 are the one dispatch site (callgrind: `base_forces`
 //! is now a call with a match per pass, four passes a cycle; `#[inline]` did not change
-//! it); the rest, and the gains on bench_6p7, are inlining and layout, not analysed
-//! further. All within the issue's 3 %.
+//! it); the rest, and the gains on the pose steps, are inlining and layout (one match
+//! per `Task::dim`/`target_len`/`frame` instead of two took 18 off the paper step and 330
+//! off bench_6p7), not analysed further. All within the issue's 3 %.
 //!
 //! **Session of 2026-12-16 (issue 13, the real-time API; issue 15, the audit and the
 //! law's discontinuities).** The step now records the good cycle for the fault policy,
@@ -107,7 +108,7 @@
 //! about 5,600, the trace row about 800 (the tool error at the true state, 34 column
 //! pushes), signals, stage bookkeeping and RK4 updates the rest.
 //!
-//! Earlier sessions: the estimate's rigid-arm shortcut in 3-D (`MovedBase`: paper N = 3
+//! Earlier sessions: the estimate's rigid-arm shortcut in 3-D (`MovedBase`, now `RigidArm`: paper N = 3
 //! 13,426 → 10,078, bench_6p7 N = 5 49,663 → 35,596), the planar ABA (an ABA after
 //! kinematics 2,680 → ~1,000 on the paper model), `aba_accelerations` for the RK4 stages,
 //! a table-driven `atan2`. With the baseline x86-64 build (no AVX2) the 6-D plant steps

@@ -144,6 +144,104 @@ fn warmed_up_control_steps_do_not_allocate() {
     }
 }
 
+/// Every evaluation pass that applies (issue 16), and a user-defined task of every
+/// dimension the law unrolls for (a built-in task behind the custom indirection, and a
+/// 1- and 2-row slice of a position task), with the fixed point and Newton.
+#[test]
+fn every_pass_and_custom_tasks_step_without_allocating() {
+    use flexbase::controller::{
+        Controller, ControllerSettings, CustomTask, Estimator, Iterations, PositionTask, Task,
+        TaskEvaluation, TaskPotential,
+    };
+    use nalgebra::DMatrix;
+    /// The first `rows` rows of a position task (x; x, y): r = 1 and 2.
+    struct Rows(PositionTask, usize, DMatrix<f64>);
+    impl TaskPotential for Rows {
+        fn dim(&self) -> usize {
+            self.1
+        }
+        fn target_len(&self) -> usize {
+            3
+        }
+        fn frame(&self) -> usize {
+            self.0.frame
+        }
+        fn target_at(&self, data: &Data, out: &mut [f64]) {
+            self.0.target_at(data, out)
+        }
+        fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, c: usize) {
+            let p = d.frame_positions()[self.0.frame];
+            e.potential = 0.0;
+            for i in 0..self.1 {
+                e.error[i] = p[i] - t[i];
+                e.potential += 0.5 * 100.0 * e.error[i] * e.error[i];
+            }
+            for col in 0..c {
+                e.gradient[col] = 0.0;
+                for i in 0..self.1 {
+                    e.jacobian[(i, col)] = d.jacobian()[(i, col)];
+                    e.gradient[col] += 100.0 * e.error[i] * d.jacobian()[(i, col)];
+                }
+            }
+        }
+        fn target_power(&self, _: &TaskEvaluation, _: &[f64], _: &[f64]) -> f64 {
+            0.0
+        }
+        fn potential_hessian(
+            &self,
+            _: &Data,
+            _: &[f64],
+            _: &TaskEvaluation,
+            dof: usize,
+            out: &mut DMatrix<f64>,
+        ) {
+            // Only the Gauss–Newton part would do for Newton; this test counts allocations.
+            out.view_mut((0, 0), (dof, dof)).fill_with_identity();
+        }
+        fn damping(&self) -> &DMatrix<f64> {
+            &self.2
+        }
+    }
+    let model = flexbase::builtin::paper_model();
+    let theta = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    let theta_dot = DVector::from_row_slice(&[0.1, -0.2, 0.3]);
+    let frame = model.frame_index("tool").unwrap();
+    let position = PositionTask {
+        frame,
+        stiffness: DMatrix::identity(3, 3) * 100.0,
+        damping: DMatrix::identity(3, 3) * 10.0,
+    };
+    let tasks = [
+        Task::Planar(flexbase::builtin::paper_task(&model)),
+        Task::Custom(CustomTask::new(
+            "planar_behind",
+            Task::Planar(flexbase::builtin::paper_task(&model)),
+        )),
+        Task::Custom(CustomTask::new("x", Rows(position.clone(), 1, DMatrix::identity(1, 1)))),
+        Task::Custom(CustomTask::new("xy", Rows(position, 2, DMatrix::identity(2, 2)))),
+    ];
+    for task in tasks {
+        for estimator in [Estimator::FixedPoint, Estimator::Newton { steps: 2 }] {
+            let settings = ControllerSettings {
+                iterations: Iterations::Fixed(3),
+                estimator,
+                ..Default::default()
+            };
+            let mut c = Controller::new(model.clone(), task.clone(), settings).unwrap();
+            let mut target = c.target_at(&theta);
+            target[0] += 0.05;
+            for pass in c.applicable_passes() {
+                c.set_base_pass(pass).unwrap();
+                let what =
+                    format!("{} task, {estimator:?}, {} pass", task.kind_name(), pass.name());
+                assert_allocation_free(&what, || {
+                    black_box(c.step(&theta, &theta_dot, &target, None).unwrap());
+                });
+            }
+        }
+    }
+}
+
 #[test]
 fn warmed_up_control_steps_with_torque_limits_do_not_allocate() {
     use flexbase::controller::{Controller, ControllerSettings, Task};

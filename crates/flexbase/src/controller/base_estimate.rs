@@ -288,7 +288,8 @@ impl Controller {
     /// `final_pass`). On failure `self.x` is 0 and the status says why.
     ///
     /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
-    /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate).
+    /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate; in fixed-N mode the
+    /// status then stays `NotEstimated` unless the estimate failed).
     ///
     /// With `from_last_estimate` the iteration starts at the last output's x̄ instead (used
     /// for the rate of a tolerance-mode estimate, whose value does not depend on the start).

@@ -134,7 +134,7 @@ impl Controller {
         let h = 1e-8 / scale.max(1.0);
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let len = target.len();
-        let mut shifted = [0.0; 8];
+        let mut shifted = [0.0; super::MAX_TARGET_LEN];
         for i in 0..n {
             self.q[m + i] = theta[i] + h * theta_dot[i];
         }

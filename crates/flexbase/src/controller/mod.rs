@@ -31,14 +31,17 @@
 //!    (estimate or law; alone, first or later), not flags;
 //! 3. the **law** (`law.rs`) turns the evaluation at x̄ into τ and its parts;
 //! 4. the **limiter** (`limiter.rs`) applies the rate and magnitude limits;
-//! 5. on a cycle without a usable sample the **fault policy** (`fault.rs`) commands instead.
+//! 5. on a cycle without a usable sample the **fault policy** (`fault.rs`) commands instead;
+//!    a non-contracting estimate cross-fades the law to x̄ = 0 (the **fall-back**,
+//!    `fallback.rs`).
 //!
 //! This file holds [`Controller`], its construction and the step that runs the parts;
 //! `settings` ([`ControllerSettings`], [`Variant`]), `error` ([`ControlError`],
 //! [`ControllerConfigError`]) and `output` ([`ControlOutput`]) its types; [`task`] the task
 //! potentials (built-in, or a user's own: [`Task::Custom`]), [`nullspace`], [`energy`] (the
-//! audit's power terms), [`realtime`] (the slice step, setters, fall-back and the fault
-//! policy's rationale) and [`assumptions`] (Assumptions 1 and 2). `docs/controller.md`
+//! audit's power terms), [`realtime`] (the slice step, its types, and the rationale of the
+//! fault policy and the fall-back), `setters.rs` (the validated gain and target setters
+//! and their blends) and [`assumptions`] (Assumptions 1 and 2). `docs/controller.md`
 //! walks through the design.
 //!
 //! ```
@@ -613,6 +616,13 @@ impl Controller {
     /// output, and the Jacobian's singularity proxy into `diag`.
     fn finish(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        let r = self.task.dim();
+        if matches!(self.task, Task::Custom(_)) && self.task.damping().shape() != (r, r) {
+            // A custom task's damping changed size (a broken contract): a non-finite
+            // output, so the step is a fault, rather than a slice out of bounds.
+            self.output.tau.fill(f64::NAN);
+            return;
+        }
         let point = law::LawPoint {
             base_estimate: self.x.as_slice(),
             base_next: self.x_new.as_slice(),
@@ -627,7 +637,6 @@ impl Controller {
         };
         let margin = self.law.evaluate(&point, &mut self.output);
         diag.jacobian_margin = margin;
-        diag.singular_jacobian =
-            self.task.dim() <= n && margin < self.settings.singularity_threshold;
+        diag.singular_jacobian = r <= n && margin < self.settings.singularity_threshold;
     }
 }

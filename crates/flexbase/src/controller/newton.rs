@@ -220,8 +220,10 @@ impl Controller {
     /// [`super::Estimator::Newton`] with `steps` steps, with the protocol of
     /// [`Controller::fixed_point_estimate`]: on success the last pass evaluated at
     /// `self.x` = x̄ (the law's evaluation when `final_pass`) with `T(x̄)` in `self.x_new`
-    /// and the status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`];
-    /// on failure the fixed-point iteration's result, with `newton_fallback` set.
+    /// and the status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`]
+    /// (with `final_pass` false only x̄ is meaningful, and the status stays `NotEstimated`
+    /// unless the estimate failed); on failure the fixed-point iteration's result, with
+    /// `newton_fallback` set.
     pub(super) fn newton_estimate(
         &mut self,
         target: &[f64],
@@ -238,7 +240,7 @@ impl Controller {
         if steps == 0 {
             // x̄ is the start: the reference controller from 0, as N = 0.
             if !final_pass {
-                d.status = EstimateStatus::IterationLimit;
+                // Only x̄ is needed (the estimate's rate): as the fixed point's, no status.
                 return d;
             }
             self.base_map(target, Evaluation::Law, Cycle::Alone);
@@ -332,9 +334,8 @@ impl Controller {
         }
         d.iterations = k;
         d.last_step = t * self.k_norm(&self.newton.step);
-        d.status = EstimateStatus::of_estimate(res <= floor);
         if !final_pass {
-            // Only x̄ is needed (the estimate's rate).
+            // Only x̄ is needed (the estimate's rate): as the fixed point's, no status.
             return d;
         }
         // T(x̄) for the law's output, and the fixed point's residual ‖x̄ − T(x̄)‖_K =

@@ -141,25 +141,29 @@ impl Controller {
         let law = evaluation == Evaluation::Law;
         match (self.pass, cycle) {
             (BasePass::Direct3d, _) | (BasePass::RigidArm3d, Cycle::Alone) => {
-                self.direct_forces(target, evaluation, law)
+                self.direct_forces(target, evaluation, Cycle::Alone)
             }
             (BasePass::RigidArm3d, Cycle::First) => {
-                self.direct_forces(target, evaluation, true);
+                self.direct_forces(target, evaluation, Cycle::First);
                 self.capture_rigid_arm();
             }
-            (BasePass::RigidArm3d, Cycle::Later) => self.rigid_arm_forces(target, law),
+            (BasePass::RigidArm3d, Cycle::Later) => self.rigid_arm_forces(target, evaluation),
             (BasePass::Planar, _) | (BasePass::PlanarRigidArm, Cycle::Alone) => {
-                self.planar_forces(target, law, false)
+                self.planar_forces(target, evaluation, Cycle::Alone)
             }
-            (BasePass::PlanarRigidArm, Cycle::First) => self.planar_forces(target, law, true),
-            (BasePass::PlanarRigidArm, Cycle::Later) => self.planar_rigid_arm_forces(target, law),
+            (BasePass::PlanarRigidArm, Cycle::First) => {
+                self.planar_forces(target, evaluation, Cycle::First)
+            }
+            (BasePass::PlanarRigidArm, Cycle::Later) => {
+                self.planar_rigid_arm_forces(target, evaluation)
+            }
         }
         self.law_evaluated = law;
         #[cfg(debug_assertions)]
         self.shadow_check(target, evaluation);
     }
 
-    /// The [`Evaluation`] whose `law` flag a pass function takes.
+    /// The [`Evaluation`] of the law's pass when `law`, else of an estimate pass.
     pub(super) fn evaluation(law: bool) -> Evaluation {
         if law {
             Evaluation::Law
@@ -174,13 +178,9 @@ impl Controller {
         self.solve_base_stiffness();
     }
 
-    /// The direct pass into the controller's own buffers.
-    pub(super) fn direct_forces(
-        &mut self,
-        target: &[f64],
-        evaluation: Evaluation,
-        all_columns: bool,
-    ) {
+    /// The direct pass into the controller's own buffers; the first of a cycle computes
+    /// every Jacobian column (what the rigid-arm shortcut records).
+    pub(super) fn direct_forces(&mut self, target: &[f64], evaluation: Evaluation, cycle: Cycle) {
         let m = self.model.base_dof();
         let potential = direct_pass(
             &self.model,
@@ -190,7 +190,7 @@ impl Controller {
             target,
             &mut self.eval,
             evaluation,
-            all_columns,
+            cycle == Cycle::First,
             &mut self.x_new.as_mut_slice()[..m],
         );
         if evaluation == Evaluation::Law {
@@ -224,8 +224,8 @@ impl Controller {
     }
 
     /// Evaluates with `pass` from now on (the default is the fastest that applies, chosen
-    /// in [`Controller::new`]); the torques agree to rounding. Set-up use: call it between
-    /// cycles (every cycle's first pass records afresh what its later passes reuse).
+    /// in [`Controller::new`]); the torques agree to rounding. Set-up use (it allocates the
+    /// list of applicable passes): call it between cycles (every cycle's first pass records afresh what its later passes reuse).
     ///
     /// # Errors
     /// [`ControllerConfigError::PassDoesNotApply`] when `pass` does not apply to this model
@@ -245,7 +245,7 @@ impl Controller {
     }
 
     /// The passes that apply to this model and task, [`BasePass::Direct3d`] first and the
-    /// default ([`Controller::new`]'s choice) last.
+    /// default ([`Controller::new`]'s choice) last (allocates: set-up use).
     pub fn applicable_passes(&self) -> Vec<BasePass> {
         let mut passes = vec![BasePass::Direct3d];
         if self.rigid_arm.applies() {
@@ -260,7 +260,9 @@ impl Controller {
         passes
     }
 
-    /// Turns on the shadow check: every later pass that is not [`BasePass::Direct3d`] is
+    /// Turns on the shadow check (a testing aid that panics inside the step on a
+    /// disagreement — the one exception to the step's no-panic rule): every later pass
+    /// that is not [`BasePass::Direct3d`] is
     /// repeated by the direct pass on a separate [`Data`], and the two must agree
     /// (`K_b T(x)`, and for the law's pass the task error, potential, Jacobian, gradient,
     /// gravity torques and `V_g`) to `1e-9` relative to each quantity's size (and to the
@@ -315,13 +317,18 @@ impl Shadow {
 #[cfg(debug_assertions)]
 #[track_caller]
 fn agree(pass: BasePass, q: &DVector<f64>, what: &str, a: &[f64], b: &[f64]) {
-    let scale = a.iter().chain(b).fold(1.0_f64, |s, v| s.max(v.abs()));
+    // The size of the finite values; a non-finite value must be matched exactly (NaN by
+    // NaN, ±∞ by the same ±∞), else it is a disagreement (f64::max would skip a NaN).
+    let scale = a.iter().chain(b).filter(|v| v.is_finite()).fold(1.0_f64, |s, v| s.max(v.abs()));
     let angles = q.iter().fold(1.0_f64, |s, v| s.max(v.abs()));
-    // NaN on one side only is a disagreement (f64::max would skip it).
     let worst = a
         .iter()
         .zip(b)
-        .map(|(x, y)| if x.is_nan() != y.is_nan() { f64::INFINITY } else { (x - y).abs() })
+        .map(|(x, y)| match (x.is_finite(), y.is_finite()) {
+            (true, true) => (x - y).abs(),
+            (false, false) if x == y || (x.is_nan() && y.is_nan()) => 0.0,
+            _ => f64::INFINITY,
+        })
         .fold(0.0, f64::max);
     assert!(
         worst <= 1e-9 * scale * angles,

@@ -27,10 +27,11 @@
 //! change of angle. On the paper's model an estimate pass costs about 1,200 instructions
 //! directly and 300 by the shortcut, against 2,400 and 1,450 in 3-D. The results equal the 3-D evaluation to round-off (the tests
 //! compare both on random planar chains and trees to 1e-12). Newton's Hessian has its
-//! in-plane version too ([`Controller::planar_base_hessian`]).
+//! in-plane version too ([`super::Controller::planar_base_hessian`]).
 
 use nalgebra::{DVector, Vector2, Vector3};
 
+use crate::controller::pass::{Cycle, Evaluation};
 use crate::controller::task::{PlanarPoseTask, Task, TaskEvaluation};
 use crate::data::Data;
 use crate::dynamics::planar_aba::place_in_plane_prefix;
@@ -262,14 +263,16 @@ impl super::Controller {
     /// [`super::BasePass::PlanarRigidArm`]) at `self.x` (in `self.q`) in the plane
     /// ([`PlanarPath`]; needs `self.planar.applies`): leaves `K_b T(x)` in `self.x_new`,
     /// the task evaluation in `self.eval` (Jacobian and gradient columns of the base, or
-    /// of every DoF with `law`), the gravity torques of the same DoF in
-    /// `self.data.gravity_torques` and, with `law`, `V_g` in `self.gravity_potential`.
-    /// The 3-D placements in `self.data` are left as they were. With `capture` (needs
-    /// `moved_applies`) it also records what [`Controller::planar_rigid_arm_forces`] reuses.
-    pub(super) fn planar_forces(&mut self, target: &[f64], law: bool, capture: bool) {
+    /// of every DoF for the law's pass), the gravity torques of the same DoF in
+    /// `self.data.gravity_torques` and, for the law's pass, `V_g` in
+    /// `self.gravity_potential`. The 3-D placements in `self.data` are left as they were.
+    /// The first pass of a cycle (needs `moved_applies`) also records what
+    /// [`super::Controller::planar_rigid_arm_forces`] reuses.
+    pub(super) fn planar_forces(&mut self, target: &[f64], evaluation: Evaluation, cycle: Cycle) {
         let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
-            return self.direct_forces(target, Self::evaluation(law), law);
+            return self.direct_forces(target, evaluation, cycle);
         };
+        let (law, capture) = (evaluation == Evaluation::Law, cycle == Cycle::First);
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         place_in_plane_prefix(plane, &mut self.data, &self.q, nv);
         let path = &mut self.planar;
@@ -353,16 +356,17 @@ impl super::Controller {
         }
     }
 
-    /// [`Controller::planar_forces`] by the rigid-arm shortcut in the plane (a later pass of
+    /// [`super::Controller::planar_forces`] by the rigid-arm shortcut in the plane (a later pass of
     /// [`super::BasePass::PlanarRigidArm`]; needs `moved_applies` and a capturing pass at
     /// the same θ): places only the base joints; the
     /// last base body turns by `Δ = φ_b(x) − φ_b(x_ref)` about its new origin, and the task
     /// frame, the carried first moment, the arm's Jacobian columns and gravity vectors
     /// with it.
-    pub(super) fn planar_rigid_arm_forces(&mut self, target: &[f64], law: bool) {
+    pub(super) fn planar_rigid_arm_forces(&mut self, target: &[f64], evaluation: Evaluation) {
         let Some((plane, task)) = planar_parts(&self.model, &self.task) else {
-            return self.direct_forces(target, Self::evaluation(law), law);
+            return self.direct_forces(target, evaluation, Cycle::Alone);
         };
+        let law = evaluation == Evaluation::Law;
         let (m, nv) = (self.model.base_dof(), self.model.dof());
         place_in_plane_prefix(plane, &mut self.data, &self.q, m);
         let path = &mut self.planar;

@@ -9,8 +9,12 @@
 //! `setters.rs` (the validated setters and their blends).
 //!
 //! Everything here is allocation-free after [`Controller::new`] (the counting-allocator test
-//! `tests/allocations.rs` covers every branch) and panic-free for any input: a bad sample is a
-//! value ([`StepError`]) with a safe torque already written.
+//! `tests/allocations.rs` covers every branch, with built-in and custom tasks and every
+//! evaluation pass) and panic-free for any input: a bad sample is a value ([`StepError`])
+//! with a safe torque already written. Two exceptions, both outside normal operation: a
+//! custom task that breaks its contract by resizing its buffers makes that cycle allocate
+//! (it becomes a fault, [`super::task::CustomTask`]), and the debug-build shadow check
+//! ([`Controller::enable_shadow_check`]) panics on a disagreement, by design.
 //!
 //! # The fault policy
 //!

@@ -7,6 +7,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::pass::Evaluation;
 use super::task::TaskPotential;
 use super::Controller;
 use crate::kinematics::joint_kinematics_prefix;
@@ -24,7 +25,7 @@ use crate::model::{JointKind, Model};
 /// instructions (on the paper's model, in 3-D, from 2,400 to 1,500; a planar model with a
 /// planar task takes the in-plane version of [`super::planar`] instead); the result
 /// equals the direct evaluation to rounding (the tests compare both to 1e-12). Newton's
-/// passes after its first use it too ([`Controller::base_forces_pass`]).
+/// passes after its first use it too (every pass goes through [`Controller::base_forces`]).
 #[derive(Clone, Debug)]
 pub(crate) struct RigidArm {
     /// The model has that structure (and at least one base joint).
@@ -108,12 +109,13 @@ impl Controller {
     /// A later pass of a cycle at `self.x` (in `self.q`) by the rigid-arm shortcut (needs
     /// [`Controller::capture_rigid_arm`] at the same θ): leaves `K_b T(x)` in `self.x_new`,
     /// and the base joints' subtree masses and first moments in `self.data` (what
-    /// [`crate::gravity::gravity_hessian`] reads, for Newton). With `law` it is the law's
+    /// [`crate::gravity::gravity_hessian`] reads, for Newton). The law's pass is the law's
     /// evaluation too: the arm columns of the Jacobian, the arm's gravity torques and the
     /// gravity potential. Places only the base joints: the arm joints' placements and the
     /// bodies' first moments in `self.data` are left stale (the next cycle's first pass
     /// places everything again).
-    pub(super) fn rigid_arm_forces(&mut self, target: &[f64], law: bool) {
+    pub(super) fn rigid_arm_forces(&mut self, target: &[f64], evaluation: Evaluation) {
+        let law = evaluation == Evaluation::Law;
         let m = self.model.base_dof();
         joint_kinematics_prefix(&self.model, &mut self.data, &self.q, m);
         let (mv, d) = (&self.rigid_arm, &mut self.data);

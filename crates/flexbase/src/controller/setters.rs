@@ -141,7 +141,7 @@ impl Controller {
             return Ok(());
         }
         let rt = &mut self.rt;
-        let mut goal = [0.0; 8];
+        let mut goal = [0.0; super::MAX_TARGET_LEN];
         goal[..len].copy_from_slice(target);
         if let Task::Pose(_) = self.task {
             // The shorter way round: q and −q are the same orientation.
@@ -164,7 +164,8 @@ impl Controller {
     /// simulator's energy audit do not account for it.
     ///
     /// # Errors
-    /// The wrong size, not SPD, or a bad blend time; nothing is changed then.
+    /// The wrong size, not SPD, or a bad blend time; a custom task, which owns its gains
+    /// ([`ControllerConfigError::CustomTaskGains`]); nothing is changed then.
     pub fn set_task_stiffness(
         &mut self,
         stiffness: &[f64],
@@ -202,7 +203,8 @@ impl Controller {
     /// definite and finite. Allocation-free.
     ///
     /// # Errors
-    /// The wrong size, not SPD, or a bad blend time; nothing is changed then.
+    /// The wrong size, not SPD, or a bad blend time; a custom task, which owns its gains
+    /// ([`ControllerConfigError::CustomTaskGains`]); nothing is changed then.
     pub fn set_task_damping(
         &mut self,
         damping: &[f64],

@@ -60,7 +60,7 @@ pub trait TaskPotential {
         self.evaluate_columns(data, target, eval, eval.gradient.len());
     }
     /// [`TaskPotential::evaluate`] with the Jacobian and gradient only for the first
-    /// `columns` DoF (the others are left as they were; `data.jacobian` needs only those
+    /// `columns` DoF (the others are left as they were; [`Data::jacobian`] needs only those
     /// columns). The base estimate needs only the base columns. The potential may be left
     /// stale unless `columns` is the number of DoF.
     fn evaluate_columns(
@@ -605,9 +605,12 @@ pub enum Task {
 ///
 /// **Contract** (what the built-in tasks do too): [`TaskPotential::evaluate_columns`] and
 /// [`TaskPotential::potential_hessian`] read only the placement of the task frame
-/// ([`Data::frame_placement`] of [`TaskPotential::frame`]: `frame_rotations`,
-/// `frame_positions`) and the first `columns` columns of `data.jacobian` (the frame's
-/// world-aligned Jacobian, linear rows first); the rigid-arm shortcut
+/// ([`Data::frame_placement`] of [`TaskPotential::frame`], or [`Data::frame_rotations`] and
+/// [`Data::frame_positions`] at that index) and the first `columns` columns of
+/// [`Data::jacobian`] (the frame's world-aligned Jacobian, linear rows first); `dim`,
+/// `target_len`, `frame` and the size of `damping` are constant (the first three are read
+/// once, in [`CustomTask::new`]; a damping of another size makes the step a
+/// `NonFiniteOutput` fault); the rigid-arm shortcut
 /// ([`super::BasePass::RigidArm3d`]) updates exactly those, and leaves the arm's own
 /// placements stale within a cycle. `V_c` must be a potential (its gradient is what the
 /// law commands) with a positive definite Hessian at the target for the stability results
@@ -620,6 +623,12 @@ pub enum Task {
 pub struct CustomTask {
     potential: std::sync::Arc<dyn TaskPotential + Send + Sync>,
     name: &'static str,
+    /// `dim`, `target_len` and `frame`, read once in [`CustomTask::new`]: the controller
+    /// sizes its buffers by them, so a potential whose answers changed later cannot make
+    /// a step index past them.
+    dim: usize,
+    target_len: usize,
+    frame: usize,
 }
 
 /// A shared potential is a potential (so an `Arc` the caller keeps, e.g. to change the
@@ -636,6 +645,9 @@ impl<T: TaskPotential + ?Sized> TaskPotential for std::sync::Arc<T> {
     }
     fn target_at(&self, data: &Data, out: &mut [f64]) {
         (**self).target_at(data, out)
+    }
+    fn evaluate(&self, data: &Data, target: &[f64], eval: &mut TaskEvaluation) {
+        (**self).evaluate(data, target, eval)
     }
     fn evaluate_columns(&self, d: &Data, t: &[f64], e: &mut TaskEvaluation, columns: usize) {
         (**self).evaluate_columns(d, t, e, columns)
@@ -669,8 +681,12 @@ pub const MAX_TARGET_LEN: usize = 8;
 
 impl CustomTask {
     /// Wraps `potential`; `name` names it in reports and errors (e.g. `"line"`).
+    ///
+    /// Its [`TaskPotential::dim`], [`TaskPotential::target_len`] and [`TaskPotential::frame`]
+    /// are read here, once, and used from then on.
     pub fn new(name: &'static str, potential: impl TaskPotential + Send + Sync + 'static) -> Self {
-        Self { potential: std::sync::Arc::new(potential), name }
+        let (dim, target_len, frame) = (potential.dim(), potential.target_len(), potential.frame());
+        Self { potential: std::sync::Arc::new(potential), name, dim, target_len, frame }
     }
 
     /// The name given to [`CustomTask::new`].
@@ -711,8 +727,8 @@ impl std::fmt::Debug for CustomTask {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CustomTask")
             .field("name", &self.name)
-            .field("dim", &self.potential.dim())
-            .field("frame", &self.potential.frame())
+            .field("dim", &self.dim)
+            .field("frame", &self.frame)
             .finish_non_exhaustive()
     }
 }
@@ -749,7 +765,7 @@ impl Task {
                 k
             }
             Task::Custom(t) => {
-                let r = t.potential.dim();
+                let r = t.dim;
                 t.potential.stiffness().unwrap_or_else(|| DMatrix::zeros(r, r))
             }
         }
@@ -757,14 +773,34 @@ impl Task {
 }
 
 impl TaskPotential for Task {
+    // One match each (these are read several times per step): the built-ins' constants,
+    // a custom task's values read at its construction.
+    #[inline]
     fn dim(&self) -> usize {
-        self.inner().dim()
+        match self {
+            Task::Planar(t) => t.dim(),
+            Task::Pose(t) => t.dim(),
+            Task::Position(t) => t.dim(),
+            Task::Custom(t) => t.dim,
+        }
     }
+    #[inline]
     fn target_len(&self) -> usize {
-        self.inner().target_len()
+        match self {
+            Task::Planar(t) => t.target_len(),
+            Task::Pose(t) => t.target_len(),
+            Task::Position(t) => t.target_len(),
+            Task::Custom(t) => t.target_len,
+        }
     }
+    #[inline]
     fn frame(&self) -> usize {
-        self.inner().frame()
+        match self {
+            Task::Planar(t) => t.frame,
+            Task::Pose(t) => t.frame,
+            Task::Position(t) => t.frame,
+            Task::Custom(t) => t.frame,
+        }
     }
     fn target_at(&self, data: &Data, out: &mut [f64]) {
         self.inner().target_at(data, out)

@@ -105,7 +105,8 @@ impl Trace {
         for s in &error_names {
             col(format!("controller_error_{s}"), target_unit(s));
         }
-        col("e_t".into(), "m");
+        // A custom task's error is in its own units.
+        col("e_t".into(), if custom { "1" } else { "m" });
         col("e_r".into(), "rad");
         col("iterations".into(), "1");
         col("estimate_residual".into(), "sqrt(J)");

@@ -434,7 +434,7 @@ fn spatial_pose_gradient_matches_finite_differences_of_the_potential() {
 #[test]
 fn estimate_passes_by_the_rigid_arm_shortcut_equal_the_direct_map() {
     // The estimate's passes after the first move the arm and task frame with the last
-    // base body instead of placing every joint again (`MovedBase`). Its N-step estimate and
+    // base body instead of placing every joint again (`rigid_arm::RigidArm`). Its N-step estimate and
     // the torques must equal N applications of the direct map `fixed_point_map` to
     // rounding: on the planar paper model, the Panda on its 6-DoF base with a pose task,
     // and a random branching tree on a 3-DoF base with a position task, at random states.
