@@ -44,6 +44,7 @@ pub struct PyStepResult {
     output: ControlOutput,
     variant: Variant,
     estimator: flexbase::controller::Estimator,
+    base_pass: BasePass,
 }
 
 /// The base estimate's diagnostics of one control step.
@@ -202,9 +203,10 @@ impl PyController {
     ) -> PyResult<PyStepResult> {
         let variant = self.inner.settings().variant;
         let estimator = self.inner.settings().estimator;
+        let base_pass = self.inner.base_pass();
         let out =
             self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
-        Ok(PyStepResult { output: out.clone(), variant, estimator })
+        Ok(PyStepResult { output: out.clone(), variant, estimator, base_pass })
     }
 
     /// The commanded torques τ (n,) alone (N·m, N): `step(...).tau` without building the
@@ -478,7 +480,7 @@ impl PyStepResult {
     /// tau_stiffness, tau_damping, base_estimate, iterations, converged, residual,
     /// contraction_estimate, task_error, status, error_bound, singular_jacobian, saturated,
     /// torque_limited, rate_limited, tau_nullspace, nullspace_potential, estimator,
-    /// newton_fallback.
+    /// base_pass, newton_fallback.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let o = &self.output;
@@ -503,6 +505,7 @@ impl PyStepResult {
         d.set_item("tau_nullspace", convert::vector(py, &o.tau_nullspace))?;
         d.set_item("nullspace_potential", o.nullspace_potential)?;
         d.set_item("estimator", self.estimator.name())?;
+        d.set_item("base_pass", self.base_pass.name())?;
         d.set_item("newton_fallback", o.diagnostics.newton_fallback.map(|f| f.name()))?;
         Ok(d)
     }
