@@ -359,17 +359,25 @@ impl FlexbaseController {
         self.error.clear();
     }
 
+    /// `theta` (n, finite) and `target_out` (target_len) for the two target seeds.
+    fn check_posture_and_target_out(
+        &mut self,
+        theta: &[f64],
+        out: &[f64],
+    ) -> Result<(), FlexbaseStatus> {
+        let d = self.dims;
+        self.check_len("theta", theta.len(), d.arm_dof)
+            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))?;
+        if theta.iter().any(|v| !v.is_finite()) {
+            return Err(self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite"));
+        }
+        Ok(())
+    }
+
     /// The zero-error target at `theta` (allocates).
     pub fn target_at(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
-        let d = self.dims;
-        if let Err(s) = self
-            .check_len("theta", theta.len(), d.arm_dof)
-            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))
-        {
+        if let Err(s) = self.check_posture_and_target_out(theta, out) {
             return s;
-        }
-        if theta.iter().any(|v| !v.is_finite()) {
-            return self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite");
         }
         let target = self.controller.target_at(&DVector::from_column_slice(theta));
         out.copy_from_slice(&target);
@@ -383,16 +391,10 @@ impl FlexbaseController {
     /// dynamic state afterwards and keeps the stored target (or stores the result when
     /// there was none).
     pub fn target_at_rest(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
-        let d = self.dims;
-        if let Err(s) = self
-            .check_len("theta", theta.len(), d.arm_dof)
-            .and_then(|_| self.check_len("target_out", out.len(), d.target_len))
-        {
+        if let Err(s) = self.check_posture_and_target_out(theta, out) {
             return s;
         }
-        if theta.iter().any(|v| !v.is_finite()) {
-            return self.fail(FlexbaseStatus::NonFiniteInput, "theta is not finite");
-        }
+        let d = self.dims;
         let stored = self.controller.stored_target().map(<[f64]>::to_vec);
         let model = self.controller.model().clone();
         let mut data = flexbase::Data::new(&model);
