@@ -617,12 +617,6 @@ impl Controller {
     fn finish(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let r = self.task.dim();
-        if matches!(self.task, Task::Custom(_)) && self.task.damping().shape() != (r, r) {
-            // A custom task's damping changed size (a broken contract): a non-finite
-            // output, so the step is a fault, rather than a slice out of bounds.
-            self.output.tau.fill(f64::NAN);
-            return;
-        }
         let point = law::LawPoint {
             base_estimate: self.x.as_slice(),
             base_next: self.x_new.as_slice(),

@@ -69,11 +69,6 @@ impl BasePass {
     pub fn in_plane(&self) -> bool {
         matches!(self, BasePass::Planar | BasePass::PlanarRigidArm)
     }
-
-    /// Whether it takes the rigid-arm shortcut after a cycle's first pass.
-    pub fn rigid_arm(&self) -> bool {
-        matches!(self, BasePass::RigidArm3d | BasePass::PlanarRigidArm)
-    }
 }
 
 /// What a pass computes.

@@ -608,9 +608,7 @@ pub enum Task {
 /// ([`Data::frame_placement`] of [`TaskPotential::frame`], or [`Data::frame_rotations`] and
 /// [`Data::frame_positions`] at that index) and the first `columns` columns of
 /// [`Data::jacobian`] (the frame's world-aligned Jacobian, linear rows first); `dim`,
-/// `target_len`, `frame` and the size of `damping` are constant (the first three are read
-/// once, in [`CustomTask::new`]; a damping of another size makes the step a
-/// `NonFiniteOutput` fault); the rigid-arm shortcut
+/// `target_len`, `frame` and `damping` are constant (read once, in [`CustomTask::new`]); the rigid-arm shortcut
 /// ([`super::BasePass::RigidArm3d`]) updates exactly those, and leaves the arm's own
 /// placements stale within a cycle. `V_c` must be a potential (its gradient is what the
 /// law commands) with a positive definite Hessian at the target for the stability results
@@ -623,12 +621,13 @@ pub enum Task {
 pub struct CustomTask {
     potential: std::sync::Arc<dyn TaskPotential + Send + Sync>,
     name: &'static str,
-    /// `dim`, `target_len` and `frame`, read once in [`CustomTask::new`]: the controller
-    /// sizes its buffers by them, so a potential whose answers changed later cannot make
-    /// a step index past them.
+    /// `dim`, `target_len`, `frame` and `damping`, read once in [`CustomTask::new`]: the
+    /// controller sizes its buffers by them, so a potential whose answers changed later
+    /// cannot make a step index past them.
     dim: usize,
     target_len: usize,
     frame: usize,
+    damping: DMatrix<f64>,
 }
 
 /// A shared potential is a potential (so an `Arc` the caller keeps, e.g. to change the
@@ -682,11 +681,12 @@ pub const MAX_TARGET_LEN: usize = 8;
 impl CustomTask {
     /// Wraps `potential`; `name` names it in reports and errors (e.g. `"line"`).
     ///
-    /// Its [`TaskPotential::dim`], [`TaskPotential::target_len`] and [`TaskPotential::frame`]
-    /// are read here, once, and used from then on.
+    /// Its [`TaskPotential::dim`], [`TaskPotential::target_len`], [`TaskPotential::frame`]
+    /// and [`TaskPotential::damping`] are read here, once, and used from then on.
     pub fn new(name: &'static str, potential: impl TaskPotential + Send + Sync + 'static) -> Self {
         let (dim, target_len, frame) = (potential.dim(), potential.target_len(), potential.frame());
-        Self { potential: std::sync::Arc::new(potential), name, dim, target_len, frame }
+        let damping = potential.damping().clone();
+        Self { potential: std::sync::Arc::new(potential), name, dim, target_len, frame, damping }
     }
 
     /// The name given to [`CustomTask::new`].
@@ -844,7 +844,10 @@ impl TaskPotential for Task {
         self.inner().target_power(eval, target, rate)
     }
     fn damping(&self) -> &DMatrix<f64> {
-        self.inner().damping()
+        match self {
+            Task::Custom(t) => &t.damping,
+            _ => self.inner().damping(),
+        }
     }
     fn target_is_valid(&self, target: &[f64]) -> bool {
         self.inner().target_is_valid(target)
