@@ -218,6 +218,24 @@ pub struct EstimatorDiagnostics {
     pub newton_fallback: Option<NewtonFallback>,
 }
 
+/// What an estimate is run for: it decides where the estimate starts and whether its
+/// last pass is the law's evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum EstimateFor {
+    /// The cycle's estimate, from the warm start (or 0): x̄ with `T(x̄)`, the last pass the
+    /// law's evaluation where it is known in advance (fixed N, Newton's last step), and a
+    /// status.
+    Law,
+    /// The estimate at a shifted sample, for the estimate's rate: only x̄ = x⁽ᴺ⁾ is
+    /// meaningful, the pass at it is skipped, and in fixed-N mode the status stays
+    /// `NotEstimated` unless the estimate failed. Starts as [`EstimateFor::Law`] (the
+    /// N-step map from the same start is what is differentiated).
+    Rate,
+    /// [`EstimateFor::Rate`] from the last output's x̄: for a tolerance-mode estimate, whose
+    /// value does not depend on the start.
+    RateFromLastEstimate,
+}
+
 impl Controller {
     /// The map `T(x, θ) = K_b⁻¹(−g_b(x, θ) + (∂V_c/∂x_b)ᵀ(x, θ))` of (8) at base deflection
     /// `x` (m, rad), arm angles `theta` and `target`, written to `out`. Its fixed point is
@@ -258,22 +276,18 @@ impl Controller {
     pub(super) fn estimate(
         &mut self,
         target: &[f64],
-        final_pass: bool,
-        from_last_estimate: bool,
+        purpose: EstimateFor,
     ) -> super::EstimatorDiagnostics {
         match self.settings.estimator {
-            Estimator::FixedPoint => {
-                self.fixed_point_estimate(target, final_pass, from_last_estimate)
-            }
-            Estimator::Newton { steps } => {
-                self.newton_estimate(target, steps, final_pass, from_last_estimate)
-            }
+            Estimator::FixedPoint => self.fixed_point_estimate(target, purpose),
+            Estimator::Newton { steps } => self.newton_estimate(target, steps, purpose),
         }
     }
 
-    /// The start of an estimate: the last output's x̄, the warm-start value or 0.
-    pub(super) fn start_estimate(&mut self, from_last_estimate: bool) {
-        if from_last_estimate {
+    /// The start of an estimate: the last output's x̄ ([`EstimateFor::RateFromLastEstimate`]),
+    /// else the warm-start value or 0.
+    pub(super) fn start_estimate(&mut self, purpose: EstimateFor) {
+        if purpose == EstimateFor::RateFromLastEstimate {
             self.x.copy_from(&self.output.base_estimate);
         } else if self.settings.warm_start {
             self.x.copy_from(&self.warm);
@@ -284,23 +298,16 @@ impl Controller {
 
     /// Runs the iteration; on success `self.x` = x̄ with `T(x̄)` in `self.x_new`, the
     /// status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`], and
-    /// `self.law_evaluated` says whether the last pass was the law's (fixed N with
-    /// `final_pass`). On failure `self.x` is 0 and the status says why.
-    ///
-    /// With `final_pass` false the last pass (the evaluation at x⁽ᴺ⁾) is skipped and only
-    /// `self.x` = x⁽ᴺ⁾ is meaningful (used for the estimate's rate; in fixed-N mode the
-    /// status then stays `NotEstimated` unless the estimate failed).
-    ///
-    /// With `from_last_estimate` the iteration starts at the last output's x̄ instead (used
-    /// for the rate of a tolerance-mode estimate, whose value does not depend on the start).
+    /// `self.law_evaluated` says whether the last pass was the law's (fixed N, for
+    /// [`EstimateFor::Law`]). On failure `self.x` is 0 and the status says why. For a rate
+    /// ([`EstimateFor::Rate`], [`EstimateFor::RateFromLastEstimate`]) see [`EstimateFor`].
     pub(super) fn fixed_point_estimate(
         &mut self,
         target: &[f64],
-        final_pass: bool,
-        from_last_estimate: bool,
+        purpose: EstimateFor,
     ) -> super::EstimatorDiagnostics {
         let mut d = EstimatorDiagnostics::default();
-        self.start_estimate(from_last_estimate);
+        self.start_estimate(purpose);
         let (fixed, cap, tol) = match self.settings.iterations {
             Iterations::Fixed(n) => (true, n, self.settings.convergence_tolerance),
             Iterations::Tolerance { tolerance, max_iterations } => {
@@ -310,17 +317,14 @@ impl Controller {
         let mut prev_step = f64::NAN;
         let mut k = 0;
         loop {
-            if !final_pass && fixed && k == cap {
+            // In fixed-N mode the last pass is known in advance: the law's full evaluation,
+            // or skipped when only x⁽ᴺ⁾ is needed; other passes compute only what T needs.
+            let last = fixed && k == cap;
+            if last && purpose != EstimateFor::Law {
                 d.iterations = k;
                 return d;
             }
-            // In fixed-N mode the last pass is known in advance and is the law's full
-            // evaluation; other passes compute only what T needs.
-            let evaluation = if final_pass && fixed && k == cap {
-                Evaluation::Law
-            } else {
-                Evaluation::Estimate
-            };
+            let evaluation = if last { Evaluation::Law } else { Evaluation::Estimate };
             self.base_map(target, evaluation, if k == 0 { Cycle::First } else { Cycle::Later });
             let step = self.k_distance(&self.x_new, &self.x);
             if !step.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {

@@ -16,6 +16,7 @@
 
 use nalgebra::DVector;
 
+use super::base_estimate::EstimateFor;
 use super::{
     ControlOutput, Controller, EstimateStatus, Estimator, Iterations, TaskPotential, Variant,
 };
@@ -148,7 +149,9 @@ impl Controller {
         // that (a fallback then runs the fixed point from the same start too).
         let tolerance_mode = self.settings.estimator == Estimator::FixedPoint
             && matches!(self.settings.iterations, Iterations::Tolerance { .. });
-        let d = self.estimate(&shifted[..len], false, tolerance_mode);
+        let purpose =
+            if tolerance_mode { EstimateFor::RateFromLastEstimate } else { EstimateFor::Rate };
+        let d = self.estimate(&shifted[..len], purpose);
         let failed = matches!(d.status, EstimateStatus::NotContracting | EstimateStatus::NonFinite);
         for i in 0..m {
             // A failed estimate falls back to x̄ = 0, which is not the smooth branch.

@@ -98,6 +98,7 @@ use crate::dynamics::forward::cholesky_in_place;
 use crate::gravity::gravity_torques;
 use crate::kinematics::{forward_kinematics, joint_kinematics};
 use crate::model::Model;
+use base_estimate::EstimateFor;
 use pass::{Cycle, Evaluation};
 
 /// `cos 85°`: a pose error whose quaternion scalar is below this turns by more than 170°
@@ -510,7 +511,7 @@ impl Controller {
             (Variant::Reference, _) | (Variant::Ideal, None) => self.x.fill(0.0),
             (Variant::Ideal, Some(b)) => self.x.as_mut_slice().copy_from_slice(b),
             (Variant::Proposed, _) => {
-                diag = self.estimate(target, true, false);
+                diag = self.estimate(target, EstimateFor::Law);
                 evaluated = diag.status.estimated() && self.law_evaluated;
                 if self.update_fallback(&diag, dt) {
                     evaluated = false;

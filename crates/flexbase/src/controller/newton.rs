@@ -31,7 +31,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::base_estimate::{EstimatorDiagnostics, NewtonFallback};
+use super::base_estimate::{EstimateFor, EstimatorDiagnostics, NewtonFallback};
 use super::pass::{Cycle, Evaluation};
 use super::{Controller, EstimateStatus, Iterations, TaskPotential};
 use crate::dynamics::forward::{cholesky_in_place, cholesky_solve_in_place, DynamicsError};
@@ -219,39 +219,33 @@ impl Controller {
 
     /// [`super::Estimator::Newton`] with `steps` steps, with the protocol of
     /// [`Controller::fixed_point_estimate`]: on success the last pass evaluated at
-    /// `self.x` = x̄ (the law's evaluation when `final_pass`) with `T(x̄)` in `self.x_new`
+    /// `self.x` = x̄ (the law's evaluation for [`EstimateFor::Law`]) with `T(x̄)` in `self.x_new`
     /// and the status is [`EstimateStatus::Converged`] or [`EstimateStatus::IterationLimit`]
-    /// (with `final_pass` false only x̄ is meaningful, and the status stays `NotEstimated`
+    /// (for a rate only x̄ is meaningful, and the status stays `NotEstimated`
     /// unless the estimate failed); on failure the fixed-point iteration's result, with
     /// `newton_fallback` set.
     pub(super) fn newton_estimate(
         &mut self,
         target: &[f64],
         steps: usize,
-        final_pass: bool,
-        from_last_estimate: bool,
+        purpose: EstimateFor,
     ) -> EstimatorDiagnostics {
         let mut d = EstimatorDiagnostics::default();
-        self.start_estimate(from_last_estimate);
+        self.start_estimate(purpose);
         let tolerance = match self.settings.iterations {
             Iterations::Fixed(_) => self.settings.convergence_tolerance,
             Iterations::Tolerance { tolerance, .. } => tolerance,
         };
         if steps == 0 {
             // x̄ is the start: the reference controller from 0, as N = 0.
-            if !final_pass {
+            if purpose != EstimateFor::Law {
                 // Only x̄ is needed (the estimate's rate): as the fixed point's, no status.
                 return d;
             }
             self.base_map(target, Evaluation::Law, Cycle::Alone);
             let res = self.k_distance(&self.x_new, &self.x);
             if !res.is_finite() || self.x_new.iter().any(|v| !v.is_finite()) {
-                return self.newton_fallback(
-                    target,
-                    final_pass,
-                    from_last_estimate,
-                    NewtonFallback::NonFinite,
-                );
+                return self.newton_fallback(target, purpose, NewtonFallback::NonFinite);
             }
             d.residual = res;
             d.converged = res <= ROUNDING * self.k_norm(&self.x_new);
@@ -263,15 +257,10 @@ impl Controller {
         // the first, passes take the rigid-arm shortcut when the model allows it.
         self.base_forces(target, Evaluation::Estimate, Cycle::First);
         let Some((mut res, mut floor)) = self.residual_from_base_forces() else {
-            return self.newton_fallback(
-                target,
-                final_pass,
-                from_last_estimate,
-                NewtonFallback::NonFinite,
-            );
+            return self.newton_fallback(target, purpose, NewtonFallback::NonFinite);
         };
         if let Err(why) = self.factor_base_hessian(target) {
-            return self.newton_fallback(target, final_pass, from_last_estimate, why);
+            return self.newton_fallback(target, purpose, why);
         }
         let mut k = 0;
         let mut t;
@@ -285,18 +274,17 @@ impl Controller {
             }
             cholesky_solve_in_place(&w.hessian, &mut w.step);
             if w.step.iter().any(|v| !v.is_finite()) {
-                return self.newton_fallback(
-                    target,
-                    final_pass,
-                    from_last_estimate,
-                    NewtonFallback::NonFinite,
-                );
+                return self.newton_fallback(target, purpose, NewtonFallback::NonFinite);
             }
             self.newton.start.copy_from(&self.x);
             t = 1.0;
             let mut halvings = 0;
             // The last step's pass is the law's evaluation, as in fixed-N mode.
-            let evaluation = Self::evaluation(last && final_pass);
+            let evaluation = if last && purpose == EstimateFor::Law {
+                Evaluation::Law
+            } else {
+                Evaluation::Estimate
+            };
             let (new_res, new_floor) = loop {
                 for i in 0..self.x.len() {
                     self.x[i] = self.newton.start[i] + t * self.newton.step[i];
@@ -319,7 +307,7 @@ impl Controller {
                         None => NewtonFallback::NonFinite,
                         Some(_) => NewtonFallback::NoDescent,
                     };
-                    return self.newton_fallback(target, final_pass, from_last_estimate, why);
+                    return self.newton_fallback(target, purpose, why);
                 }
                 t *= 0.5;
             };
@@ -329,12 +317,12 @@ impl Controller {
                 break;
             }
             if let Err(why) = self.factor_base_hessian(target) {
-                return self.newton_fallback(target, final_pass, from_last_estimate, why);
+                return self.newton_fallback(target, purpose, why);
             }
         }
         d.iterations = k;
         d.last_step = t * self.k_norm(&self.newton.step);
-        if !final_pass {
+        if purpose != EstimateFor::Law {
             // Only x̄ is needed (the estimate's rate): as the fixed point's, no status.
             return d;
         }
@@ -347,12 +335,7 @@ impl Controller {
         }
         d.residual = res2.max(0.0).sqrt();
         if self.x_new.iter().any(|v| !v.is_finite()) || !d.residual.is_finite() {
-            return self.newton_fallback(
-                target,
-                final_pass,
-                from_last_estimate,
-                NewtonFallback::NonFinite,
-            );
+            return self.newton_fallback(target, purpose, NewtonFallback::NonFinite);
         }
         // The next Newton step with the last factor (H_0 at x⁽ᵏ⁻¹⁾): the first-order error.
         let w = &mut self.newton;
@@ -369,11 +352,10 @@ impl Controller {
     fn newton_fallback(
         &mut self,
         target: &[f64],
-        final_pass: bool,
-        from_last_estimate: bool,
+        purpose: EstimateFor,
         why: NewtonFallback,
     ) -> EstimatorDiagnostics {
-        let mut d = self.fixed_point_estimate(target, final_pass, from_last_estimate);
+        let mut d = self.fixed_point_estimate(target, purpose);
         d.newton_fallback = Some(why);
         d
     }

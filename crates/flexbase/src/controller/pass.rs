@@ -158,15 +158,6 @@ impl Controller {
         self.shadow_check(target, evaluation);
     }
 
-    /// The [`Evaluation`] of the law's pass when `law`, else of an estimate pass.
-    pub(super) fn evaluation(law: bool) -> Evaluation {
-        if law {
-            Evaluation::Law
-        } else {
-            Evaluation::Estimate
-        }
-    }
-
     /// [`Controller::base_forces`], then the solve with `K_b`: `T(x)` in `self.x_new`.
     pub(super) fn base_map(&mut self, target: &[f64], evaluation: Evaluation, cycle: Cycle) {
         self.base_forces(target, evaluation, cycle);
