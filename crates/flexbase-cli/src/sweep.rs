@@ -152,10 +152,18 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
         )));
     }
     let points = build_points(&study, range.clone(), dir.as_deref())?;
-    if let (Some(m), Some(p)) = (study.matrix(), points.first()) {
+    let sampled_plant_stiffness = study.matrix().filter(|m| m.key() == "plant.base_stiffness");
+    if let (Some(m), Some(p)) = (sampled_plant_stiffness, points.first()) {
+        // Only a K̂ of the controller's own shape can be compared (another key, e.g. a
+        // sampled `controller.stiffness`, has another shape).
         let told = p.scenario.controller.model().base_stiffness();
-        let gap = (told - m.mean()).abs().max() / m.mean().abs().max().max(f64::MIN_POSITIVE);
-        if m.key() == "plant.base_stiffness" && gap > 1e-9 {
+        let comparable = told.shape() == m.mean().shape();
+        let gap = if comparable {
+            (told - m.mean()).abs().max() / m.mean().abs().max().max(f64::MIN_POSITIVE)
+        } else {
+            0.0
+        };
+        if gap > 1e-9 {
             eprintln!(
                 "flexbase: note: the controller's K_b differs from the K̂ of `{}` by {:.1} % \
                  (largest entry); plants are drawn around K̂, the controller keeps the \

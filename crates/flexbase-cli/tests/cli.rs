@@ -1729,6 +1729,58 @@ fn a_study_samples_plants_from_an_identified_covariance() {
     );
 }
 
+/// Regression: a K̂ sampled into another key than `plant.base_stiffness` (here the Panda
+/// 3-DoF base's 3×3 into the paper's 3×3 task stiffness) was compared with the controller's
+/// 1×1 K_b before the key was looked at, and the subtraction of the two shapes panicked.
+#[test]
+fn an_identified_covariance_sampled_into_another_key_runs_without_the_k_b_note() {
+    let dir = temp_dir("study-identify-other-key");
+    let log = dir.join("panda.csv");
+    let (urdf, overlay) =
+        (model_file("panda_mobile_3dof.urdf"), model_file("panda_mobile_3dof.overlay.toml"));
+    let log_s = log.to_str().unwrap();
+    let synth = ["identify", "synth", &urdf, "--overlay", &overlay, "--perturb", "2"];
+    let out = flexbase(&[&synth[..], &["--out", log_s]].concat());
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let fit = dir.join("fit");
+    let out = flexbase(&[
+        "identify",
+        "fit",
+        &urdf,
+        "--overlay",
+        &overlay,
+        "--log",
+        log_s,
+        "--out",
+        fit.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let sample = format!("controller.stiffness=identify({})", fit.join("identify.json").display());
+    let study = dir.join("study");
+    let out = flexbase(&[
+        "sweep",
+        "paper",
+        "--set",
+        "simulation.duration=0.02",
+        "--sample",
+        &sample,
+        "--samples",
+        "2",
+        "--seed",
+        "1",
+        "--out",
+        study.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("note: the controller's K_b"), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(study.join("sweep.csv")).unwrap();
+    assert!(
+        csv.starts_with("simulation.duration,\"controller.stiffness[base_z,base_z]\","),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+}
+
 /// `FLEXBASE_SHADOW_CHECK=1` (issue 16): the test build of the binary (debug assertions on)
 /// runs a Panda simulation with every fast evaluation pass repeated by the direct one, and
 /// its summary equals the unchecked run's (the check only compares). A release build
