@@ -524,7 +524,8 @@ fn ring_down_figure(out: &Path, model: &Model, time: &[f64], d: &DecayFit) -> Re
     Ok(())
 }
 
-fn matrix_rows(k: &DMatrix<f64>) -> Vec<Vec<f64>> {
+/// A matrix as JSON rows.
+pub(crate) fn matrix_rows(k: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..k.nrows()).map(|i| k.row(i).iter().copied().collect()).collect()
 }
 

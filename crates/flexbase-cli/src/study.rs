@@ -18,6 +18,7 @@ use serde_json::{json, Value};
 
 use crate::failure::Failure;
 use crate::figures::{self, Series};
+use crate::identify::matrix_rows;
 use crate::scenario_arg;
 use crate::simulate::write_json;
 
@@ -116,14 +117,11 @@ pub fn sampled_description(study: &Study) -> serde_json::Map<String, Value> {
 /// How `sweep.json` and `study.json` describe a matrix key's distribution: its source,
 /// entries, mean and covariance (so shards of studies over different files differ).
 pub fn describe_matrix(m: &MatrixNormal) -> Value {
-    let rows = |a: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
-        (0..a.nrows()).map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect()).collect()
-    };
     json!({
         "distribution": format!("identify({})", m.source()),
         "entries": m.names(),
-        "mean": rows(m.mean()),
-        "covariance": rows(m.covariance()),
+        "mean": matrix_rows(m.mean()),
+        "covariance": matrix_rows(m.covariance()),
     })
 }
 

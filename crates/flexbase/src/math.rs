@@ -227,8 +227,6 @@ const ATAN_ROWS: [[f64; 3]; 64] = [
     [1.0, 0.7853981633970761, 3.7217737402433116e-13],
 ];
 
-/// A deterministic xorshift sequence of uniform numbers in [−1, 1) for the crate's unit
-/// tests (seeded; no dependency).
 /// `(sin x, cos x)` from the standard library (the `fast-kernels` feature is off).
 #[cfg(not(feature = "fast-kernels"))]
 #[inline]
@@ -243,6 +241,8 @@ pub(crate) fn atan2(y: f64, x: f64) -> f64 {
     y.atan2(x)
 }
 
+/// A deterministic xorshift sequence of uniform numbers in [−1, 1) for the crate's unit
+/// tests (seeded; no dependency).
 #[cfg(test)]
 pub(crate) fn test_uniforms(seed: u64) -> impl FnMut() -> f64 {
     let mut state = seed;

@@ -602,10 +602,7 @@ impl Controller {
         };
         check("theta", theta, n)?;
         check("theta_dot", theta_dot, n)?;
-        check("target", target, self.task.target_len())?;
-        if !self.task.target_is_valid(target) {
-            return Err(ControlError::NonFiniteInput { input: "target" });
-        }
+        self.check_target(target)?;
         if self.settings.variant == Variant::Ideal {
             let b = base_deflection.ok_or(ControlError::MissingBaseDeflection)?;
             check("base_deflection", b, m)?;

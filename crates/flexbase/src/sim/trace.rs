@@ -87,9 +87,9 @@ impl Trace {
                 named(&["x", "y", "z", "rx", "ry", "rz"]),
             ),
             Task::Position(_) => (named(&["x", "y", "z"]), named(&["x", "y", "z"])),
-            _ => (numbered(task.target_len()), numbered(r)),
+            Task::Custom(_) => (numbered(task.target_len()), numbered(r)),
         };
-        let custom = !matches!(task, Task::Planar(_) | Task::Pose(_) | Task::Position(_));
+        let custom = matches!(task, Task::Custom(_));
         let target_unit = |s: &str| match s {
             "angle" | "rx" | "ry" | "rz" => "rad",
             "qw" | "qx" | "qy" | "qz" => "1",
