@@ -26,8 +26,9 @@
 use nalgebra::{DMatrix, DVector};
 use toml::Table;
 
+use crate::identify::parameters::{entry_values, with_symmetric_entries};
 use crate::scenario::ScenarioSpec;
-use crate::sweep::{set_key, Sweep, SweepAxis, SweepError, Value};
+use crate::sweep::{check_key_value, set_key, to_spec, Sweep, SweepAxis, SweepError, Value};
 
 /// A study that cannot be set up: each variant names the flag text, key or value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -383,20 +384,14 @@ impl MatrixNormal {
 
     /// `K̂ + Σ δ_k E_k`.
     fn matrix(&self, values: &DVector<f64>) -> DMatrix<f64> {
-        let mut k = self.mean.clone();
-        for (&(i, j), &v) in self.entries.iter().zip(values.iter()) {
-            k[(i, j)] = v;
-            k[(j, i)] = v;
-        }
-        k
+        with_symmetric_entries(&self.mean, &self.entries, values)
     }
 
     /// One positive definite draw: the entries' values and the matrix; `None` when
     /// [`MAX_MATRIX_REDRAWS`] draws were all indefinite.
     pub fn draw(&self, rng: &mut SampleRng) -> Option<MatrixDraw> {
         let p = self.entries.len();
-        let centre =
-            DVector::from_iterator(p, self.entries.iter().map(|&(i, j)| self.mean[(i, j)]));
+        let centre = entry_values(&self.mean, &self.entries);
         for _ in 0..MAX_MATRIX_REDRAWS {
             let z = DVector::from_fn(p, |_, _| rng.standard_normal());
             let values = &centre + &self.factor * z;
@@ -501,14 +496,7 @@ impl Study {
                     message: "both sampled and swept",
                 });
             }
-            let mut doc = base.clone();
-            let value = Value::Float(s.distribution.median());
-            set_key(&mut doc, &s.key, value.clone())?;
-            to_spec(doc).map_err(|message| SweepError::Value {
-                key: s.key.clone(),
-                value: crate::sweep::format_value(&value),
-                message,
-            })?;
+            check_key_value(&base, &s.key, &Value::Float(s.distribution.median()))?;
         }
         if let Some(m) = &matrix {
             if sampled.iter().any(|s| s.key == m.key) || axes.iter().any(|a| a.key == m.key) {
@@ -517,14 +505,7 @@ impl Study {
                     message: "both sampled and swept, or sampled twice",
                 });
             }
-            let mut doc = base.clone();
-            let value = MatrixNormal::toml_value(&m.mean);
-            set_key(&mut doc, &m.key, value.clone())?;
-            to_spec(doc).map_err(|message| SweepError::Value {
-                key: m.key.clone(),
-                value: crate::sweep::format_value(&value),
-                message,
-            })?;
+            check_key_value(&base, &m.key, &MatrixNormal::toml_value(&m.mean))?;
         }
         let grid = if axes.is_empty() { None } else { Some(Sweep::new(scenario_text, axes)?) };
         Ok(Study { base, grid, sampled, matrix, samples, seed })
@@ -681,10 +662,6 @@ impl Study {
             SweepError::Value { key: keys.join(", "), value: values.join(", "), message }
         })
     }
-}
-
-fn to_spec(doc: Table) -> Result<ScenarioSpec, String> {
-    doc.try_into::<ScenarioSpec>().map_err(|e| e.to_string().trim().replace('\n', " "))
 }
 
 /// Shard `index` of `count`: a deterministic, balanced slice of a study's points.

@@ -385,13 +385,7 @@ impl Sweep {
                 return Err(SweepError::DuplicateKey { key: axis.key.clone() });
             }
             for value in &axis.values {
-                let mut doc = base.clone();
-                set_key(&mut doc, &axis.key, value.clone())?;
-                to_spec(doc).map_err(|message| SweepError::Value {
-                    key: axis.key.clone(),
-                    value: format_value(value),
-                    message,
-                })?;
+                check_key_value(&base, &axis.key, value)?;
             }
         }
         Ok(Sweep { base, axes })
@@ -467,7 +461,21 @@ impl Sweep {
     }
 }
 
-fn to_spec(doc: Table) -> Result<ScenarioSpec, String> {
+/// Whether `base` with `key` set to `value` is still a scenario: the key's path and the
+/// value's type and shape (a [`SweepError::Value`] naming both otherwise). The one check of
+/// a swept or sampled key before any run.
+pub(crate) fn check_key_value(base: &Table, key: &str, value: &Value) -> Result<(), SweepError> {
+    let mut doc = base.clone();
+    set_key(&mut doc, key, value.clone())?;
+    to_spec(doc).map(|_| ()).map_err(|message| SweepError::Value {
+        key: key.to_string(),
+        value: format_value(value),
+        message,
+    })
+}
+
+/// The scenario a TOML document describes; serde's message on one line.
+pub(crate) fn to_spec(doc: Table) -> Result<ScenarioSpec, String> {
     // serde's message ends with "\nin `key`"; keep it on one line.
     doc.try_into::<ScenarioSpec>().map_err(|e| e.to_string().trim().replace('\n', " "))
 }

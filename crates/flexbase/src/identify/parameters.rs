@@ -167,19 +167,14 @@ impl StiffnessParameters {
 
     /// The parameter vector of the symmetric matrix `k_b`.
     pub fn values(&self, k_b: &DMatrix<f64>) -> DVector<f64> {
-        DVector::from_iterator(self.len(), self.entries.iter().map(|&(i, j)| k_b[(i, j)]))
+        entry_values(k_b, &self.entries)
     }
 
     /// `K_b(p)`: the nominal matrix with the parameters' entries set (symmetric).
     #[track_caller]
     pub fn matrix(&self, p: &DVector<f64>) -> DMatrix<f64> {
         assert_eq!(p.len(), self.len(), "one value per parameter");
-        let mut k = self.nominal.clone();
-        for (&(i, j), &v) in self.entries.iter().zip(p.iter()) {
-            k[(i, j)] = v;
-            k[(j, i)] = v;
-        }
-        k
+        with_symmetric_entries(&self.nominal, &self.entries, p)
     }
 
     /// `E_k x`: the derivative of `K_b(p) x` with respect to parameter `k`.
@@ -210,4 +205,23 @@ impl StiffnessParameters {
     pub fn involves(&self, j: usize) -> bool {
         self.entries.iter().any(|&(a, b)| a == j || b == j)
     }
+}
+
+/// The entries `(i, j)` of `k` as a vector, in the order of `entries`.
+pub(crate) fn entry_values(k: &DMatrix<f64>, entries: &[(usize, usize)]) -> DVector<f64> {
+    DVector::from_iterator(entries.len(), entries.iter().map(|&(i, j)| k[(i, j)]))
+}
+
+/// `nominal` with entry `(i, j)` and `(j, i)` set to `values[k]` for the k-th of `entries`.
+pub(crate) fn with_symmetric_entries(
+    nominal: &DMatrix<f64>,
+    entries: &[(usize, usize)],
+    values: &DVector<f64>,
+) -> DMatrix<f64> {
+    let mut k = nominal.clone();
+    for (&(i, j), &v) in entries.iter().zip(values.iter()) {
+        k[(i, j)] = v;
+        k[(j, i)] = v;
+    }
+    k
 }
