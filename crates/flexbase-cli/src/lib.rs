@@ -84,8 +84,9 @@ enum Command {
 /// the direct one (`Controller::enable_shadow_check`), which only a debug build compiles:
 /// a release build refuses the variable rather than run unchecked.
 fn shadow_check_available() -> Result<(), Failure> {
-    let asked = std::env::var_os("FLEXBASE_SHADOW_CHECK").is_some_and(|v| v == "1");
-    if asked && !cfg!(debug_assertions) {
+    // The library's own build decides (a per-package profile may differ from this crate's).
+    use flexbase::controller::{shadow_check_requested, SHADOW_CHECK_COMPILED};
+    if shadow_check_requested() && !SHADOW_CHECK_COMPILED {
         return Err(Failure::input(
             "FLEXBASE_SHADOW_CHECK=1: the shadow check is compiled only into debug builds \
              (`cargo run` without `--release`); unset it to run this release build",

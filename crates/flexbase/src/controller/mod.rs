@@ -85,7 +85,7 @@ pub use error::{ControlError, ControllerConfigError};
 pub use law::MAX_TASK_DIM;
 pub use nullspace::NullSpacePotential;
 pub use output::ControlOutput;
-pub use pass::BasePass;
+pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
 pub use settings::{ControllerSettings, Variant};
 pub use task::{

@@ -246,6 +246,16 @@ impl Controller {
         passes
     }
 
+    /// Whether the shadow check runs on this controller's passes
+    /// ([`Controller::enable_shadow_check`], or [`SHADOW_CHECK_VARIABLE`] at construction in
+    /// a debug build); always `false` in a release build.
+    pub fn shadow_check_enabled(&self) -> bool {
+        #[cfg(debug_assertions)]
+        return self.shadow.is_some();
+        #[cfg(not(debug_assertions))]
+        false
+    }
+
     /// Turns on the shadow check (a testing aid that panics inside the step on a
     /// disagreement — the one exception to the step's no-panic rule): every later pass
     /// that is not [`BasePass::Direct3d`] is
@@ -289,10 +299,26 @@ impl Shadow {
         }
     }
 
-    /// Whether `FLEXBASE_SHADOW_CHECK=1` asks for the check (read at construction).
+    /// Whether the environment asks for the check (read at construction).
     pub(super) fn requested() -> bool {
-        std::env::var_os("FLEXBASE_SHADOW_CHECK").is_some_and(|v| v == "1")
+        shadow_check_requested()
     }
+}
+
+/// The environment variable that turns the shadow check on
+/// ([`Controller::enable_shadow_check`]) for every controller a debug-build process
+/// constructs, when set to `1`.
+pub const SHADOW_CHECK_VARIABLE: &str = "FLEXBASE_SHADOW_CHECK";
+
+/// Whether this build of the library compiles the shadow check (debug assertions on in
+/// this crate, whatever the caller's profile). Without it [`SHADOW_CHECK_VARIABLE`] is
+/// ignored: a front end that must not run unchecked when asked (the CLI) refuses it.
+pub const SHADOW_CHECK_COMPILED: bool = cfg!(debug_assertions);
+
+/// Whether the environment asks for the shadow check ([`SHADOW_CHECK_VARIABLE`] `= 1`), in
+/// any build; it takes effect only where [`SHADOW_CHECK_COMPILED`].
+pub fn shadow_check_requested() -> bool {
+    std::env::var_os(SHADOW_CHECK_VARIABLE).is_some_and(|v| v == "1")
 }
 
 /// Panics when `a` and `b` differ by more than `1e-9` of their size (min 1) times the
