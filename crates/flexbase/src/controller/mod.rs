@@ -94,7 +94,7 @@ pub use task::{
 };
 
 use crate::data::Data;
-use crate::dynamics::forward::cholesky_in_place;
+use crate::dynamics::forward::{cholesky_in_place, cholesky_slice_in_place};
 use crate::gravity::gravity_torques;
 use crate::kinematics::{forward_kinematics, joint_kinematics};
 use crate::model::Model;
@@ -195,17 +195,35 @@ fn check_task_gain(
     Ok(())
 }
 
+/// [`is_spd_in_place`] for a set-up matrix (allocates its work).
 fn is_spd(m: &DMatrix<f64>) -> bool {
     let n = m.nrows();
-    if m.ncols() != n || m.iter().any(|v| !v.is_finite()) {
+    m.ncols() == n && is_spd_in_place(m.as_slice(), n, false, &mut vec![0.0; n * n])
+}
+
+/// Whether the symmetric `r×r` column-major `a` is positive definite (`semi`: positive
+/// semi-definite to `1e-12·max|a|`), by a Cholesky factorisation in `work` (r·r); finite and
+/// symmetric to `1e-12·max|a|`. Allocation-free (the real-time setters' check).
+pub(super) fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64]) -> bool {
+    if a.len() != r * r || a.iter().any(|v| !v.is_finite()) {
         return false;
     }
-    let scale = m.abs().max().max(1e-300);
-    if (m - m.transpose()).abs().max() > 1e-12 * scale {
-        return false;
+    let scale = a.iter().fold(0.0_f64, |s, v| s.max(v.abs())).max(1e-300);
+    for j in 0..r {
+        for i in 0..r {
+            if (a[j * r + i] - a[i * r + j]).abs() > 1e-12 * scale {
+                return false;
+            }
+        }
     }
-    let mut c = m.clone();
-    cholesky_in_place(&mut c).is_ok()
+    let w = &mut work[..r * r];
+    w.copy_from_slice(a);
+    if semi {
+        for j in 0..r {
+            w[j * r + j] += 1e-12 * scale;
+        }
+    }
+    cholesky_slice_in_place(w, r).is_ok()
 }
 
 impl Controller {

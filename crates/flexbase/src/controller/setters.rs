@@ -62,45 +62,6 @@ impl Blend {
     }
 }
 
-/// Whether the symmetric `r×r` column-major `a` is positive definite (`semi`: positive
-/// semi-definite to `1e-12·max|a|`), by a Cholesky factorisation in `work` (r·r); finite and
-/// symmetric to `1e-12·max|a|`. Allocation-free.
-fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64]) -> bool {
-    if a.len() != r * r || a.iter().any(|v| !v.is_finite()) {
-        return false;
-    }
-    let scale = a.iter().fold(0.0_f64, |s, v| s.max(v.abs())).max(1e-300);
-    for j in 0..r {
-        for i in 0..r {
-            if (a[j * r + i] - a[i * r + j]).abs() > 1e-12 * scale {
-                return false;
-            }
-        }
-    }
-    let shift = if semi { 1e-12 * scale } else { 0.0 };
-    let w = &mut work[..r * r];
-    w.copy_from_slice(a);
-    for j in 0..r {
-        let mut d = w[j * r + j] + shift;
-        for k in 0..j {
-            d -= w[k * r + j] * w[k * r + j];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let l = d.sqrt();
-        w[j * r + j] = l;
-        for i in j + 1..r {
-            let mut s = w[j * r + i];
-            for k in 0..j {
-                s -= w[k * r + i] * w[k * r + j];
-            }
-            w[j * r + i] = s / l;
-        }
-    }
-    true
-}
-
 fn check_blend_time(setting: &'static str, blend_time: f64) -> Result<(), ControllerConfigError> {
     if blend_time.is_finite() && blend_time >= 0.0 {
         Ok(())
@@ -312,7 +273,7 @@ impl Controller {
                 cols: 1,
             });
         }
-        if !is_spd_in_place(a, r, semi, &mut self.rt.check) {
+        if !super::is_spd_in_place(a, r, semi, &mut self.rt.check) {
             return Err(ControllerConfigError::NotPositiveDefinite { what });
         }
         Ok(())

@@ -85,9 +85,19 @@ pub fn forward_dynamics_after_kinematics<'d>(
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), DynamicsError> {
     let n = a.nrows();
     assert_eq!(a.ncols(), n, "cholesky_in_place needs a square matrix");
+    cholesky_slice_in_place(a.as_mut_slice(), n)
+}
+
+/// [`cholesky_in_place`] on the first n² entries of a column-major slice (scratch that is
+/// not a `DMatrix`, e.g. the real-time setters' work buffer).
+///
+/// # Panics
+/// If `m` holds fewer than n² entries (a caller bug).
+#[inline]
+pub(crate) fn cholesky_slice_in_place(m: &mut [f64], n: usize) -> Result<(), DynamicsError> {
     // Column-major: entry (i, j) is at j·n + i. Row j of L is read along a stride, so the
     // products below run over columns k < j of rows i and j.
-    let m = &mut a.as_mut_slice()[..n * n];
+    let m = &mut m[..n * n];
     for j in 0..n {
         let mut d = m[j * n + j];
         for k in 0..j {
