@@ -295,15 +295,8 @@ fn fit(args: &FitArgs) -> Result<(), Failure> {
                     args.log.display()
                 )));
             };
-            let noise = match noise.len() {
-                1 => vec![noise[0]; m],
-                n if n == m => noise,
-                n => {
-                    return Err(Failure::input(format!(
-                        "--noise: {n} values; give one, or one per base joint ({m})"
-                    )))
-                }
-            };
+            let noise = flexbase::identify::per_base_joint(noise, m)
+                .map_err(|e| Failure::input(format!("--noise: {e}")))?;
             let settings = BaseFitSettings {
                 noise,
                 offsets: offsets.clone(),
@@ -476,16 +469,8 @@ fn decay_fit(
     };
     let noise = match &args.decay_noise {
         None => vec![1e-4; m],
-        Some(t) => match numbers("--decay-noise", t)? {
-            v if v.len() == 1 => vec![v[0]; m],
-            v if v.len() == m => v,
-            v => {
-                return Err(Failure::input(format!(
-                    "--decay-noise: {} values; give one, or one per base joint ({m})",
-                    v.len()
-                )))
-            }
-        },
+        Some(t) => flexbase::identify::per_base_joint(numbers("--decay-noise", t)?, m)
+            .map_err(|e| Failure::input(format!("--decay-noise: {e}")))?,
     };
     let told = model
         .with_base(fit.stiffness.clone(), model.base_damping().clone())

@@ -35,13 +35,7 @@ fn base_joints(model: &Model, argument: &str, names: &[String]) -> PyResult<Vec<
 
 /// `noise` as one standard deviation per base coordinate: one value for all, or m values.
 fn per_base_joint(noise: Vec<f64>, m: usize) -> PyResult<Vec<f64>> {
-    match noise.len() {
-        1 => Ok(vec![noise[0]; m]),
-        n if n == m => Ok(noise),
-        n => {
-            Err(errors::value(format!("noise: {n} values; give one, or one per base joint ({m})")))
-        }
-    }
+    flexbase::identify::per_base_joint(noise, m).map_err(|e| errors::value(format!("noise: {e}")))
 }
 
 fn estimates<'py>(py: Python<'py>, list: &[Estimate]) -> PyResult<Bound<'py, PyList>> {

@@ -199,6 +199,35 @@ impl StiffnessFit {
 
 use nalgebra::DMatrix;
 
+/// A per-base-coordinate setting (a measurement noise) given as one value for all `m` base
+/// coordinates or one per coordinate, broadcast to `m` values; the error says how many
+/// were given.
+///
+/// ```
+/// use flexbase::identify::per_base_joint;
+/// assert_eq!(per_base_joint(vec![1e-4], 3).unwrap(), vec![1e-4; 3]);
+/// assert_eq!(per_base_joint(vec![1.0, 2.0, 3.0], 3).unwrap(), vec![1.0, 2.0, 3.0]);
+/// let e = per_base_joint(vec![1.0, 2.0], 3).unwrap_err();
+/// assert_eq!(e.to_string(), "2 values; give one, or one per base joint (3)");
+/// ```
+pub fn per_base_joint(values: Vec<f64>, m: usize) -> Result<Vec<f64>, PerBaseJointCount> {
+    match values.len() {
+        1 => Ok(vec![values[0]; m]),
+        n if n == m => Ok(values),
+        given => Err(PerBaseJointCount { given, base_dof: m }),
+    }
+}
+
+/// [`per_base_joint`]'s error: neither one value nor one per base coordinate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{given} values; give one, or one per base joint ({base_dof})")]
+pub struct PerBaseJointCount {
+    /// How many values were given.
+    pub given: usize,
+    /// The number of base coordinates m.
+    pub base_dof: usize,
+}
+
 /// Checks a fitted `K_b` is positive definite; names the weakest direction otherwise.
 pub(crate) fn check_positive_definite(
     k_b: &DMatrix<f64>,
