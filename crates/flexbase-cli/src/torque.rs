@@ -98,11 +98,8 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
     let mut controller = Controller::new(base.model().clone(), base.task().clone(), settings)
         .input_context(|| "controller settings".to_string())?;
     if let Some(name) = &args.base_pass {
-        let pass = BasePass::from_name(name).ok_or_else(|| {
-            Failure::input(format!(
-                "--base-pass: `{name}` is not direct_3d, rigid_arm_3d, planar or planar_rigid_arm"
-            ))
-        })?;
+        let pass =
+            BasePass::parse(name).map_err(|e| Failure::input(format!("--base-pass: {e}")))?;
         controller.set_base_pass(pass).map_err(|e| Failure::input(format!("--base-pass: {e}")))?;
     }
     let model = controller.model().clone();

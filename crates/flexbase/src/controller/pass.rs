@@ -64,11 +64,31 @@ impl BasePass {
         BasePass::ALL.into_iter().find(|p| p.name() == name)
     }
 
+    /// [`BasePass::from_name`] with an error that lists the names, for front ends.
+    pub fn parse(name: &str) -> Result<Self, UnknownBasePass> {
+        BasePass::from_name(name).ok_or_else(|| UnknownBasePass { name: name.to_string() })
+    }
+
     /// Whether the pass works in the model's plane (Newton's Hessian then takes the
     /// in-plane formulas too).
     pub fn in_plane(&self) -> bool {
         matches!(self, BasePass::Planar | BasePass::PlanarRigidArm)
     }
+}
+
+/// A name that is no [`BasePass`] ([`BasePass::parse`]); the message lists the names.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{name}` is not {}", pass_names())]
+pub struct UnknownBasePass {
+    /// The name given.
+    pub name: String,
+}
+
+/// `direct_3d, rigid_arm_3d, planar or planar_rigid_arm`, from [`BasePass::ALL`].
+fn pass_names() -> String {
+    let names = BasePass::ALL.map(|p| p.name());
+    let (last, rest) = names.split_last().unwrap_or((&"", &[]));
+    format!("{} or {last}", rest.join(", "))
 }
 
 /// What a pass computes.
