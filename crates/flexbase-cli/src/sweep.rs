@@ -102,10 +102,11 @@ pub(crate) struct Outcome {
     pub(crate) csv_row: String,
 }
 
-/// Runs `flexbase sweep` (or `flexbase sweep merge`).
-pub fn run(args: &SweepArgs) -> Result<(), Failure> {
+/// Runs `flexbase sweep` (or `flexbase sweep merge`); returns the directory it wrote
+/// (`--out`, or its `shard-i-of-n` for a shard).
+pub fn run(args: &SweepArgs) -> Result<PathBuf, Failure> {
     if args.scenario == "merge" {
-        return crate::study::merge(&args.dirs, &args.out, args.force);
+        return crate::study::merge(&args.dirs, &args.out, args.force).map(|()| args.out.clone());
     }
     if let Some(extra) = args.dirs.first() {
         return Err(Failure::input(format!(
@@ -237,12 +238,12 @@ pub fn run(args: &SweepArgs) -> Result<(), Failure> {
             out.join("sweep.json").display()
         )));
     }
-    Ok(())
+    Ok(out)
 }
 
 /// The directory a run with `--out out` writes: `out` itself, or `out/shard-i-of-n` for
 /// shard i of n > 1.
-pub fn output_dir(out: &std::path::Path, shard: Shard) -> PathBuf {
+fn output_dir(out: &std::path::Path, shard: Shard) -> PathBuf {
     if shard.count > 1 {
         out.join(format!("shard-{}-of-{}", shard.index, shard.count))
     } else {
@@ -252,7 +253,7 @@ pub fn output_dir(out: &std::path::Path, shard: Shard) -> PathBuf {
 
 /// `--shard i/n`, else the Slurm array's task (`SLURM_ARRAY_TASK_ID` minus
 /// `SLURM_ARRAY_TASK_MIN` of `SLURM_ARRAY_TASK_COUNT`), else the whole study.
-pub fn shard_arg(flag: Option<&str>) -> Result<Shard, Failure> {
+fn shard_arg(flag: Option<&str>) -> Result<Shard, Failure> {
     if let Some(text) = flag {
         return Shard::parse(text).map_err(|e| Failure::input(format!("--shard {e}")));
     }

@@ -317,8 +317,8 @@ impl PyController {
     /// apply to this model and task (the message names those that do).
     #[setter]
     fn set_base_pass(&mut self, name: &str) -> PyResult<()> {
-        let pass = BasePass::parse(name)
-            .map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))?;
+        let pass =
+            BasePass::parse(name).map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))?;
         self.inner.set_base_pass(pass).map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))
     }
     /// The evaluation strategies that apply to this model and task.

@@ -115,13 +115,8 @@ pub fn sweep<'py>(
         force,
         threads,
     };
-    let dir = py.detach(|| -> Result<PathBuf, Failure> {
-        cli_sweep::run(&args)?;
-        // The run accepted the same shard (flag or Slurm variables) a moment ago.
-        let shard = cli_sweep::shard_arg(args.shard.as_deref())?;
-        Ok(cli_sweep::output_dir(&args.out, shard))
-    });
-    result(py, &dir.map_err(exception)?)
+    let dir = py.detach(|| cli_sweep::run(&args)).map_err(exception)?;
+    result(py, &dir)
 }
 
 /// Joins the shard directories `dirs` (any order) into `out`, as `flexbase sweep merge
