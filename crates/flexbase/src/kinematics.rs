@@ -255,17 +255,7 @@ fn world_inertia(
         }
         BodyHint::General => {
             // The upper triangle is authoritative (validated symmetric to 1e-9).
-            let sym = Matrix3::new(
-                i[(0, 0)],
-                i[(0, 1)],
-                i[(0, 2)],
-                i[(0, 1)],
-                i[(1, 1)],
-                i[(1, 2)],
-                i[(0, 2)],
-                i[(1, 2)],
-                i[(2, 2)],
-            );
+            let sym = crate::math::symmetric_from_upper(i);
             congruence_upper(&(r * sym), r)
         }
     };

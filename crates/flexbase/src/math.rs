@@ -227,6 +227,23 @@ const ATAN_ROWS: [[f64; 3]; 64] = [
     [1.0, 0.7853981633970761, 3.7217737402433116e-13],
 ];
 
+/// The symmetric matrix whose upper triangle is `a`'s (the inertias' authoritative half:
+/// validated symmetric to 1e-9, their lower triangle is not read).
+#[inline]
+pub(crate) fn symmetric_from_upper(a: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::new(
+        a[(0, 0)],
+        a[(0, 1)],
+        a[(0, 2)],
+        a[(0, 1)],
+        a[(1, 1)],
+        a[(1, 2)],
+        a[(0, 2)],
+        a[(1, 2)],
+        a[(2, 2)],
+    )
+}
+
 /// `(sin x, cos x)` from the standard library (the `fast-kernels` feature is off).
 #[cfg(not(feature = "fast-kernels"))]
 #[inline]

@@ -205,17 +205,7 @@ impl PlaneHint {
             };
             // The upper triangle is authoritative, as in the general path.
             let r = &bodies[i].rotational;
-            let sym = Matrix3::new(
-                r[(0, 0)],
-                r[(0, 1)],
-                r[(0, 2)],
-                r[(0, 1)],
-                r[(1, 1)],
-                r[(1, 2)],
-                r[(0, 2)],
-                r[(1, 2)],
-                r[(2, 2)],
-            );
+            let sym = crate::math::symmetric_from_upper(r);
             let project = |w: Vector3<f64>| Vector2::new(in_plane[0].dot(&w), in_plane[1].dot(&w));
             let parent_rotation = j.parent.map_or_else(Matrix3::identity, |p| rotations[p]);
             planar.push(PlanarJoint {
