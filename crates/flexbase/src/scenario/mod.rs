@@ -91,7 +91,7 @@ pub const MAX_VECTOR_ENTRY: f64 = 1e6;
 
 /// An error for the first entry of `v` (at key `path`) that is not finite or beyond
 /// [`MAX_VECTOR_ENTRY`].
-pub(crate) fn check_entries(path: &str, v: &[f64]) -> Result<(), ScenarioError> {
+pub(super) fn check_entries(path: &str, v: &[f64]) -> Result<(), ScenarioError> {
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
         return Err(invalid(path, format!("non-finite value {x}")));
     }
@@ -104,7 +104,7 @@ pub(crate) fn check_entries(path: &str, v: &[f64]) -> Result<(), ScenarioError> 
     Ok(())
 }
 
-pub(crate) fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
+pub(super) fn invalid(path: &str, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid { path: path.into(), message: message.into() }
 }
 
