@@ -61,6 +61,13 @@
 //! per `Task::dim`/`target_len`/`frame` instead of two took 18 off the paper step and 330
 //! off bench_6p7), not analysed further. All within the issue's 3 %.
 //!
+//! **Review of 2026-12-17** (the estimate's purpose as a type, one Cholesky, one
+//! symmetric-from-upper): same commands, a release build of 953c45d against the reviewed
+//! tree on the same day: paper N = 3 5,444 → 5,451; bench_1p3 5,447 → 5,454; bench_6p7
+//! N = 5 33,252 → 33,327; panda_6dof 33,665 → 33,718; bench_6p7 Newton 2 30,563 → 30,498;
+//! paper Newton 2 6,189 → 6,197; closed loop 14,264 → 14,271; plant RK4 bench_6p7
+//! 46,909 → 46,225 (all within ±0.3 % but the plant's −1.5 %, layout).
+//!
 //! **Session of 2026-12-16 (issue 13, the real-time API; issue 15, the audit and the
 //! law's discontinuities).** The step now records the good cycle for the fault policy,
 //! checks the fall-back's cross-fade and the gain blends by flags, and follows the planar
