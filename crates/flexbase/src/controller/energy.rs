@@ -2,14 +2,16 @@
 //!
 //! ```text
 //! V = ½ q̇ᵀ M q̇ + V_k(x_b) + V_g(x_b, θ) − V_0(x̄, θ)
-//! V̇ = P_arm + P_base + P_port + P_target + P_estimate + P_hold
+//! V̇ = P_arm + P_base + P_port + P_target + P_estimate + P_hold + P_ns
 //! ```
 //!
 //! with `P_arm = θ̇ᵀτ_d = −θ̇ᵀJ_mᵀD_dJ_mθ̇`, `P_base = −ẋ_bᵀD_bẋ_b`, `P_port = q̇ᵀτ_ext`,
 //! `P_target = ∂V_c/∂f₀ · ḟ₀` (for the planar task `−ḟ₀ᵀK_d e`) and the estimate term
 //! `P_estimate = −(x̄ − T(x̄))ᵀ K_b dx̄/dt` (the finite-N correction; zero for an exact
 //! fixed point and for the reference variant), and `P_hold = θ̇ᵀ(τ_applied − τ_law)` when the
-//! applied torque is not the law's at the same instant (zero-order hold, torque limits). The identity is exact along any trajectory
+//! applied torque is not the law's at the same instant (zero-order hold, torque limits), and
+//! `P_ns = θ̇ᵀ(Nᵀ − I)(−K_n(θ − θ_n))` for a projected null-space stiffness ([`super::nullspace`];
+//! `V_n` is in `V_0`, the projected damping in `P_arm`). The identity is exact along any trajectory
 //! when the controller's model equals the plant's, for the fixed point and for the Newton
 //! estimate alike: both give x̄ as a smooth function of θ and f₀, and `∂V_0/∂x_b =
 //! (K_b(x̄ − T(x̄)))ᵀ` whatever produced x̄.
@@ -44,6 +46,11 @@ pub struct PowerTerms {
     /// sampled control, torque rate and magnitude limits). Exactly 0 in continuous control
     /// without limits.
     pub hold: f64,
+    /// The projected null-space stiffness's power `θ̇ᵀ(Nᵀ − I)(−K_n(θ − θ_n))`
+    /// ([`ControlOutput::tau_nullspace_projection`]; [`super::nullspace`]): what the
+    /// projection adds to the potential `V_n`'s power; it vanishes with the task velocity
+    /// `J_m θ̇`. Exactly 0 unprojected or without a null-space term.
+    pub nullspace_projection: f64,
 }
 
 impl PowerTerms {
@@ -55,6 +62,7 @@ impl PowerTerms {
             + self.moving_target
             + self.finite_n
             + self.hold
+            + self.nullspace_projection
     }
 }
 
@@ -181,6 +189,7 @@ impl Controller {
         let mut p = PowerTerms::default();
         for i in 0..n {
             p.arm_damping += q_dot[m + i] * self.output.tau_damping[i];
+            p.nullspace_projection += q_dot[m + i] * self.output.tau_nullspace_projection[i];
         }
         let db = plant.base_damping();
         for i in 0..m {

@@ -1,18 +1,26 @@
 //! The law (10)–(14) at an evaluated point, into a [`ControlOutput`]:
 //!
 //! ```text
-//! τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇  [− K_n(θ − θ_n) − D_n θ̇]
+//! τ = g_m(x̄, θ) − (∂V_c/∂θ)ᵀ(x̄, θ) − J_mᵀ D_d J_m θ̇  [+ τ_n]
 //! V_0 = ½ x̄ᵀK_b x̄ + V_g(x̄, θ) − V_c(x̄, θ)  [− V_n(θ)]
 //! ```
+//!
+//! with the null-space term `τ_n = −K_n(θ − θ_n) − D_n θ̇` unprojected, or
+//! `Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇` projected ([`super::nullspace`]).
 //!
 //! Its input is a [`LawPoint`]: what the last pass left at `x̄` (task evaluation, gravity
 //! torques and `V_g`), the gains and the arm's state. It reads nothing else of the
 //! controller; the estimate before it and the limiter after it are separate parts.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
+use super::nullspace::{NullSpaceProjection, Projector};
 use super::task::TaskEvaluation;
 use super::{ControlOutput, NullSpacePotential, NEAR_HALF_TURN_SCALAR};
+use crate::data::Data;
+use crate::dynamics::crba::mass_matrix;
+use crate::dynamics::forward::cholesky_slice_in_place;
+use crate::model::Model;
 
 /// What the law reads: the evaluation at the base estimate and the arm's state.
 pub(super) struct LawPoint<'a> {
@@ -34,22 +42,53 @@ pub(super) struct LawPoint<'a> {
     pub(super) theta_dot: &'a [f64],
     /// The null-space potential, if any.
     pub(super) nullspace: Option<&'a NullSpacePotential>,
+    /// The controller's model (for the dynamically consistent projection's inertia).
+    pub(super) model: &'a Model,
 }
 
-/// The law's scratch (n each: the null-space stiffness and damping torques).
+/// The law's scratch (n each: the null-space stiffness and damping torques; the projected
+/// null space's weighted Jacobian and, for the dynamically consistent one, the inertia).
 #[derive(Clone, Debug)]
 pub(super) struct Law {
     nullspace_stiffness: Vec<f64>,
     nullspace_damping: Vec<f64>,
+    /// `N θ̇` (n).
+    projected_rates: Vec<f64>,
+    /// `Y = J_m W` (r×n column-major, at most [`MAX_TASK_DIM`] rows).
+    weighted: Vec<f64>,
+    /// The inertia of the dynamically consistent projection: its own kinematics at
+    /// `(x̄, θ)` (so the passes' data stay as they were), q, the Cholesky factor of `M`
+    /// (nv×nv) and a right-hand side (nv).
+    inertia: Box<InertiaWork>,
+}
+
+#[derive(Clone, Debug)]
+struct InertiaWork {
+    data: Data,
+    q: DVector<f64>,
+    factor: Vec<f64>,
+    rhs: Vec<f64>,
 }
 
 /// The largest task dimension (a pose: 6).
 pub const MAX_TASK_DIM: usize = 6;
 
 impl Law {
-    /// Scratch for `n` arm joints (set-up; allocates).
-    pub(super) fn new(n: usize) -> Self {
-        Self { nullspace_stiffness: vec![0.0; n], nullspace_damping: vec![0.0; n] }
+    /// Scratch for `model`'s arm (set-up; allocates).
+    pub(super) fn new(model: &Model) -> Self {
+        let (nv, n) = (model.dof(), model.arm_dof());
+        Self {
+            nullspace_stiffness: vec![0.0; n],
+            nullspace_damping: vec![0.0; n],
+            projected_rates: vec![0.0; n],
+            weighted: vec![0.0; MAX_TASK_DIM * n],
+            inertia: Box::new(InertiaWork {
+                data: Data::new(model),
+                q: DVector::zeros(nv),
+                factor: vec![0.0; nv * nv],
+                rhs: vec![0.0; nv],
+            }),
+        }
     }
 
     /// τ and its parts, `V_0`, the task error and the estimate into `out`; returns the
@@ -114,13 +153,51 @@ impl Law {
             o.tau_gravity[c] = gravity[c];
             o.tau_stiffness[c] = -gradient[c];
         }
+        o.nullspace_regularised = false;
         if let Some(ns) = p.nullspace {
-            // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
             let ks = &mut self.nullspace_stiffness[..n];
             let ds = &mut self.nullspace_damping[..n];
-            let vn = ns.evaluate(p.theta, p.theta_dot, ks, ds);
-            o.nullspace_potential = vn;
-            o.potential_v0 -= vn;
+            let projection = match ns.projection {
+                NullSpaceProjection::Unprojected => None,
+                NullSpaceProjection::Static => {
+                    self.weighted[..R * n].copy_from_slice(arm);
+                    Some(())
+                }
+                NullSpaceProjection::DynamicallyConsistent => {
+                    let y = &mut self.weighted[..R * n];
+                    self.inertia.weighted_jacobian::<R>(p.model, x, p.theta, arm, y);
+                    Some(())
+                }
+            };
+            match projection {
+                None => {
+                    // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
+                    o.nullspace_potential = ns.evaluate(p.theta, p.theta_dot, ks, ds);
+                    o.tau_nullspace_projection.fill(0.0);
+                }
+                Some(()) => {
+                    // τ_n = Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇.
+                    let projector = Projector::<R>::new(
+                        arm,
+                        &self.weighted[..R * n],
+                        ns.singular_value_threshold,
+                    );
+                    let z = &mut self.projected_rates[..n];
+                    z.copy_from_slice(rates);
+                    projector.apply(z);
+                    o.nullspace_potential = ns.evaluate(p.theta, z, ks, ds);
+                    for c in 0..n {
+                        o.tau_nullspace_projection[c] = ks[c];
+                    }
+                    projector.transpose_apply(ks);
+                    projector.transpose_apply(ds);
+                    for c in 0..n {
+                        o.tau_nullspace_projection[c] = ks[c] - o.tau_nullspace_projection[c];
+                    }
+                    o.nullspace_regularised = projector.regularised;
+                }
+            }
+            o.potential_v0 -= o.nullspace_potential;
             for c in 0..n {
                 o.tau_stiffness[c] += ks[c];
                 o.tau_damping[c] += ds[c];
@@ -144,6 +221,58 @@ impl Law {
             scale = scale.max(column[j]);
         }
         smallest_pivot(&mut jjt) / scale
+    }
+}
+
+impl InertiaWork {
+    /// `Y = J_m W` with `W = (M⁻¹)_θθ`, the arm block of the inverse inertia of `model` at
+    /// `(x, θ)`, into `y` (R×n column-major): row i of Y solves `M z = (0, J_m row i)` and
+    /// keeps z's arm part. A mass matrix that is not positive definite (a NaN state) gives
+    /// NaN, which the step reports as a non-finite output. Allocation-free.
+    fn weighted_jacobian<const R: usize>(
+        &mut self,
+        model: &Model,
+        x: &[f64],
+        theta: &[f64],
+        arm: &[f64],
+        y: &mut [f64],
+    ) {
+        let (m, n) = (x.len(), theta.len());
+        let nv = m + n;
+        self.q.as_mut_slice()[..m].copy_from_slice(x);
+        self.q.as_mut_slice()[m..nv].copy_from_slice(theta);
+        let mass = mass_matrix(model, &mut self.data, &self.q);
+        let factor = &mut self.factor[..nv * nv];
+        factor.copy_from_slice(&mass.as_slice()[..nv * nv]);
+        if cholesky_slice_in_place(factor, nv).is_err() {
+            y.fill(f64::NAN);
+            return;
+        }
+        for i in 0..R {
+            let b = &mut self.rhs[..nv];
+            b[..m].fill(0.0);
+            for c in 0..n {
+                b[m + c] = arm[R * c + i];
+            }
+            // L Lᵀ z = b (column-major L).
+            for j in 0..nv {
+                let v = b[j] / factor[j * nv + j];
+                b[j] = v;
+                for k in j + 1..nv {
+                    b[k] -= factor[j * nv + k] * v;
+                }
+            }
+            for j in (0..nv).rev() {
+                let mut v = b[j];
+                for k in j + 1..nv {
+                    v -= factor[j * nv + k] * b[k];
+                }
+                b[j] = v / factor[j * nv + j];
+            }
+            for c in 0..n {
+                y[R * c + i] = b[m + c];
+            }
+        }
     }
 }
 

@@ -83,7 +83,7 @@ pub use base_estimate::{
 };
 pub use error::{ControlError, ControllerConfigError};
 pub use law::MAX_TASK_DIM;
-pub use nullspace::NullSpacePotential;
+pub use nullspace::{NullSpacePotential, NullSpaceProjection};
 pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
@@ -349,7 +349,7 @@ impl Controller {
             warm: DVector::zeros(m),
             newton: newton::NewtonWork::new(model.base_stiffness()),
             eval: TaskEvaluation::new(r, nv),
-            law: law::Law::new(n),
+            law: law::Law::new(&model),
             law_evaluated: false,
             gravity_potential: 0.0,
             rigid_arm,
@@ -365,11 +365,11 @@ impl Controller {
                 (settings.torque_output == TorqueOutput::WithoutFixedBaseGravity)
                     .then(|| Data::new(&model)),
             ),
-            nullspace_spare: NullSpacePotential {
-                stiffness: DMatrix::zeros(n, n),
-                damping: DMatrix::zeros(n, n),
-                posture: DVector::zeros(n),
-            },
+            nullspace_spare: NullSpacePotential::diagonal(
+                &vec![0.0; n],
+                &vec![0.0; n],
+                &vec![0.0; n],
+            ),
             output: ControlOutput {
                 tau: DVector::zeros(n),
                 saturated: false,
@@ -379,6 +379,8 @@ impl Controller {
                 tau_stiffness: DVector::zeros(n),
                 tau_damping: DVector::zeros(n),
                 tau_nullspace: DVector::zeros(n),
+                tau_nullspace_projection: DVector::zeros(n),
+                nullspace_regularised: false,
                 nullspace_potential: 0.0,
                 tau_fixed_base_gravity: DVector::zeros(n),
                 base_estimate: DVector::zeros(m),
@@ -644,6 +646,7 @@ impl Controller {
             theta: &self.q.as_slice()[m..m + n],
             theta_dot,
             nullspace: self.settings.nullspace.as_ref(),
+            model: &self.model,
         };
         let margin = self.law.evaluate(&point, &mut self.output);
         diag.jacobian_margin = margin;

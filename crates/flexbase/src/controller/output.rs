@@ -24,9 +24,21 @@ pub struct ControlOutput {
     pub tau_stiffness: DVector<f64>,
     /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14), plus −D_n θ̇ with a null-space potential.
     pub tau_damping: DVector<f64>,
-    /// The null-space potential's share of `tau_stiffness + tau_damping`,
-    /// −K_n(θ − θ_n) − D_n θ̇ (n; N·m, N); zeros without one.
+    /// The null-space term's share of `tau_stiffness + tau_damping` (n; N·m, N):
+    /// −K_n(θ − θ_n) − D_n θ̇ unprojected, `Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇` projected
+    /// ([`super::nullspace`]); zeros without one.
     pub tau_nullspace: DVector<f64>,
+    /// What the projection changes in the null-space stiffness torque,
+    /// `(Nᵀ − I)(−K_n(θ − θ_n))` (n; N·m, N): the part that is no potential's gradient, whose
+    /// power `θ̇ᵀ·this` is the energy audit's
+    /// [`nullspace_projection`](super::energy::PowerTerms::nullspace_projection) term. Zeros
+    /// unprojected or without a null-space term.
+    pub tau_nullspace_projection: DVector<f64>,
+    /// The projector's pseudo-inverse was regularised this cycle: the task Jacobian is
+    /// within the [`singular_value_threshold`](super::NullSpacePotential::singular_value_threshold)
+    /// of a singularity, and the null-space term leaks into the task there. False unprojected
+    /// or without a null-space term.
+    pub nullspace_regularised: bool,
     /// The null-space potential V_n(θ) (J), included in `potential_v0`; 0 without one.
     pub nullspace_potential: f64,
     /// The fixed-base arm's gravity torque `g_m(0, θ)` (n; N·m, N) when the settings ask for

@@ -340,6 +340,8 @@ pub(super) fn empty_nullspace() -> super::NullSpacePotential {
         stiffness: nalgebra::DMatrix::zeros(0, 0),
         damping: nalgebra::DMatrix::zeros(0, 0),
         posture: DVector::zeros(0),
+        projection: super::NullSpaceProjection::Unprojected,
+        singular_value_threshold: super::nullspace::DEFAULT_SINGULAR_VALUE_THRESHOLD,
     }
 }
 

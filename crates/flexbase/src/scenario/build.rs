@@ -5,8 +5,8 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::controller::{
-    Controller, ControllerSettings, Estimator, Iterations, NullSpacePotential, PlanarPoseTask,
-    PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
+    Controller, ControllerSettings, Estimator, Iterations, NullSpacePotential, NullSpaceProjection,
+    PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
 };
 use crate::model::Model;
 use crate::sim::{ControlMode, Inputs, Integrator, Shape, Signal, SimulationSettings};
@@ -636,8 +636,24 @@ fn build_nullspace(
             format!("expected {n} values (one per arm joint), got {}", posture.len()),
         ));
     }
-    let ns =
-        NullSpacePotential { stiffness, damping, posture: DVector::from_column_slice(posture) };
+    let projection = match raw.projection.as_deref() {
+        None => NullSpaceProjection::Unprojected,
+        Some(name) => NullSpaceProjection::parse(name).ok_or_else(|| {
+            invalid(
+                &format!("{path}.projection"),
+                format!("`{name}` is not one of {}", NullSpaceProjection::names()),
+            )
+        })?,
+    };
+    let ns = NullSpacePotential {
+        stiffness,
+        damping,
+        posture: DVector::from_column_slice(posture),
+        projection,
+        singular_value_threshold: raw
+            .singular_value_threshold
+            .unwrap_or(crate::controller::nullspace::DEFAULT_SINGULAR_VALUE_THRESHOLD),
+    };
     if let Some((field, reason)) = ns.problem(n) {
         return Err(invalid(&format!("{path}.{field}"), reason));
     }

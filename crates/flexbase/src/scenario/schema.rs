@@ -168,6 +168,12 @@ pub struct RawNullSpace {
     pub damping: Option<RawMatrix>,
     /// θ_n (rad, m; n values); default `initial.theta`.
     pub posture: Option<Vec<f64>>,
+    /// `unprojected` (default: the potential added to the controller's), `static` or
+    /// `dynamically_consistent` ([`crate::controller::NullSpaceProjection`]).
+    pub projection: Option<String>,
+    /// The projector's regularisation threshold, a singular-value ratio in (0, 1)
+    /// (default 0.01).
+    pub singular_value_threshold: Option<f64>,
 }
 
 /// Planar task axes.

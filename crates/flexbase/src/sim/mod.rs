@@ -728,13 +728,29 @@ enum Which {
 }
 
 fn powers_array(p: &PowerTerms) -> [f64; POWER_TERMS] {
-    [p.arm_damping, p.base_damping, p.port, p.moving_target, p.finite_n, p.hold]
+    [
+        p.arm_damping,
+        p.base_damping,
+        p.port,
+        p.moving_target,
+        p.finite_n,
+        p.hold,
+        p.nullspace_projection,
+    ]
 }
 
 /// How many power terms the audit integrates.
-pub const POWER_TERMS: usize = 6;
+pub const POWER_TERMS: usize = 7;
 
 /// Names of the power terms, in the order of the energy integrals (`hold`: the zero-order
-/// hold's and the torque limiter's power, [`PowerTerms::hold`]).
-pub const POWER_TERM_NAMES: [&str; POWER_TERMS] =
-    ["arm_damping", "base_damping", "port", "moving_target", "finite_n", "hold"];
+/// hold's and the torque limiter's power, [`PowerTerms::hold`]; `nullspace_projection`:
+/// the projected null-space stiffness's, [`PowerTerms::nullspace_projection`]).
+pub const POWER_TERM_NAMES: [&str; POWER_TERMS] = [
+    "arm_damping",
+    "base_damping",
+    "port",
+    "moving_target",
+    "finite_n",
+    "hold",
+    "nullspace_projection",
+];
