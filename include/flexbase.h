@@ -144,6 +144,28 @@ typedef enum {
 } FlexbaseEstimateStatus;
 
 /**
+ * How the null-space term reaches the joints, for
+ * [`flexbase_controller_set_nullspace_projection`] (the Rust `NullSpaceProjection`; the
+ * scenario key `nullspace.projection`).
+ */
+typedef enum {
+  /**
+   * τ_n = −K_n(θ − θ_n) − D_n θ̇, added as a potential: it fights the task away from θ_n.
+   */
+  FLEXBASE_NULL_SPACE_PROJECTION_UNPROJECTED = 0,
+  /**
+   * Nᵀ = I − J_mᵀ(J_m J_mᵀ)⁺J_m applied to the stiffness and, as Nᵀ D_n N, the damping: the
+   * task's static equilibrium is kept.
+   */
+  FLEXBASE_NULL_SPACE_PROJECTION_STATIC = 1,
+  /**
+   * Nᵀ = I − J_mᵀ(J_m W J_mᵀ)⁺J_m W with W the arm block of M⁻¹ at (x̄, θ): also no task
+   * acceleration at the instant (one inertia evaluation per step).
+   */
+  FLEXBASE_NULL_SPACE_PROJECTION_DYNAMICALLY_CONSISTENT = 2,
+} FlexbaseNullSpaceProjection;
+
+/**
  * An opaque controller handle (C: `FlexbaseController*`), created by
  * `flexbase_controller_new_*` and freed by `flexbase_controller_free`.
  */
@@ -390,6 +412,22 @@ FlexbaseStatus flexbase_controller_set_nullspace(FlexbaseController *controller,
                                                  const double *posture,
                                                  size_t posture_len,
                                                  double blend_time);
+
+/**
+ * Sets how the null-space term reaches the joints and the projector's regularisation
+ * threshold (a singular-value ratio in (0, 1); 0.01 is the default), from the next step
+ * on; without a null-space term it is kept for the next
+ * [`flexbase_controller_set_nullspace`]. Not blended: switch at rest near the posture.
+ * A `projection` that is not one of the enumerators gives
+ * `FLEXBASE_STATUS_INVALID_GAIN`, as does a threshold out of range; nothing changes.
+ * Allocation-free.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`].
+ */
+FlexbaseStatus flexbase_controller_set_nullspace_projection(FlexbaseController *controller,
+                                                            uint32_t projection,
+                                                            double singular_value_threshold);
 
 /**
  * Forgets the dynamic state: warm start, the rate limit's previous torque, the fault

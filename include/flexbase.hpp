@@ -141,6 +141,13 @@ class Controller {
     return flexbase_controller_set_nullspace(handle_, stiffness, n * n, damping, n * n, posture,
                                              n, blend_time);
   }
+  /// How the null-space term reaches the joints (FLEXBASE_NULL_SPACE_PROJECTION_*) and the
+  /// projector's regularisation threshold, a singular-value ratio in (0, 1).
+  FlexbaseStatus set_nullspace_projection(FlexbaseNullSpaceProjection projection,
+                                          double singular_value_threshold = 0.01) noexcept {
+    return flexbase_controller_set_nullspace_projection(
+        handle_, static_cast<std::uint32_t>(projection), singular_value_threshold);
+  }
   /// Forgets warm start, rate-limit history, fault history and blends.
   FlexbaseStatus reset() noexcept { return flexbase_controller_reset(handle_); }
 

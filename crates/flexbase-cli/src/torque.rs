@@ -154,6 +154,9 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "rate_limited": out.rate_limited,
             "tau_nullspace": v(&out.tau_nullspace),
             "nullspace_potential": out.nullspace_potential,
+            "nullspace_projection": controller.settings().nullspace.as_ref().map(|ns| ns.projection.name()),
+            "tau_nullspace_projection": v(&out.tau_nullspace_projection),
+            "nullspace_regularised": out.nullspace_regularised,
         });
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
@@ -166,6 +169,10 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         println!("  damping             {}", fmt(&out.tau_damping));
         if out.nullspace_potential != 0.0 || out.tau_nullspace.iter().any(|t| *t != 0.0) {
             println!("  of which null space {}", fmt(&out.tau_nullspace));
+            if let Some(ns) = controller.settings().nullspace.as_ref() {
+                let regularised = if out.nullspace_regularised { ", regularised" } else { "" };
+                println!("  null space projection {}{regularised}", ns.projection.name());
+            }
         }
         println!("base estimate [rad,m] {}", fmt(&out.base_estimate));
         println!("task error            {}", fmt(&out.task_error));

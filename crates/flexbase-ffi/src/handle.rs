@@ -334,6 +334,28 @@ impl FlexbaseController {
         self.config_result(result)
     }
 
+    /// Sets the null-space projection (`projection`: a [`crate::FlexbaseNullSpaceProjection`]
+    /// value) and its regularisation threshold.
+    pub fn set_nullspace_projection(&mut self, projection: u32, threshold: f64) -> FlexbaseStatus {
+        use flexbase::controller::NullSpaceProjection as P;
+        let projection = match projection {
+            0 => P::Unprojected,
+            1 => P::Static,
+            2 => P::DynamicallyConsistent,
+            other => {
+                return self.fail(
+                    FlexbaseStatus::InvalidGain,
+                    format_args!(
+                        "nullspace projection {other} is not FLEXBASE_NULL_SPACE_PROJECTION_UNPROJECTED \
+                         (0), _STATIC (1) or _DYNAMICALLY_CONSISTENT (2)"
+                    ),
+                );
+            }
+        };
+        let result = self.controller.set_nullspace_projection(projection, threshold);
+        self.config_result(result)
+    }
+
     fn config_result(&mut self, result: Result<(), ControllerConfigError>) -> FlexbaseStatus {
         match result {
             Ok(()) => self.ok(),

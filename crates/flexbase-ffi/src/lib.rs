@@ -625,6 +625,46 @@ pub unsafe extern "C" fn flexbase_controller_set_nullspace(
     }
 }
 
+/// How the null-space term reaches the joints, for
+/// [`flexbase_controller_set_nullspace_projection`] (the Rust `NullSpaceProjection`; the
+/// scenario key `nullspace.projection`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlexbaseNullSpaceProjection {
+    /// τ_n = −K_n(θ − θ_n) − D_n θ̇, added as a potential: it fights the task away from θ_n.
+    Unprojected = 0,
+    /// Nᵀ = I − J_mᵀ(J_m J_mᵀ)⁺J_m applied to the stiffness and, as Nᵀ D_n N, the damping: the
+    /// task's static equilibrium is kept.
+    Static = 1,
+    /// Nᵀ = I − J_mᵀ(J_m W J_mᵀ)⁺J_m W with W the arm block of M⁻¹ at (x̄, θ): also no task
+    /// acceleration at the instant (one inertia evaluation per step).
+    DynamicallyConsistent = 2,
+}
+
+/// Sets how the null-space term reaches the joints and the projector's regularisation
+/// threshold (a singular-value ratio in (0, 1); 0.01 is the default), from the next step
+/// on; without a null-space term it is kept for the next
+/// [`flexbase_controller_set_nullspace`]. Not blended: switch at rest near the posture.
+/// A `projection` that is not one of the enumerators gives
+/// `FLEXBASE_STATUS_INVALID_GAIN`, as does a threshold out of range; nothing changes.
+/// Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_nullspace_projection(
+    controller: *mut FlexbaseController,
+    projection: u32,
+    singular_value_threshold: f64,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            h.set_nullspace_projection(projection, singular_value_threshold)
+        })
+    }
+}
+
 /// Forgets the dynamic state: warm start, the rate limit's previous torque, the fault
 /// history and any blend in progress (the stored target stays). Call before the first
 /// step of a new activation. Allocation-free.

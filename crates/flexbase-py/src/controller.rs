@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use flexbase::controller::{
     BasePass, ControlError, ControlOutput, Controller, EstimatorDiagnostics, Iterations,
-    TaskPotential, Variant,
+    NullSpaceProjection, TaskPotential, Variant,
 };
 use nalgebra::DVector;
 use numpy::{PyArray1, PyArray2};
@@ -45,6 +45,8 @@ pub struct PyStepResult {
     variant: Variant,
     estimator: flexbase::controller::Estimator,
     base_pass: BasePass,
+    /// The null-space term's projection, `None` without a null-space term.
+    nullspace_projection: Option<NullSpaceProjection>,
 }
 
 /// The base estimate's diagnostics of one control step.
@@ -204,9 +206,16 @@ impl PyController {
         let variant = self.inner.settings().variant;
         let estimator = self.inner.settings().estimator;
         let base_pass = self.inner.base_pass();
+        let nullspace_projection = self.inner.settings().nullspace.as_ref().map(|ns| ns.projection);
         let out =
             self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
-        Ok(PyStepResult { output: out.clone(), variant, estimator, base_pass })
+        Ok(PyStepResult {
+            output: out.clone(),
+            variant,
+            estimator,
+            base_pass,
+            nullspace_projection,
+        })
     }
 
     /// The commanded torques τ (n,) alone (N·m, N): `step(...).tau` without building the
@@ -320,6 +329,35 @@ impl PyController {
         let pass =
             BasePass::parse(name).map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))?;
         self.inner.set_base_pass(pass).map_err(|e| PyValueError::new_err(format!("base_pass: {e}")))
+    }
+    /// How the null-space term reaches the joints: "unprojected", "static" or
+    /// "dynamically_consistent" (docs/nullspace.md); None without a null-space term (set
+    /// one in the scenario's `[controller.nullspace]`).
+    #[getter]
+    fn nullspace_projection(&self) -> Option<&'static str> {
+        self.inner.settings().nullspace.as_ref().map(|ns| ns.projection.name())
+    }
+    /// Sets the projection by name, keeping the regularisation threshold; ValueError when
+    /// the name is unknown or there is no null-space term. Not blended: switch at rest.
+    #[setter]
+    fn set_nullspace_projection(&mut self, name: &str) -> PyResult<()> {
+        let Some(threshold) =
+            self.inner.settings().nullspace.as_ref().map(|ns| ns.singular_value_threshold)
+        else {
+            return Err(PyValueError::new_err(
+                "nullspace_projection: this controller has no null-space term \
+                 (add [controller.nullspace] to its scenario)",
+            ));
+        };
+        let projection = NullSpaceProjection::parse(name).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "nullspace_projection: `{name}` is not one of {}",
+                NullSpaceProjection::names()
+            ))
+        })?;
+        self.inner
+            .set_nullspace_projection(projection, threshold)
+            .map_err(|e| PyValueError::new_err(format!("nullspace_projection: {e}")))
     }
     /// The evaluation strategies that apply to this model and task.
     #[getter]
@@ -476,7 +514,8 @@ impl PyStepResult {
     /// The keys and values of `flexbase torque ... --json`: variant, tau, tau_gravity,
     /// tau_stiffness, tau_damping, base_estimate, iterations, converged, residual,
     /// contraction_estimate, task_error, status, error_bound, singular_jacobian, saturated,
-    /// torque_limited, rate_limited, tau_nullspace, nullspace_potential, estimator,
+    /// torque_limited, rate_limited, tau_nullspace, nullspace_potential,
+    /// nullspace_projection, tau_nullspace_projection, nullspace_regularised, estimator,
     /// base_pass, newton_fallback.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
@@ -501,6 +540,9 @@ impl PyStepResult {
         d.set_item("rate_limited", self.rate_limited(py))?;
         d.set_item("tau_nullspace", convert::vector(py, &o.tau_nullspace))?;
         d.set_item("nullspace_potential", o.nullspace_potential)?;
+        d.set_item("nullspace_projection", self.nullspace_projection.map(|p| p.name()))?;
+        d.set_item("tau_nullspace_projection", convert::vector(py, &o.tau_nullspace_projection))?;
+        d.set_item("nullspace_regularised", o.nullspace_regularised)?;
         d.set_item("estimator", self.estimator.name())?;
         d.set_item("base_pass", self.base_pass.name())?;
         d.set_item("newton_fallback", o.diagnostics.newton_fallback.map(|f| f.name()))?;

@@ -470,3 +470,40 @@ fn the_realtime_api_allocates_nothing_in_any_branch() {
         assert_eq!(seen & expected, expected, "case {k}: branches seen {seen:#b}");
     }
 }
+
+/// The projected null space on the Panda's 6-DoF base (both projections, the regularised
+/// branch at the stretched singularity, and switching projection between steps) steps
+/// without allocating.
+#[test]
+fn projected_nullspace_steps_do_not_allocate() {
+    use flexbase::controller::NullSpaceProjection;
+    use flexbase::scenario::ScenarioSpec;
+    let text = include_str!("../../../scenarios/panda6_reach_nullspace.toml");
+    let mut c = ScenarioSpec::from_toml_str(text)
+        .unwrap()
+        .build(common::panda_mobile_6dof())
+        .unwrap()
+        .controller;
+    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let target = c.target_at(&DVector::from_row_slice(&ready));
+    let rates = [0.1, -0.1, 0.2, 0.1, -0.2, 0.1, 0.3];
+    let mut tau = [0.0; 7];
+    let mut regularised = false;
+    let mut script = || {
+        for projection in [NullSpaceProjection::Static, NullSpaceProjection::DynamicallyConsistent]
+        {
+            c.set_nullspace_projection(projection, 0.01).unwrap();
+            for s in [0.0, 0.5, 0.9, 1.0] {
+                let theta = ready.map(|t| t * (1.0 - s));
+                black_box(
+                    c.step_into(1e-3, &theta, &rates, Some(&target), None, &mut tau).unwrap(),
+                );
+                regularised |= c.output().nullspace_regularised;
+            }
+        }
+    };
+    script();
+    let n = count_allocations(&mut script);
+    assert_eq!(n, 0, "projected null-space steps allocated {n} times after warm-up");
+    assert!(regularised, "the singular posture must take the regularised branch");
+}

@@ -377,3 +377,58 @@ fn target_at_rest_is_the_pose_at_the_estimate() {
     // SAFETY: freed once.
     unsafe { flexbase_controller_free(h) };
 }
+
+/// The projected null space through the C ABI: the scenario's `projection = "static"`, then
+/// `flexbase_controller_set_nullspace_projection` to the dynamically consistent one, step
+/// for step bit-identical to the Rust controller set the same way; an enumerator or a
+/// threshold out of range is refused with a message and changes nothing.
+#[test]
+fn nullspace_projection_through_the_c_abi_equals_the_rust_controller() {
+    use flexbase::controller::NullSpaceProjection;
+    let path = format!("{REPO}/scenarios/panda6_reach_nullspace.toml");
+    let toml = std::fs::read_to_string(&path).unwrap();
+    let dir = format!("{REPO}/scenarios");
+    let h = from_scenario(&toml, Some(&dir)).unwrap();
+    let spec = ScenarioSpec::from_toml_str(&toml).unwrap();
+    let mut rust = build_scenario(&spec, Some(&dir)).unwrap().controller;
+    let pi = std::f64::consts::PI;
+    let theta0 = [0.1, -pi / 4.0, 0.05, -3.0 * pi / 4.0, 0.0, pi / 2.0, pi / 4.0];
+    let target = rust.target_at(&nalgebra::DVector::from_row_slice(&theta0));
+    let (mut tau_c, mut tau_rust) = ([0.0; 7], [0.0; 7]);
+    for k in 0..40 {
+        if k == 20 {
+            let dc = FlexbaseNullSpaceProjection::DynamicallyConsistent as u32;
+            // SAFETY: live handle.
+            unsafe {
+                assert_eq!(
+                    flexbase_controller_set_nullspace_projection(h, 7, 0.01),
+                    FlexbaseStatus::InvalidGain
+                );
+                assert!(last_error(h).contains("nullspace projection 7"), "{}", last_error(h));
+                assert_eq!(
+                    flexbase_controller_set_nullspace_projection(h, dc, 1.0),
+                    FlexbaseStatus::InvalidGain
+                );
+                assert!(last_error(h).contains("singular_value_threshold"), "{}", last_error(h));
+                assert_eq!(
+                    flexbase_controller_set_nullspace_projection(h, dc, 0.02),
+                    FlexbaseStatus::Ok
+                );
+            }
+            rust.set_nullspace_projection(NullSpaceProjection::DynamicallyConsistent, 0.02)
+                .unwrap();
+        }
+        let s = k as f64 * 0.01;
+        let theta: Vec<f64> =
+            theta0.iter().enumerate().map(|(i, t)| t + 0.05 * s * (i as f64 - 3.0)).collect();
+        let theta_dot = [0.2, -0.1, 0.3, 0.1, -0.2, 0.1, 0.25];
+        let (status, _) = step(h, &theta, &theta_dot, Some(&target), &mut tau_c);
+        rust.step_into(1e-3, &theta, &theta_dot, Some(&target), None, &mut tau_rust).unwrap();
+        assert_eq!(status, FlexbaseStatus::Ok, "{}", last_error(h));
+        assert_eq!(tau_c, tau_rust, "cycle {k}");
+        let ns = rust.output().tau_nullspace.amax();
+        assert!(ns > 1e-3, "cycle {k}: the null-space term should act ({ns} N·m)");
+    }
+    // SAFETY: freed once.
+    unsafe { flexbase_controller_free(h) };
+}

@@ -1,6 +1,6 @@
 //! Gain and target changes between steps ([`Controller::set_target`],
 //! [`Controller::set_task_stiffness`], [`Controller::set_task_damping`],
-//! [`Controller::set_nullspace`]): validated in place (sizes, finite, SPD), nothing changed
+//! [`Controller::set_nullspace`], [`Controller::set_nullspace_projection`]): validated in place (sizes, finite, SPD), nothing changed
 //! on an error, and optionally reached over a blend time by a C¹ smoothstep, advanced once
 //! per step. Allocation-free (scratch sized in [`Controller::new`]).
 
@@ -252,6 +252,38 @@ impl Controller {
         if blend_time == 0.0 {
             self.apply_nullspace_mix(1.0);
         }
+        Ok(())
+    }
+
+    /// Sets how the null-space term reaches the joints ([`super::NullSpaceProjection`]) and
+    /// the projector's regularisation threshold `singular_value_threshold` (a singular-value
+    /// ratio in (0, 1); [`super::nullspace::DEFAULT_SINGULAR_VALUE_THRESHOLD`] is 0.01),
+    /// from the next step on. Without a null-space term it is kept for the next
+    /// [`Controller::set_nullspace`]. Not blended: switching between projections under
+    /// way changes τ by the projected-away part at once (a step of up to `|K_n(θ − θ_n)|`);
+    /// switch at rest near `θ_n`, or blend `K_n` to zero first. Allocation-free.
+    ///
+    /// # Errors
+    /// The threshold not in (0, 1) ([`ControllerConfigError::InvalidSetting`]); nothing
+    /// changes.
+    pub fn set_nullspace_projection(
+        &mut self,
+        projection: super::NullSpaceProjection,
+        singular_value_threshold: f64,
+    ) -> Result<(), ControllerConfigError> {
+        if !(singular_value_threshold > 0.0 && singular_value_threshold < 1.0) {
+            return Err(ControllerConfigError::InvalidSetting {
+                setting: "nullspace singular_value_threshold",
+                value: singular_value_threshold,
+                reason: "must be in (0, 1)",
+            });
+        }
+        let ns = match self.settings.nullspace.as_mut() {
+            Some(ns) => ns,
+            None => &mut self.nullspace_spare,
+        };
+        ns.projection = projection;
+        ns.singular_value_threshold = singular_value_threshold;
         Ok(())
     }
 
