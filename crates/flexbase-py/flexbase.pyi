@@ -330,6 +330,17 @@ class Controller:
     def applicable_passes(self) -> List[str]:
         """The evaluation strategies that apply to this model and task."""
     @property
+    def nullspace_projection(
+        self,
+    ) -> Optional[Literal["unprojected", "static", "dynamically_consistent"]]:
+        """How the null-space term reaches the joints (docs/nullspace.md); None without
+        one. Settable by name (not blended: switch at rest); ValueError when unknown or
+        when the controller has no null-space term."""
+    @nullspace_projection.setter
+    def nullspace_projection(
+        self, name: Literal["unprojected", "static", "dynamically_consistent"]
+    ) -> None: ...
+    @property
     def variant(self) -> Variant: ...
     @property
     def iterations(self) -> int: ...

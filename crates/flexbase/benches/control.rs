@@ -61,6 +61,20 @@
 //! per `Task::dim`/`target_len`/`frame` instead of two took 18 off the paper step and 330
 //! off bench_6p7), not analysed further. All within the issue's 3 %.
 //!
+//! **Session of 2026-12-21 (issue 23, the projected null space).** Same commands, a release
+//! build of this tree; the null-space rows add `fixed:5+nullspace:PROJECTION`
+//! (`examples/control_calls.rs`; K_n = 2, D_n = 1…0.1 about a posture 0.1 rad from θ):
+//!
+//! | call | panda_6dof | bench_6p7 |
+//! |---|---:|---:|
+//! | control step, N = 5, no null-space term | 33,765 | 33,365 |
+//! | the same, unprojected null-space potential | 35,265 | 34,863 |
+//! | the same, static projection | 39,371 | 38,975 |
+//! | the same, dynamically consistent projection | 67,914 | 66,733 |
+//!
+//! The plain step is within +0.2 % of the review's 33,718 (panda) and +0.1 % of 33,327
+//! (bench_6p7): the law's new branch is not taken without a null-space term.
+//!
 //! **Review of 2026-12-17** (the estimate's purpose as a type, one Cholesky, one
 //! symmetric-from-upper): same commands, a release build of 953c45d against the reviewed
 //! tree on the same day: paper N = 3 5,444 → 5,451; bench_1p3 5,447 → 5,454; bench_6p7

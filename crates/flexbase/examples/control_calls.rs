@@ -12,7 +12,10 @@
 //! [ESTIMATOR]`; the control step uses N = 3 (N = 5 on bench_6p7 and panda_6dof, with the pose task), or
 //! ESTIMATOR: `fixed:N` (the paper's iteration with N) or `newton:S` (S Newton steps); a
 //! `+custom` suffix (e.g. `fixed:5+custom`) wraps the built-in task in a [`CustomTask`],
-//! which measures what the indirection of a user-defined task costs.
+//! which measures what the indirection of a user-defined task costs; a
+//! `+nullspace:PROJECTION` suffix (`unprojected`, `static`, `dynamically_consistent`; e.g.
+//! `fixed:5+nullspace:static`) adds the null-space term of `scenarios/panda6_*_nullspace.toml`
+//! (K_n = 2 N·m/rad, D_n = 1…0.1 N·m·s/rad) about a posture 0.1 rad from θ.
 //! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
 
 #[path = "../benches/support/bench_models.rs"]
@@ -24,7 +27,10 @@ use std::hint::black_box;
 use std::process::ExitCode;
 
 use control_setups::{control_setup_with, ControlSetup, PlantRk4};
-use flexbase::controller::{Controller, CustomTask, Estimator, Task};
+use flexbase::controller::{
+    Controller, ControllerSettings, CustomTask, Estimator, NullSpacePotential, NullSpaceProjection,
+    Task,
+};
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
 use flexbase::Model;
@@ -72,6 +78,16 @@ fn main() -> ExitCode {
             let default_n =
                 if args[1].contains("6p7") || args[1].contains("panda") { 5 } else { 3 };
             let spec = args.get(4).map(String::as_str).unwrap_or("");
+            let (spec, nullspace) = match spec.split_once("+nullspace:") {
+                Some((spec, name)) => match NullSpaceProjection::parse(name) {
+                    Some(p) => (spec, Some(p)),
+                    None => {
+                        eprintln!("unknown projection `{name}`: {}", NullSpaceProjection::names());
+                        return ExitCode::from(2);
+                    }
+                },
+                None => (spec, None),
+            };
             let (spec, custom) = match spec.strip_suffix("+custom") {
                 Some(spec) => (spec, true),
                 None => (spec, false),
@@ -94,6 +110,18 @@ fn main() -> ExitCode {
                 let task = Task::Custom(CustomTask::new("delegate", c.task().clone()));
                 let settings = c.settings().clone();
                 s.controller = Controller::new(c.model().clone(), task, settings).unwrap();
+            }
+            if let Some(projection) = nullspace {
+                let n = s.theta.len();
+                let k = vec![2.0; n];
+                let d: Vec<f64> =
+                    (0..n).map(|i| [1.0, 1.0, 0.5, 0.5, 0.3, 0.3, 0.1][i % 7]).collect();
+                let posture: Vec<f64> = s.theta.iter().map(|t| t + 0.1).collect();
+                let ns = NullSpacePotential::diagonal(&k, &d, &posture).projected(projection);
+                let c = &s.controller;
+                let settings = ControllerSettings { nullspace: Some(ns), ..c.settings().clone() };
+                s.controller =
+                    Controller::new(c.model().clone(), c.task().clone(), settings).unwrap();
             }
             for _ in 0..iterations {
                 call_control(&mut s);

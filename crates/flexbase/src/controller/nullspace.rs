@@ -291,6 +291,68 @@ pub(crate) fn symmetric_eigen<const R: usize>(a: &mut [[f64; R]; R], v: &mut [[f
     }
 }
 
+/// `A⁻¹` by a Cholesky factorisation when it is certified that no eigenvalue of the
+/// symmetric `A` is below the regularisation floor `s² μ_max`, else `None` (the caller takes
+/// the eigen-decomposition). The certificate: `μ_min ≥ 1/tr(A⁻¹)` and `μ_max ≤ tr(A)` for a
+/// positive definite `A`, so `tr(A)·tr(A⁻¹) ≤ 1/s²` implies `μ_min ≥ s² μ_max`; then the
+/// filtered inverse is `A⁻¹` exactly and both ways agree to rounding (the switch is
+/// continuous). About a tenth of the Jacobi iteration's cost at r = 6; taken away from
+/// singularities (condition number of `A` below about `1/(r² s²)`).
+fn certified_inverse<const R: usize>(a: &[[f64; R]; R], threshold: f64) -> Option<[[f64; R]; R]> {
+    // L Lᵀ = A (lower triangle of l), then L⁻¹ in place of it, then A⁻¹ = L⁻ᵀ L⁻¹.
+    let mut l = [[0.0; R]; R];
+    let mut trace = 0.0;
+    for j in 0..R {
+        trace += a[j][j];
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let djj = d.sqrt();
+        l[j][j] = djj;
+        for i in j + 1..R {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / djj;
+        }
+    }
+    let mut inv_l = [[0.0; R]; R];
+    let mut trace_inverse = 0.0;
+    for j in 0..R {
+        inv_l[j][j] = 1.0 / l[j][j];
+        for i in j + 1..R {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * inv_l[k][j];
+            }
+            inv_l[i][j] = s / l[i][i];
+        }
+        for i in j..R {
+            trace_inverse += inv_l[i][j] * inv_l[i][j];
+        }
+    }
+    if !(trace * trace_inverse * threshold * threshold <= 1.0) {
+        return None;
+    }
+    let mut inverse = [[0.0; R]; R];
+    for i in 0..R {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for k in i..R {
+                s += inv_l[k][i] * inv_l[k][j];
+            }
+            inverse[i][j] = s;
+            inverse[j][i] = s;
+        }
+    }
+    Some(inverse)
+}
+
 /// The projector `Nᵀ = I − Jᵀ A⁺ Y` of one cycle, with `Y = J W` and `A = J W Jᵀ` (module
 /// docs): built from the task Jacobian's arm columns and `Y`, applied to joint vectors.
 /// Allocation-free; `R` is the task dimension.
@@ -326,6 +388,9 @@ impl<'a, const R: usize> Projector<'a, R> {
                 a[i][j] = s;
                 a[j][i] = s;
             }
+        }
+        if let Some(inverse) = certified_inverse(&a, threshold) {
+            return Self { jacobian, weighted, inverse, regularised: false };
         }
         let mut v = [[0.0; R]; R];
         symmetric_eigen(&mut a, &mut v);
@@ -479,6 +544,45 @@ mod tests {
             assert!((&ours_nt * j.transpose()).amax() < 1e-10, "Nᵀ Jᵀ = 0");
             assert!((&ours_n * &ours_n - &ours_n).amax() < 1e-10, "N N = N");
         }
+    }
+
+    /// The Cholesky shortcut equals the eigen-decomposition's inverse where it is taken,
+    /// and is declined near the floor.
+    #[test]
+    fn certified_inverse_equals_the_eigen_inverse_and_declines_near_the_floor() {
+        const R: usize = 6;
+        let mut next = crate::math::test_uniforms(0x0CE7_71F1_u64);
+        let (mut taken, mut declined) = (0, 0);
+        for case in 0..200 {
+            let b = random_matrix(&mut next, R, R);
+            let shift = [1.0, 1e-2, 1e-4, 1e-6][case % 4];
+            let m = &b * b.transpose() + DMatrix::identity(R, R) * shift;
+            let mut a = [[0.0; R]; R];
+            for i in 0..R {
+                for j in 0..R {
+                    a[i][j] = m[(i, j)];
+                }
+            }
+            let threshold = 1e-2;
+            match certified_inverse(&a, threshold) {
+                Some(inv) => {
+                    taken += 1;
+                    let exact = m.clone().try_inverse().unwrap();
+                    for i in 0..R {
+                        for j in 0..R {
+                            assert!((inv[i][j] - exact[(i, j)]).abs() < 1e-9 * exact.amax());
+                        }
+                    }
+                    let eig = m.clone().symmetric_eigen().eigenvalues;
+                    assert!(
+                        eig.min() >= threshold * threshold * eig.max(),
+                        "certified below the floor"
+                    );
+                }
+                None => declined += 1,
+            }
+        }
+        assert!(taken > 20 && declined > 5, "taken {taken}, declined {declined}");
     }
 
     /// Through a singularity (one row of J shrinking to zero and past it) the regularised
