@@ -336,7 +336,8 @@ fn certified_inverse<const R: usize>(a: &[[f64; R]; R], threshold: f64) -> Optio
             trace_inverse += inv_l[i][j] * inv_l[i][j];
         }
     }
-    if !(trace * trace_inverse * threshold * threshold <= 1.0) {
+    let product = trace * trace_inverse * threshold * threshold;
+    if product.is_nan() || product > 1.0 {
         return None;
     }
     let mut inverse = [[0.0; R]; R];
