@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! V = ½ q̇ᵀ M q̇ + V_k(x_b) + V_g(x_b, θ) − V_0(x̄, θ)
-//! V̇ = P_arm + P_base + P_port + P_target + P_estimate + P_hold + P_ns
+//! V̇ = P_arm + P_base + P_port + P_target + P_estimate + P_hold + P_ns + P_ff
 //! ```
 //!
 //! with `P_arm = θ̇ᵀτ_d = −θ̇ᵀJ_mᵀD_dJ_mθ̇`, `P_base = −ẋ_bᵀD_bẋ_b`, `P_port = q̇ᵀτ_ext`,
@@ -11,7 +11,8 @@
 //! fixed point and for the reference variant), and `P_hold = θ̇ᵀ(τ_applied − τ_law)` when the
 //! applied torque is not the law's at the same instant (zero-order hold, torque limits), and
 //! `P_ns = θ̇ᵀ(Nᵀ − I)(−K_n(θ − θ_n))` for a projected null-space stiffness ([`super::nullspace`];
-//! `V_n` is in `V_0`, the projected damping in `P_arm`). The identity is exact along any trajectory
+//! `V_n` is in `V_0`, the projected damping in `P_arm`), and `P_ff = θ̇ᵀτ_ff` for a moving
+//! target's feed-forward ([`super::TargetFeedforward`]). The identity is exact along any trajectory
 //! when the controller's model equals the plant's, for the fixed point and for the Newton
 //! estimate alike: both give x̄ as a smooth function of θ and f₀, and `∂V_0/∂x_b =
 //! (K_b(x̄ − T(x̄)))ᵀ` whatever produced x̄.
@@ -51,6 +52,11 @@ pub struct PowerTerms {
     /// projection adds to the potential `V_n`'s power; it vanishes with the task velocity
     /// `J_m θ̇`. Exactly 0 unprojected or without a null-space term.
     pub nullspace_projection: f64,
+    /// The moving target's feed-forward power `θ̇ᵀτ_ff`
+    /// ([`ControlOutput::tau_feedforward`]; [`super::TargetFeedforward`]): the damping's
+    /// `(J_mθ̇)ᵀD_dẋ_d` and the inertial `(J_mθ̇)ᵀΛẍ_d`, energy the target's motion feeds in.
+    /// Exactly 0 without a feed-forward.
+    pub feedforward: f64,
 }
 
 impl PowerTerms {
@@ -63,6 +69,7 @@ impl PowerTerms {
             + self.finite_n
             + self.hold
             + self.nullspace_projection
+            + self.feedforward
     }
 }
 
@@ -72,10 +79,11 @@ impl PowerTerms {
 pub fn hold_power(theta_dot: &[f64], applied: &[f64], law: &ControlOutput) -> f64 {
     let (g, c, d) =
         (law.tau_gravity.as_slice(), law.tau_stiffness.as_slice(), law.tau_damping.as_slice());
+    let ff = law.tau_feedforward.as_slice();
     let mut p = 0.0;
     for i in 0..theta_dot.len() {
         // Summed as the law sums τ, so that an unlimited τ gives exactly 0.
-        p += theta_dot[i] * (applied[i] - (g[i] + c[i] + d[i]));
+        p += theta_dot[i] * (applied[i] - (g[i] + c[i] + d[i] + ff[i]));
     }
     p
 }
@@ -190,6 +198,7 @@ impl Controller {
         for i in 0..n {
             p.arm_damping += q_dot[m + i] * self.output.tau_damping[i];
             p.nullspace_projection += q_dot[m + i] * self.output.tau_nullspace_projection[i];
+            p.feedforward += q_dot[m + i] * self.output.tau_feedforward[i];
         }
         let db = plant.base_damping();
         for i in 0..m {

@@ -6,7 +6,8 @@
 //! ```
 //!
 //! with the null-space term `τ_n = −K_n(θ − θ_n) − D_n θ̇` unprojected, or
-//! `Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇` projected ([`super::nullspace`]).
+//! `Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇` projected ([`super::nullspace`]), and for a moving
+//! target the feed-forward `τ_ff = J_mᵀ(D_d ẋ_d [+ Λ ẍ_d])` ([`super::TargetFeedforward`]).
 //!
 //! Its input is a [`LawPoint`]: what the last pass left at `x̄` (task evaluation, gravity
 //! torques and `V_g`), the gains and the arm's state. It reads nothing else of the
@@ -14,7 +15,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::nullspace::{NullSpaceProjection, Projector};
+use super::nullspace::{NullSpaceProjection, Projector, DEFAULT_SINGULAR_VALUE_THRESHOLD};
+use super::settings::TargetFeedforward;
 use super::task::TaskEvaluation;
 use super::{ControlOutput, NullSpacePotential, NEAR_HALF_TURN_SCALAR};
 use crate::data::Data;
@@ -44,6 +46,11 @@ pub(super) struct LawPoint<'a> {
     pub(super) nullspace: Option<&'a NullSpacePotential>,
     /// The controller's model (for the dynamically consistent projection's inertia).
     pub(super) model: &'a Model,
+    /// The moving target's feed-forward, and the target's task velocity `ẋ_d` and
+    /// acceleration `ẍ_d` (r each; read only with a feed-forward).
+    pub(super) feedforward: TargetFeedforward,
+    pub(super) target_velocity: &'a [f64],
+    pub(super) target_acceleration: &'a [f64],
 }
 
 /// The law's scratch (n each: the null-space stiffness and damping torques; the projected
@@ -154,34 +161,33 @@ impl Law {
             o.tau_stiffness[c] = -gradient[c];
         }
         o.nullspace_regularised = false;
+        // The weighted Jacobian `J_m W`, `W = (M⁻¹)_θθ` at (x̄, θ), once per cycle for
+        // whichever needs it.
+        let dynamic = p
+            .nullspace
+            .is_some_and(|ns| ns.projection == NullSpaceProjection::DynamicallyConsistent);
+        let accelerate = p.feedforward == TargetFeedforward::Acceleration;
+        if dynamic || accelerate {
+            let y = &mut self.weighted[..R * n];
+            self.inertia.weighted_jacobian::<R>(p.model, x, p.theta, arm, y);
+        }
         if let Some(ns) = p.nullspace {
             let ks = &mut self.nullspace_stiffness[..n];
             let ds = &mut self.nullspace_damping[..n];
-            let projection = match ns.projection {
+            let weighted = match ns.projection {
                 NullSpaceProjection::Unprojected => None,
-                NullSpaceProjection::Static => {
-                    self.weighted[..R * n].copy_from_slice(arm);
-                    Some(())
-                }
-                NullSpaceProjection::DynamicallyConsistent => {
-                    let y = &mut self.weighted[..R * n];
-                    self.inertia.weighted_jacobian::<R>(p.model, x, p.theta, arm, y);
-                    Some(())
-                }
+                NullSpaceProjection::Static => Some(arm),
+                NullSpaceProjection::DynamicallyConsistent => Some(&self.weighted[..R * n]),
             };
-            match projection {
+            match weighted {
                 None => {
                     // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
                     o.nullspace_potential = ns.evaluate(p.theta, p.theta_dot, ks, ds);
                     o.tau_nullspace_projection.fill(0.0);
                 }
-                Some(()) => {
+                Some(weighted) => {
                     // τ_n = Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇.
-                    let projector = Projector::<R>::new(
-                        arm,
-                        &self.weighted[..R * n],
-                        ns.singular_value_threshold,
-                    );
+                    let projector = Projector::<R>::new(arm, weighted, ns.singular_value_threshold);
                     let z = &mut self.projected_rates[..n];
                     z.copy_from_slice(rates);
                     projector.apply(z);
@@ -204,8 +210,36 @@ impl Law {
                 o.tau_nullspace[c] = ks[c] + ds[c];
             }
         }
+        // The moving target's feed-forward: τ_ff = J_mᵀ(D_d ẋ_d [+ Λ ẍ_d]).
+        o.tau_feedforward.fill(0.0);
+        if p.feedforward != TargetFeedforward::None {
+            let mut f = [0.0; R];
+            for (col, v) in dd.chunks_exact(R).zip(&p.target_velocity[..R]) {
+                for i in 0..R {
+                    f[i] += col[i] * v;
+                }
+            }
+            if accelerate {
+                let weighted = &self.weighted[..R * n];
+                let inertia = Projector::<R>::new(arm, weighted, DEFAULT_SINGULAR_VALUE_THRESHOLD);
+                let mut a = [0.0; R];
+                a.copy_from_slice(&p.target_acceleration[..R]);
+                let la = inertia.inverse_apply(&a);
+                for i in 0..R {
+                    f[i] += la[i];
+                }
+            }
+            for (c, col) in arm.chunks_exact(R).enumerate() {
+                let mut s = 0.0;
+                for i in 0..R {
+                    s += col[i] * f[i];
+                }
+                o.tau_feedforward[c] = s;
+            }
+        }
         for c in 0..n {
-            o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
+            o.tau[c] =
+                o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c] + o.tau_feedforward[c];
         }
         // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
         let mut jjt = [[0.0; R]; R];

@@ -87,7 +87,7 @@ pub use nullspace::{NullSpacePotential, NullSpaceProjection};
 pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
-pub use settings::{ControllerSettings, Variant};
+pub use settings::{ControllerSettings, TargetFeedforward, Variant};
 pub use task::{
     CustomTask, PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
     MAX_TARGET_LEN,
@@ -174,6 +174,13 @@ pub struct Controller {
     /// A null-space potential sized at construction, for [`Controller::set_nullspace`] on a
     /// controller built without one.
     nullspace_spare: NullSpacePotential,
+    /// The target's first and second time derivatives ([`Controller::set_target_rate`];
+    /// `target_len` each, zeros until set) and the task velocity and acceleration they give
+    /// at this cycle's target (r each).
+    target_rate: Vec<f64>,
+    target_acceleration: Vec<f64>,
+    target_task_velocity: [f64; MAX_TASK_DIM],
+    target_task_acceleration: [f64; MAX_TASK_DIM],
     /// The shadow check ([`Controller::enable_shadow_check`]; debug builds).
     #[cfg(debug_assertions)]
     shadow: Option<Box<pass::Shadow>>,
@@ -370,6 +377,10 @@ impl Controller {
                 &vec![0.0; n],
                 &vec![0.0; n],
             ),
+            target_rate: vec![0.0; task.target_len()],
+            target_acceleration: vec![0.0; task.target_len()],
+            target_task_velocity: [0.0; MAX_TASK_DIM],
+            target_task_acceleration: [0.0; MAX_TASK_DIM],
             output: ControlOutput {
                 tau: DVector::zeros(n),
                 saturated: false,
@@ -381,6 +392,7 @@ impl Controller {
                 tau_nullspace: DVector::zeros(n),
                 tau_nullspace_projection: DVector::zeros(n),
                 nullspace_regularised: false,
+                tau_feedforward: DVector::zeros(n),
                 nullspace_potential: 0.0,
                 tau_fixed_base_gravity: DVector::zeros(n),
                 base_estimate: DVector::zeros(m),
@@ -548,7 +560,7 @@ impl Controller {
                 diag.converged = self.settings.variant == Variant::Ideal || m == 0;
             }
         }
-        self.finish(theta_dot, &mut diag);
+        self.finish(theta_dot, target, &mut diag);
         self.output.diagnostics = diag;
         if self.output.tau.iter().any(|t| !t.is_finite()) || !self.output.potential_v0.is_finite() {
             return Err(ControlError::NonFiniteOutput);
@@ -632,9 +644,18 @@ impl Controller {
 
     /// The law at the last evaluation (at `self.x`, with `T(x)` in `x_new`) into the
     /// output, and the Jacobian's singularity proxy into `diag`.
-    fn finish(&mut self, theta_dot: &[f64], diag: &mut EstimatorDiagnostics) {
+    fn finish(&mut self, theta_dot: &[f64], target: &[f64], diag: &mut EstimatorDiagnostics) {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let r = self.task.dim();
+        if self.settings.feedforward != TargetFeedforward::None {
+            self.task.target_velocity(
+                target,
+                &self.target_rate,
+                &self.target_acceleration,
+                &mut self.target_task_velocity[..r],
+                &mut self.target_task_acceleration[..r],
+            );
+        }
         let point = law::LawPoint {
             base_estimate: self.x.as_slice(),
             base_next: self.x_new.as_slice(),
@@ -647,6 +668,9 @@ impl Controller {
             theta_dot,
             nullspace: self.settings.nullspace.as_ref(),
             model: &self.model,
+            feedforward: self.settings.feedforward,
+            target_velocity: &self.target_task_velocity[..r],
+            target_acceleration: &self.target_task_acceleration[..r],
         };
         let margin = self.law.evaluate(&point, &mut self.output);
         diag.jacobian_margin = margin;

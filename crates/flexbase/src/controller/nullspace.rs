@@ -426,6 +426,17 @@ impl<'a, const R: usize> Projector<'a, R> {
         Self { jacobian, weighted, inverse, regularised }
     }
 
+    /// `A⁺ v` (r entries): with `W = (M⁻¹)_θθ`, `A⁺ = Λ` is the task inertia.
+    pub(crate) fn inverse_apply(&self, v: &[f64; R]) -> [f64; R] {
+        let mut out = [0.0; R];
+        for i in 0..R {
+            for j in 0..R {
+                out[i] += self.inverse[i][j] * v[j];
+            }
+        }
+        out
+    }
+
     /// `u ← Nᵀ u = u − Jᵀ A⁺ (Y u)` (n entries; N·m, N).
     pub(crate) fn transpose_apply(&self, u: &mut [f64]) {
         Self::remove(self.weighted, self.jacobian, &self.inverse, u);

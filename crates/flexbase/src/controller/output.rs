@@ -7,7 +7,7 @@ use super::EstimatorDiagnostics;
 /// The output of one control step; all vectors preallocated.
 #[derive(Clone, Debug)]
 pub struct ControlOutput {
-    /// Commanded arm torques τ = τ_g + τ_c + τ_d (n; N·m, N), then rate- and
+    /// Commanded arm torques τ = τ_g + τ_c + τ_d + τ_ff (n; N·m, N), then rate- and
     /// magnitude-limited when [`ControllerSettings`](super::ControllerSettings) has limits. Entries within the limits
     /// are bit-identical to the unsaturated sum.
     pub tau: DVector<f64>,
@@ -39,6 +39,9 @@ pub struct ControlOutput {
     /// of a singularity, and the null-space term leaks into the task there. False unprojected
     /// or without a null-space term.
     pub nullspace_regularised: bool,
+    /// The moving target's feed-forward `J_mᵀ(D_d ẋ_d [+ Λ ẍ_d])` (n; N·m, N), included in
+    /// `tau` ([`TargetFeedforward`](super::TargetFeedforward)); zeros without one.
+    pub tau_feedforward: DVector<f64>,
     /// The null-space potential V_n(θ) (J), included in `potential_v0`; 0 without one.
     pub nullspace_potential: f64,
     /// The fixed-base arm's gravity torque `g_m(0, θ)` (n; N·m, N) when the settings ask for

@@ -450,6 +450,7 @@ impl Controller {
         o.tau_nullspace.fill(0.0);
         o.tau_nullspace_projection.fill(0.0);
         o.nullspace_regularised = false;
+        o.tau_feedforward.fill(0.0);
         o.tau_fixed_base_gravity.copy_from_slice(rt.faults.good_fixed_gravity());
         o.diagnostics = Default::default();
         let action = rt.faults.command(self.settings.fault_policy, dt, o.tau.as_mut_slice());

@@ -117,6 +117,42 @@ impl Controller {
         Ok(())
     }
 
+    /// Sets how the target moves, for the feed-forward of
+    /// [`ControllerSettings::feedforward`](super::ControllerSettings::feedforward): `rate`
+    /// and `acceleration` are the first and second time derivatives of the target
+    /// coordinates (`target_len` each: m/s and rad/s for the planar and position tasks;
+    /// for the pose task m/s then the quaternion's derivative, 1/s; and per second
+    /// squared). They hold for every step until set again (zeros: a target at rest, the
+    /// default). With no feed-forward configured they are stored and unused. The pose task
+    /// turns them into the world twist `(ṗ, ω₀ = 2 vec(q̇₀ ⊗ q₀*))` the damping acts on,
+    /// at each step's target. Allocation-free.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite value (`target_rate`, `target_acceleration`); nothing
+    /// changes.
+    pub fn set_target_rate(
+        &mut self,
+        rate: &[f64],
+        acceleration: Option<&[f64]>,
+    ) -> Result<(), ControlError> {
+        let len = self.task.target_len();
+        for (input, v) in [("target_rate", Some(rate)), ("target_acceleration", acceleration)] {
+            let Some(v) = v else { continue };
+            if v.len() != len {
+                return Err(ControlError::WrongLength { input, expected: len, got: v.len() });
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ControlError::NonFiniteInput { input });
+            }
+        }
+        self.target_rate.copy_from_slice(rate);
+        match acceleration {
+            Some(a) => self.target_acceleration.copy_from_slice(a),
+            None => self.target_acceleration.fill(0.0),
+        }
+        Ok(())
+    }
+
     /// Sets the task stiffness `K_d` (r×r column-major; N/m, N·m/rad; planar and position
     /// tasks 3×3, the pose task 6×6 block-diagonal translational then rotational), reached
     /// over `blend_time` (s) by a smoothstep blend (a convex combination of SPD matrices stays

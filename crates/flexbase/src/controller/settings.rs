@@ -39,6 +39,41 @@ impl Variant {
     }
 }
 
+/// What the law adds for a moving target ([`Controller::set_target_rate`](super::Controller::set_target_rate)):
+/// the paper regulates to a fixed pose; a target that moves needs its velocity in the
+/// damping, and optionally its acceleration through the task inertia, or the tool lags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TargetFeedforward {
+    /// None (the paper's law): the damping acts on `J_m θ̇`.
+    #[default]
+    None,
+    /// The damping acts on the error velocity `J_m θ̇ − ẋ_d`: `τ_ff = J_mᵀ D_d ẋ_d`.
+    Velocity,
+    /// And the task inertia accelerates the tool with the target:
+    /// `τ_ff = J_mᵀ (D_d ẋ_d + Λ ẍ_d)`, `Λ = (J_m W J_mᵀ)⁻¹` with `W = (M⁻¹)_θθ` at
+    /// `(x̄, θ)` (regularised near singularities as the null-space projector is). The
+    /// Coriolis term `μ(q, q̇) ẋ_d` of the task dynamics is left out.
+    Acceleration,
+}
+
+impl TargetFeedforward {
+    /// Every option, in the order of their names.
+    pub const ALL: [Self; 3] = [Self::None, Self::Velocity, Self::Acceleration];
+    /// `none`, `velocity` or `acceleration` (scenario key `controller.feedforward`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Velocity => "velocity",
+            Self::Acceleration => "acceleration",
+        }
+    }
+    /// The option called `name`, or `None`.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
+}
+
 /// Controller settings; every field has a default (the paper's N = 3, from zero).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerSettings {
@@ -103,6 +138,9 @@ pub struct ControllerSettings {
     /// Which torque [`Controller::step_into`](super::Controller::step_into) writes: the total (default) or without the
     /// fixed-base gravity torque that some firmware adds itself.
     pub torque_output: TorqueOutput,
+    /// The feed-forward of a moving target (default none, the paper's law); the target's
+    /// rate comes from [`Controller::set_target_rate`](super::Controller::set_target_rate).
+    pub feedforward: TargetFeedforward,
 }
 
 impl ControllerSettings {
@@ -166,6 +204,7 @@ impl Default for ControllerSettings {
             fallback_blend_time: 0.05,
             fallback_hysteresis: 0.05,
             torque_output: TorqueOutput::Total,
+            feedforward: TargetFeedforward::None,
         }
     }
 }

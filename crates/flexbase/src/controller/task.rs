@@ -74,6 +74,32 @@ pub trait TaskPotential {
     /// `∂V_c/∂f₀ · ḟ₀` (W), with `target_rate` the time derivative of the target
     /// coordinates. Uses the error stored in `eval` by [`TaskPotential::evaluate`].
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], target_rate: &[f64]) -> f64;
+    /// The target's task velocity `ẋ_d` and acceleration `ẍ_d` (r each, in the units and
+    /// axes of the task velocity `J q̇` that the damping acts on) for a target moving with
+    /// `target_rate` and `target_acceleration` (the first and second time derivatives of the
+    /// target coordinates, `target_len` each). For the feed-forward of a moving target
+    /// ([`super::TargetFeedforward`]). The default, for a task whose target coordinates are
+    /// its task coordinates (`target_len == dim`: the planar and position tasks), copies
+    /// them; otherwise it writes zeros, so a custom task whose target lives on a manifold
+    /// must override it. Allocation-free.
+    fn target_velocity(
+        &self,
+        target: &[f64],
+        target_rate: &[f64],
+        target_acceleration: &[f64],
+        velocity: &mut [f64],
+        acceleration: &mut [f64],
+    ) {
+        let _ = target;
+        let r = self.dim();
+        if self.target_len() == r {
+            velocity[..r].copy_from_slice(&target_rate[..r]);
+            acceleration[..r].copy_from_slice(&target_acceleration[..r]);
+        } else {
+            velocity[..r].fill(0.0);
+            acceleration[..r].fill(0.0);
+        }
+    }
     /// The leading `dof`×`dof` block of the Hessian `∂²V_c/∂q²` (N·m/rad², N/m, N/rad),
     /// written to `out` (at least `dof`×`dof`; the rest is left as it was). Reads the
     /// placement and frame Jacobian in `data` and the error in `eval` after
@@ -578,6 +604,28 @@ impl TaskPotential for SpatialPoseTask {
         let r0 = Self::target_rotation(target);
         trans - Vector3::new(w0[0], w0[1], w0[2]).dot(&self.orientation_moment(eval, &r0))
     }
+    fn target_velocity(
+        &self,
+        target: &[f64],
+        rate: &[f64],
+        accel: &[f64],
+        velocity: &mut [f64],
+        acceleration: &mut [f64],
+    ) {
+        // The tool twist the damping acts on: linear velocity, then the world angular
+        // velocity ω₀ = 2 vec(q̇₀ ⊗ q₀*), and ω̇₀ = 2 vec(q̈₀ ⊗ q₀* + q̇₀ ⊗ q̇₀*) (unit q₀).
+        let q0 = nalgebra::Quaternion::new(target[3], target[4], target[5], target[6]);
+        let dq0 = nalgebra::Quaternion::new(rate[3], rate[4], rate[5], rate[6]);
+        let ddq0 = nalgebra::Quaternion::new(accel[3], accel[4], accel[5], accel[6]);
+        let w0 = (dq0 * q0.conjugate()).vector() * 2.0;
+        let dw0 = (ddq0 * q0.conjugate() + dq0 * dq0.conjugate()).vector() * 2.0;
+        for i in 0..3 {
+            velocity[i] = rate[i];
+            velocity[3 + i] = w0[i];
+            acceleration[i] = accel[i];
+            acceleration[3 + i] = dw0[i];
+        }
+    }
     fn damping(&self) -> &DMatrix<f64> {
         &self.damping
     }
@@ -653,6 +701,9 @@ impl<T: TaskPotential + ?Sized> TaskPotential for std::sync::Arc<T> {
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         (**self).target_power(eval, target, rate)
+    }
+    fn target_velocity(&self, t: &[f64], r: &[f64], a: &[f64], v: &mut [f64], dv: &mut [f64]) {
+        (**self).target_velocity(t, r, a, v, dv)
     }
     fn potential_hessian(
         &self,
@@ -842,6 +893,9 @@ impl TaskPotential for Task {
     }
     fn target_power(&self, eval: &TaskEvaluation, target: &[f64], rate: &[f64]) -> f64 {
         self.inner().target_power(eval, target, rate)
+    }
+    fn target_velocity(&self, t: &[f64], r: &[f64], a: &[f64], v: &mut [f64], dv: &mut [f64]) {
+        self.inner().target_velocity(t, r, a, v, dv)
     }
     fn damping(&self) -> &DMatrix<f64> {
         match self {

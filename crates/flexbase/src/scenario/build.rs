@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::controller::{
     Controller, ControllerSettings, Estimator, Iterations, NullSpacePotential, NullSpaceProjection,
-    PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskPotential, Variant,
+    PlanarPoseTask, PositionTask, SpatialPoseTask, TargetFeedforward, Task, TaskPotential, Variant,
 };
 use crate::model::Model;
 use crate::sim::{ControlMode, Inputs, Integrator, Shape, Signal, SimulationSettings};
@@ -172,7 +172,9 @@ impl ScenarioSpec {
         // An oscillation faster than two steps is aliased away by the integrator, and its
         // rate (amplitude × 2π/period) overflows the energy audit.
         for (key, signal) in [("target", &self.target), ("wrench", &self.wrench)] {
-            if let (Some("oscillation"), Some(period)) = (signal.shape.as_deref(), signal.period) {
+            if let (Some("oscillation" | "sinusoid"), Some(period)) =
+                (signal.shape.as_deref(), signal.period)
+            {
                 if period < 2.0 * step {
                     return Err(invalid(
                         &format!("{key}.period"),
@@ -317,12 +319,42 @@ fn build_signal(
             }
             Shape::Oscillation { start, period }
         }
+        "sinusoid" => {
+            let period = raw.period.unwrap_or(10.0);
+            if !(period.is_finite() && period > 0.0) {
+                return Err(invalid(
+                    &format!("{path}.period"),
+                    format!("must be finite and positive, got {period}"),
+                ));
+            }
+            let ramp = raw.ramp.unwrap_or(period);
+            if !(ramp.is_finite() && ramp >= 0.0) {
+                return Err(invalid(
+                    &format!("{path}.ramp"),
+                    format!("must be finite and non-negative, got {ramp}"),
+                ));
+            }
+            Shape::Sinusoid { start, period, ramp }
+        }
         other => {
             return Err(invalid(
                 &format!("{path}.shape"),
-                format!("`{other}` is not `constant`, `ramp`, `prefiltered_step` or `oscillation`"),
+                format!(
+                    "`{other}` is not `constant`, `ramp`, `prefiltered_step`, `oscillation` or \
+                     `sinusoid`"
+                ),
             ))
         }
+    };
+    let is_sinusoid = matches!(shape, Shape::Sinusoid { .. });
+    for (key, given) in [("quadrature", raw.quadrature.is_some()), ("ramp", raw.ramp.is_some())] {
+        if given && !is_sinusoid {
+            return Err(invalid(&format!("{path}.{key}"), "only the `sinusoid` shape has one"));
+        }
+    }
+    let quadrature = match &raw.quadrature {
+        Some(_) => read("quadrature", &raw.quadrature, vec![0.0; len])?,
+        None => Vec::new(),
     };
     if raw.duration.is_some() && !matches!(shape, Shape::Ramp { .. }) {
         return Err(invalid(&format!("{path}.duration"), "only the `ramp` shape has a duration"));
@@ -330,10 +362,11 @@ fn build_signal(
     if raw.start.is_some() && matches!(shape, Shape::Constant) {
         return Err(invalid(&format!("{path}.start"), "a `constant` signal has no start time"));
     }
-    if raw.period.is_some() && !matches!(shape, Shape::Oscillation { .. }) {
+    if raw.period.is_some() && !matches!(shape, Shape::Oscillation { .. } | Shape::Sinusoid { .. })
+    {
         return Err(invalid(
             &format!("{path}.period"),
-            "only the `oscillation` shape has a period",
+            "only the `oscillation` and `sinusoid` shapes have a period",
         ));
     }
     if path == "wrench" && (raw.offset_at_theta.is_some() || raw.offset_shift.is_some()) {
@@ -342,7 +375,7 @@ fn build_signal(
     if raw.frame.is_some() && path != "wrench" {
         return Err(invalid(&format!("{path}.frame"), "only the wrench has a frame"));
     }
-    Ok(Signal { offset, amplitude, shape })
+    Ok(Signal { offset, amplitude, shape, quadrature })
 }
 
 fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model, ScenarioError> {
@@ -529,6 +562,15 @@ fn build_controller(
         nullspace: match &raw.nullspace {
             None => None,
             Some(ns) => Some(build_nullspace(ns, model.arm_dof(), initial_theta)?),
+        },
+        feedforward: match raw.feedforward.as_deref() {
+            None => TargetFeedforward::None,
+            Some(name) => TargetFeedforward::parse(name).ok_or_else(|| {
+                invalid(
+                    "controller.feedforward",
+                    format!("`{name}` is not `none`, `velocity` or `acceleration`"),
+                )
+            })?,
         },
         ..Default::default()
     };

@@ -130,6 +130,11 @@ pub struct RawController {
     /// `[controller.realtime]`: the fault policy, fall-back and output convention of the
     /// real-time step ([`crate::controller::realtime`]).
     pub realtime: Option<RawRealtime>,
+    /// The feed-forward of a moving target: `none` (default, the paper's law), `velocity`
+    /// (the damping acts on `J_m θ̇ − ẋ_d`) or `acceleration` (and `Λ ẍ_d`)
+    /// ([`crate::controller::TargetFeedforward`]); the simulator hands the controller the
+    /// target signal's derivatives.
+    pub feedforward: Option<String>,
 }
 
 /// `[controller.realtime]`: how the real-time step behaves on faults and at the contraction
@@ -238,14 +243,20 @@ pub struct RawSignal {
     pub offset_at_theta: Option<Vec<f64>>,
     /// Target only: added to the default offset (task coordinates).
     pub offset_shift: Option<Vec<f64>>,
-    /// `constant` (default), `ramp`, `prefiltered_step` or `oscillation`.
+    /// `constant` (default), `ramp`, `prefiltered_step`, `oscillation` or `sinusoid`.
     pub shape: Option<String>,
     /// Start time (s), default 0.
     pub start: Option<f64>,
     /// Ramp rise time (s).
     pub duration: Option<f64>,
-    /// Oscillation period (s), default 10: `offset + amplitude·½(1 − cos(2π(t − start)/period))`.
+    /// Oscillation period (s), default 10: `offset + amplitude·½(1 − cos(2π(t − start)/period))`;
+    /// the sinusoid's period (s), default 10.
     pub period: Option<f64>,
+    /// Sinusoid only: the change scaled by its quadrature part `w(τ)(1 − cos(2πτ/period))`
+    /// (default zero; an `amplitude` on x and a `quadrature` on y trace a circle).
+    pub quadrature: Option<Vec<f64>>,
+    /// Sinusoid only: the fade-in time (s) of its envelope, default one period.
+    pub ramp: Option<f64>,
     /// Wrench only: the frame it acts at (default: the tool frame).
     pub frame: Option<String>,
 }

@@ -207,6 +207,10 @@ pub struct Simulation {
     rate_scratch: DVector<f64>,
     target: [f64; crate::controller::MAX_TARGET_LEN],
     target_rate: [f64; crate::controller::MAX_TARGET_LEN],
+    /// The target signal's acceleration, for a feed-forward.
+    target_acceleration: [f64; crate::controller::MAX_TARGET_LEN],
+    /// Whether the controller has a feed-forward (the target's motion is handed to it).
+    feedforward: bool,
     wrench: [f64; 8],
     wrench_rate: [f64; 8],
     held_tau: DVector<f64>,
@@ -343,6 +347,9 @@ impl Simulation {
             rate_scratch: DVector::zeros(m),
             target: [0.0; crate::controller::MAX_TARGET_LEN],
             target_rate: [0.0; crate::controller::MAX_TARGET_LEN],
+            target_acceleration: [0.0; crate::controller::MAX_TARGET_LEN],
+            feedforward: controller.settings().feedforward
+                != crate::controller::TargetFeedforward::None,
             wrench: [0.0; 8],
             wrench_rate: [0.0; 8],
             held_tau: DVector::zeros(n),
@@ -435,6 +442,17 @@ impl Simulation {
         // sampled run's intermediate stages need none of them.
         if control || audit || at_state {
             self.inputs.target.eval(t, &mut self.target[..tl], &mut self.target_rate[..tl]);
+        }
+        // A feed-forward reads the target's motion: its rate and acceleration, exact from
+        // the signal, handed to the controller (and the audit's copy) with the target.
+        if self.feedforward && (control || audit) {
+            self.inputs.target.eval_acceleration(t, &mut self.target_acceleration[..tl]);
+            let (rate, acceleration) =
+                (&self.target_rate[..tl], Some(&self.target_acceleration[..tl]));
+            let set = |c: &mut Controller| c.set_target_rate(rate, acceleration);
+            set(&mut self.controller)
+                .and_then(|()| self.audit_controller.as_deref_mut().map_or(Ok(()), set))
+                .map_err(|source| SimulationError::Control { time: t, source })?;
         }
         // A wrench signal that is zero at all times (offset and amplitude) stays the zeros
         // the buffers start with.
@@ -736,15 +754,17 @@ fn powers_array(p: &PowerTerms) -> [f64; POWER_TERMS] {
         p.finite_n,
         p.hold,
         p.nullspace_projection,
+        p.feedforward,
     ]
 }
 
 /// How many power terms the audit integrates.
-pub const POWER_TERMS: usize = 7;
+pub const POWER_TERMS: usize = 8;
 
 /// Names of the power terms, in the order of the energy integrals (`hold`: the zero-order
 /// hold's and the torque limiter's power, [`PowerTerms::hold`]; `nullspace_projection`:
-/// the projected null-space stiffness's, [`PowerTerms::nullspace_projection`]).
+/// the projected null-space stiffness's, [`PowerTerms::nullspace_projection`];
+/// `feedforward`: a moving target's, [`PowerTerms::feedforward`]).
 pub const POWER_TERM_NAMES: [&str; POWER_TERMS] = [
     "arm_damping",
     "base_damping",
@@ -753,4 +773,5 @@ pub const POWER_TERM_NAMES: [&str; POWER_TERMS] = [
     "finite_n",
     "hold",
     "nullspace_projection",
+    "feedforward",
 ];
