@@ -370,6 +370,24 @@ FlexbaseStatus flexbase_controller_set_target(FlexbaseController *controller,
                                               double blend_time);
 
 /**
+ * Sets how the target moves, for a controller whose settings have a feed-forward
+ * (scenario key `feedforward = "velocity"` or `"acceleration"`): `rate` and, optionally,
+ * `acceleration` (null: zeros) are the first and second time derivatives of the target
+ * coordinates (`target_len` values each: m/s and rad/s; for a pose, m/s then the
+ * quaternion's derivative in 1/s), held for every step until set again. Without a
+ * feed-forward they are stored and unused. On error nothing changes. Allocation-free.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`]; `acceleration` may be null (then `acceleration_len` is
+ * ignored).
+ */
+FlexbaseStatus flexbase_controller_set_target_rate(FlexbaseController *controller,
+                                                   const double *rate,
+                                                   size_t rate_len,
+                                                   const double *acceleration,
+                                                   size_t acceleration_len);
+
+/**
  * Sets the task stiffness K_d: an r×r column-major matrix, r = [`flexbase_controller_task_dim`]
  * (pose: 6×6 block-diagonal, N/m then N·m/rad; planar and position: 3×3), symmetric
  * positive definite, blended over `blend_time` s. On error nothing changes.

@@ -141,6 +141,13 @@ class Controller {
     return flexbase_controller_set_nullspace(handle_, stiffness, n * n, damping, n * n, posture,
                                              n, blend_time);
   }
+  /// The target's rate and (optionally, else null) acceleration, target_len() values each,
+  /// for a controller with a feed-forward; held until set again.
+  FlexbaseStatus set_target_rate(const double* rate, const double* acceleration = nullptr) noexcept {
+    const std::size_t len = target_len();
+    return flexbase_controller_set_target_rate(handle_, rate, len, acceleration,
+                                               acceleration ? len : 0);
+  }
   /// How the null-space term reaches the joints (FLEXBASE_NULL_SPACE_PROJECTION_*) and the
   /// projector's regularisation threshold, a singular-value ratio in (0, 1).
   FlexbaseStatus set_nullspace_projection(FlexbaseNullSpaceProjection projection,

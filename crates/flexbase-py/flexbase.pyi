@@ -329,6 +329,16 @@ class Controller:
     @property
     def applicable_passes(self) -> List[str]:
         """The evaluation strategies that apply to this model and task."""
+    def set_target_rate(
+        self, rate: ArrayLike, acceleration: Optional[ArrayLike] = None
+    ) -> None:
+        """How the target moves, for a scenario with ``feedforward = "velocity"`` or
+        ``"acceleration"``: the first and second time derivatives of the target
+        coordinates (target_len values each; pose: m/s, then the quaternion's derivative,
+        1/s; default zeros), held until set again (docs/tracking.md)."""
+    @property
+    def feedforward(self) -> Literal["none", "velocity", "acceleration"]:
+        """The moving target's feed-forward."""
     @property
     def nullspace_projection(
         self,

@@ -4,7 +4,8 @@
 //! [--json]`: one control step of the scenario's controller.
 
 use flexbase::controller::{
-    BasePass, Controller, ControllerSettings, Estimator, Iterations, TaskPotential, Variant,
+    BasePass, Controller, ControllerSettings, Estimator, Iterations, TargetFeedforward,
+    TaskPotential, Variant,
 };
 use nalgebra::DVector;
 use serde_json::json;
@@ -52,6 +53,14 @@ pub struct TorqueArgs {
     /// comparison).
     #[arg(long = "base-pass")]
     pub base_pass: Option<String>,
+    /// The target's time derivative (target coordinates per second; pose: m/s, then the
+    /// quaternion's derivative), for a scenario with `feedforward`; default zeros.
+    #[arg(long = "target-rate", allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub target_rate: Option<String>,
+    /// The target's second time derivative, for `feedforward = "acceleration"`; default
+    /// zeros.
+    #[arg(long = "target-acceleration", allow_hyphen_values = true, value_name = "V1,V2,…")]
+    pub target_acceleration: Option<String>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -120,6 +129,23 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             joint_vector("--target", Some(t), len)?.as_slice().to_vec()
         }
     };
+    let len = controller.task().target_len();
+    for (flag, given) in
+        [("--target-rate", &args.target_rate), ("--target-acceleration", &args.target_acceleration)]
+    {
+        if given.is_some() && controller.settings().feedforward == TargetFeedforward::None {
+            return Err(Failure::input(format!(
+                "{flag}: only a controller with a feed-forward reads the target's motion (add \
+                 `feedforward = \"velocity\"` or `\"acceleration\"` to the scenario's [controller])"
+            )));
+        }
+    }
+    let target_rate = joint_vector("--target-rate", args.target_rate.as_deref(), len)?;
+    let target_acceleration =
+        joint_vector("--target-acceleration", args.target_acceleration.as_deref(), len)?;
+    controller
+        .set_target_rate(target_rate.as_slice(), Some(target_acceleration.as_slice()))
+        .input_context(|| "--target-rate and --target-acceleration".to_string())?;
     let out = controller
         .step(&theta, &theta_dot, &target, Some(&base_deflection))
         .input_context(|| {
@@ -157,6 +183,8 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
             "nullspace_projection": controller.settings().nullspace.as_ref().map(|ns| ns.projection.name()),
             "tau_nullspace_projection": v(&out.tau_nullspace_projection),
             "nullspace_regularised": out.nullspace_regularised,
+            "feedforward": controller.settings().feedforward.name(),
+            "tau_feedforward": v(&out.tau_feedforward),
         });
         println!("{}", serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?);
     } else {
@@ -167,6 +195,9 @@ pub fn run(args: &TorqueArgs) -> Result<(), Failure> {
         println!("  gravity             {}", fmt(&out.tau_gravity));
         println!("  stiffness           {}", fmt(&out.tau_stiffness));
         println!("  damping             {}", fmt(&out.tau_damping));
+        if controller.settings().feedforward != TargetFeedforward::None {
+            println!("  feed-forward        {}", fmt(&out.tau_feedforward));
+        }
         if out.nullspace_potential != 0.0 || out.tau_nullspace.iter().any(|t| *t != 0.0) {
             println!("  of which null space {}", fmt(&out.tau_nullspace));
             if let Some(ns) = controller.settings().nullspace.as_ref() {

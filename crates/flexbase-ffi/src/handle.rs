@@ -310,6 +310,24 @@ impl FlexbaseController {
         }
     }
 
+    /// Sets the target's rate and acceleration (the feed-forward's input).
+    pub fn set_target_rate(
+        &mut self,
+        rate: &[f64],
+        acceleration: Option<&[f64]>,
+    ) -> FlexbaseStatus {
+        match self.controller.set_target_rate(rate, acceleration) {
+            Ok(()) => self.ok(),
+            Err(e) => {
+                let status = match e {
+                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    _ => FlexbaseStatus::NonFiniteInput,
+                };
+                self.fail(status, e)
+            }
+        }
+    }
+
     /// Sets K_d.
     pub fn set_task_stiffness(&mut self, stiffness: &[f64], blend_time: f64) -> FlexbaseStatus {
         let result = self.controller.set_task_stiffness(stiffness, blend_time);

@@ -548,6 +548,37 @@ pub unsafe extern "C" fn flexbase_controller_set_target(
     }
 }
 
+/// Sets how the target moves, for a controller whose settings have a feed-forward
+/// (scenario key `feedforward = "velocity"` or `"acceleration"`): `rate` and, optionally,
+/// `acceleration` (null: zeros) are the first and second time derivatives of the target
+/// coordinates (`target_len` values each: m/s and rad/s; for a pose, m/s then the
+/// quaternion's derivative in 1/s), held for every step until set again. Without a
+/// feed-forward they are stored and unused. On error nothing changes. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`]; `acceleration` may be null (then `acceleration_len` is
+/// ignored).
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_target_rate(
+    controller: *mut FlexbaseController,
+    rate: *const f64,
+    rate_len: usize,
+    acceleration: *const f64,
+    acceleration_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            let acceleration =
+                if acceleration.is_null() { None } else { slice(acceleration, acceleration_len) };
+            match slice(rate, rate_len) {
+                Some(r) => h.set_target_rate(r, acceleration),
+                None => h.fail_null("rate is null"),
+            }
+        })
+    }
+}
+
 /// Sets the task stiffness K_d: an r×r column-major matrix, r = [`flexbase_controller_task_dim`]
 /// (pose: 6×6 block-diagonal, N/m then N·m/rad; planar and position: 3×3), symmetric
 /// positive definite, blended over `blend_time` s. On error nothing changes.

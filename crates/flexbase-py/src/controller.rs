@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use flexbase::controller::{
     BasePass, ControlError, ControlOutput, Controller, EstimatorDiagnostics, Iterations,
-    NullSpaceProjection, TaskPotential, Variant,
+    NullSpaceProjection, TargetFeedforward, TaskPotential, Variant,
 };
 use nalgebra::DVector;
 use numpy::{PyArray1, PyArray2};
@@ -47,6 +47,8 @@ pub struct PyStepResult {
     base_pass: BasePass,
     /// The null-space term's projection, `None` without a null-space term.
     nullspace_projection: Option<NullSpaceProjection>,
+    /// The moving target's feed-forward.
+    feedforward: TargetFeedforward,
 }
 
 /// The base estimate's diagnostics of one control step.
@@ -207,6 +209,7 @@ impl PyController {
         let estimator = self.inner.settings().estimator;
         let base_pass = self.inner.base_pass();
         let nullspace_projection = self.inner.settings().nullspace.as_ref().map(|ns| ns.projection);
+        let feedforward = self.inner.settings().feedforward;
         let out =
             self.step_inner(&theta, theta_dot.as_ref(), target.as_ref(), base_deflection.as_ref())?;
         Ok(PyStepResult {
@@ -215,6 +218,7 @@ impl PyController {
             estimator,
             base_pass,
             nullspace_projection,
+            feedforward,
         })
     }
 
@@ -309,6 +313,27 @@ impl PyController {
         let mut probe = Self::wrap(c, self.default_target.clone());
         let out = probe.step_inner(&theta, None, target.as_ref(), Some(&base_deflection))?;
         Ok(convert::vector(py, &out.task_error))
+    }
+
+    /// Sets how the target moves, for a scenario with `feedforward = "velocity"` or
+    /// `"acceleration"`: `rate` and `acceleration` (default zeros) are the first and second
+    /// time derivatives of the target coordinates (target_len values each; pose: m/s, then
+    /// the quaternion's derivative), held for every step until set again. ValueError on a
+    /// wrong length or a non-finite value.
+    #[pyo3(signature = (rate, acceleration=None))]
+    fn set_target_rate(
+        &mut self,
+        rate: VectorArg<'_>,
+        acceleration: Option<VectorArg<'_>>,
+    ) -> PyResult<()> {
+        let rate = convert::to_vec(&rate);
+        let acceleration = acceleration.as_ref().map(convert::to_vec);
+        self.inner.set_target_rate(&rate, acceleration.as_deref()).map_err(control_error)
+    }
+    /// The moving target's feed-forward: "none", "velocity" or "acceleration".
+    #[getter]
+    fn feedforward(&self) -> &'static str {
+        self.inner.settings().feedforward.name()
     }
 
     /// Forgets the warm-start state (the next step starts the estimate from 0).
@@ -515,8 +540,8 @@ impl PyStepResult {
     /// tau_stiffness, tau_damping, base_estimate, iterations, converged, residual,
     /// contraction_estimate, task_error, status, error_bound, singular_jacobian, saturated,
     /// torque_limited, rate_limited, tau_nullspace, nullspace_potential,
-    /// nullspace_projection, tau_nullspace_projection, nullspace_regularised, estimator,
-    /// base_pass, newton_fallback.
+    /// nullspace_projection, tau_nullspace_projection, nullspace_regularised, feedforward,
+    /// tau_feedforward, estimator, base_pass, newton_fallback.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let o = &self.output;
@@ -543,6 +568,8 @@ impl PyStepResult {
         d.set_item("nullspace_projection", self.nullspace_projection.map(|p| p.name()))?;
         d.set_item("tau_nullspace_projection", convert::vector(py, &o.tau_nullspace_projection))?;
         d.set_item("nullspace_regularised", o.nullspace_regularised)?;
+        d.set_item("feedforward", self.feedforward.name())?;
+        d.set_item("tau_feedforward", convert::vector(py, &o.tau_feedforward))?;
         d.set_item("estimator", self.estimator.name())?;
         d.set_item("base_pass", self.base_pass.name())?;
         d.set_item("newton_fallback", o.diagnostics.newton_fallback.map(|f| f.name()))?;

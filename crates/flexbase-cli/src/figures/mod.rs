@@ -248,6 +248,7 @@ mod test_support {
                 offset: target0,
                 amplitude: vec![0.5, 0.0, 0.0],
                 shape: Shape::PrefilteredStep { start: 0.0 },
+                quadrature: Vec::new(),
             },
             wrench: Signal::constant(vec![0.0; 6]),
             wrench_frame: model.tool_frame().unwrap(),

@@ -432,3 +432,61 @@ fn nullspace_projection_through_the_c_abi_equals_the_rust_controller() {
     // SAFETY: freed once.
     unsafe { flexbase_controller_free(h) };
 }
+
+/// The moving target's feed-forward through the C ABI: `flexbase_controller_set_target_rate`
+/// on the circle scenario's handle (`feedforward = "acceleration"`) gives the Rust
+/// controller's torques bit for bit; a null acceleration means zeros; a wrong length or a
+/// NaN is refused with a message.
+#[test]
+fn target_rate_through_the_c_abi_equals_the_rust_controller() {
+    let path = format!("{REPO}/scenarios/panda6_circle.toml");
+    let toml = std::fs::read_to_string(&path).unwrap();
+    let dir = format!("{REPO}/scenarios");
+    let h = from_scenario(&toml, Some(&dir)).unwrap();
+    let spec = ScenarioSpec::from_toml_str(&toml).unwrap();
+    let mut rust = build_scenario(&spec, Some(&dir)).unwrap().controller;
+    let pi = std::f64::consts::PI;
+    let theta = [0.1, -pi / 4.0, 0.05, -3.0 * pi / 4.0, 0.0, pi / 2.0, pi / 4.0];
+    let target = rust.target_at(&nalgebra::DVector::from_row_slice(&theta));
+    let rate = [0.1, -0.05, 0.0, 0.0, 0.01, -0.02, 0.0];
+    let acceleration = [0.5, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let (mut tau_c, mut tau_rust) = ([0.0; 7], [0.0; 7]);
+    for (k, acc) in [Some(&acceleration), None].into_iter().enumerate() {
+        // SAFETY: live handle, slices with their lengths (or null).
+        let s = unsafe {
+            flexbase_controller_set_target_rate(
+                h,
+                rate.as_ptr(),
+                7,
+                acc.map_or(null(), |a| a.as_ptr()),
+                acc.map_or(0, |a| a.len()),
+            )
+        };
+        assert_eq!(s, FlexbaseStatus::Ok, "{}", last_error(h));
+        rust.set_target_rate(&rate, acc.map(|a| &a[..])).unwrap();
+        let (status, _) = step(h, &theta, &[0.1; 7], Some(&target), &mut tau_c);
+        rust.step_into(1e-3, &theta, &[0.1; 7], Some(&target), None, &mut tau_rust).unwrap();
+        assert_eq!(status, FlexbaseStatus::Ok, "{}", last_error(h));
+        assert_eq!(tau_c, tau_rust, "case {k}");
+        assert!(rust.output().tau_feedforward.amax() > 1e-3, "case {k}: no feed-forward");
+    }
+    let nan = [f64::NAN; 7];
+    // SAFETY: live handle, slices with their lengths.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_set_target_rate(h, rate.as_ptr(), 6, null(), 0),
+            FlexbaseStatus::WrongLength
+        );
+        assert!(last_error(h).contains("target_rate"), "{}", last_error(h));
+        assert_eq!(
+            flexbase_controller_set_target_rate(h, rate.as_ptr(), 7, nan.as_ptr(), 7),
+            FlexbaseStatus::NonFiniteInput
+        );
+        assert!(last_error(h).contains("target_acceleration"), "{}", last_error(h));
+        assert_eq!(
+            flexbase_controller_set_target_rate(h, null(), 7, null(), 0),
+            FlexbaseStatus::NullPointer
+        );
+        flexbase_controller_free(h);
+    }
+}

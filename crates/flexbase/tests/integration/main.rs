@@ -19,3 +19,4 @@ mod realtime;
 mod shadow;
 mod simulation;
 mod sweep;
+mod tracking;

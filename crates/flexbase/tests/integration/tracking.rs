@@ -1,0 +1,329 @@
+//! Moving targets: the feed-forward of the target's motion (`TargetFeedforward`), the pose
+//! task's target twist, the sinusoid target shape, and the tracking claims on the Panda's
+//! 6-DoF base and the paper's planar system (docs/tracking.md).
+
+use flexbase::controller::{Controller, TargetFeedforward, TaskPotential};
+use flexbase::scenario::ScenarioSpec;
+use flexbase::sim::{Shape, Signal, Simulation, Trace};
+use nalgebra::{DMatrix, DVector};
+
+use crate::common::{panda_mobile_6dof, Rng};
+
+const CIRCLE: &str = include_str!("../../../../scenarios/panda6_circle.toml");
+const SINE: &str = include_str!("../../../../scenarios/paper_sinusoid.toml");
+
+/// The sinusoid's value, rate and acceleration are each other's derivatives (central
+/// differences), through the fade-in, its end and after; the quadrature part too; and the
+/// signal starts at rest (value, rate and acceleration 0 at the start).
+#[test]
+fn sinusoid_shape_derivatives_are_consistent_and_it_starts_at_rest() {
+    let shape = Shape::Sinusoid { start: 0.5, period: 1.3, ramp: 2.0 };
+    let h = 1e-5;
+    for k in 0..400 {
+        let t = 0.5 + 0.01 * k as f64 + 1e-3;
+        for part in [Shape::value_rate_acceleration, Shape::quadrature] {
+            let (_, ds, dds) = part(&shape, t);
+            let (sp, dsp, _) = part(&shape, t + h);
+            let (sm, dsm, _) = part(&shape, t - h);
+            assert!(((sp - sm) / (2.0 * h) - ds).abs() < 1e-7, "t = {t}: rate");
+            assert!(((dsp - dsm) / (2.0 * h) - dds).abs() < 1e-5, "t = {t}: acceleration");
+        }
+    }
+    for part in [Shape::value_rate_acceleration, Shape::quadrature] {
+        assert_eq!(part(&shape, 0.5), (0.0, 0.0, 0.0));
+        let (s, ds, dds) = part(&shape, 0.5 + 1e-4);
+        assert!(s.abs() < 1e-10 && ds.abs() < 1e-6 && dds.abs() < 1e-2, "{s} {ds} {dds}");
+    }
+    // A signal with an amplitude and a quadrature is their sum, and eval_acceleration matches.
+    let signal = Signal {
+        offset: vec![1.0, 2.0],
+        amplitude: vec![0.1, 0.0],
+        shape,
+        quadrature: vec![0.0, 0.2],
+    };
+    let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+    signal.eval(3.0, &mut v, &mut r);
+    signal.eval_acceleration(3.0, &mut a);
+    let (s, ds, dds) = shape.value_rate_acceleration(3.0);
+    let (c, dc, ddc) = shape.quadrature(3.0);
+    assert_eq!(v, [1.0 + 0.1 * s, 2.0 + 0.2 * c]);
+    assert_eq!(r, [0.1 * ds, 0.2 * dc]);
+    assert_eq!(a, [0.1 * dds, 0.2 * ddc]);
+}
+
+/// The pose task's target velocity is the tool twist: a target that moves with the tool
+/// along a joint path θ(t) (x_b = 0) has `ẋ_d = J_m θ̇`, and `ẍ_d` is the derivative of
+/// `ẋ_d` along the path (central differences of the quaternion and of the twist).
+#[test]
+fn pose_target_velocity_is_the_tool_twist_of_a_target_riding_on_the_tool() {
+    let mut c = circle_spec(Some("velocity")).build(panda_mobile_6dof()).unwrap().controller;
+    let mut rng = Rng::new(0x7A26_E7ED);
+    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    for _ in 0..10 {
+        let theta0 = DVector::from_fn(7, |i, _| ready[i] + rng.uniform(-0.4, 0.4));
+        let rate = rng.vector(7, -0.5, 0.5);
+        let path = |t: f64| &theta0 + &rate * t + &rate * (0.3 * t * t);
+        let h = 1e-5;
+        let target = |c: &mut Controller, t: f64| c.target_at(&path(t));
+        let (tp, t0, tm) = (target(&mut c, h), target(&mut c, 0.0), target(&mut c, -h));
+        let d_target: Vec<f64> = (0..7).map(|i| (tp[i] - tm[i]) / (2.0 * h)).collect();
+        let dd_target: Vec<f64> = (0..7).map(|i| (tp[i] - 2.0 * t0[i] + tm[i]) / (h * h)).collect();
+        let (mut v, mut a) = ([0.0; 6], [0.0; 6]);
+        c.task().target_velocity(&t0, &d_target, &dd_target, &mut v, &mut a);
+        // J_m θ̇ at x_b = 0, θ(0), θ̇(0) = rate.
+        let model = c.model().clone();
+        let mut data = flexbase::Data::new(&model);
+        let mut q = DVector::zeros(13);
+        q.rows_mut(6, 7).copy_from(&path(0.0));
+        flexbase::forward_kinematics(&model, &mut data, &q);
+        let jac = flexbase::frame_jacobian(&model, &mut data, c.task_frame()).clone();
+        let twist = DMatrix::from_fn(6, 7, |r, k| jac[(r, 6 + k)]) * &rate;
+        for i in 0..6 {
+            assert!((v[i] - twist[i]).abs() < 1e-8, "twist {i}: {} vs {}", v[i], twist[i]);
+        }
+        // ẍ_d against the central difference of ẋ_d along the path.
+        let velocity_at = |c: &mut Controller, t: f64| {
+            let (p, m) = (target(c, t + h), target(c, t - h));
+            let x = target(c, t);
+            let d: Vec<f64> = (0..7).map(|i| (p[i] - m[i]) / (2.0 * h)).collect();
+            let (mut v, mut a) = ([0.0; 6], [0.0; 6]);
+            c.task().target_velocity(&x, &d, &[0.0; 7], &mut v, &mut a);
+            v
+        };
+        let h2 = 1e-3;
+        let (vp, vm) = (velocity_at(&mut c, h2), velocity_at(&mut c, -h2));
+        for i in 0..6 {
+            let fd = (vp[i] - vm[i]) / (2.0 * h2);
+            assert!((a[i] - fd).abs() < 1e-3 * (1.0 + fd.abs()), "ẍ_d {i}: {} vs {fd}", a[i]);
+        }
+    }
+}
+
+/// The feed-forward torque is `J_mᵀ(D_d ẋ_d + Λ ẍ_d)` with `Λ = (J_m W J_mᵀ)⁻¹`, `W` the
+/// arm block of M⁻¹ at (x̄, θ), formed densely here; the velocity feed-forward alone is
+/// `J_mᵀD_dẋ_d`; the rest of τ is the law without feed-forward, bit for bit.
+#[test]
+fn feedforward_torque_matches_the_dense_task_inertia() {
+    let mut rng = Rng::new(0x0FEE_DF0D);
+    let mut plain = circle_spec(Some("none")).build(panda_mobile_6dof()).unwrap().controller;
+    let mut vel = circle_spec(Some("velocity")).build(panda_mobile_6dof()).unwrap().controller;
+    let mut acc = circle_spec(Some("acceleration")).build(panda_mobile_6dof()).unwrap().controller;
+    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    for _ in 0..10 {
+        let theta = DVector::from_fn(7, |i, _| ready[i] + rng.uniform(-0.3, 0.3));
+        let theta_dot = rng.vector(7, -0.5, 0.5);
+        let target =
+            plain.target_at(&DVector::from_fn(7, |i, _| theta[i] + rng.uniform(-0.05, 0.05)));
+        // A target rate: translation, and a quaternion rate tangent to the unit sphere.
+        let w = rng.vector(3, -1.0, 1.0);
+        let q0 = nalgebra::Quaternion::new(target[3], target[4], target[5], target[6]);
+        let dq = nalgebra::Quaternion::new(0.0, w[0], w[1], w[2]) * q0 * 0.5;
+        let rate = [0.1, -0.2, 0.05, dq.w, dq.i, dq.j, dq.k];
+        let accel: Vec<f64> = (0..7).map(|_| rng.uniform(-0.5, 0.5)).collect();
+        for c in [&mut vel, &mut acc] {
+            c.set_target_rate(&rate, Some(&accel)).unwrap();
+        }
+        let p = plain.step(&theta, &theta_dot, &target, None).unwrap().clone();
+        let v = vel.step(&theta, &theta_dot, &target, None).unwrap().clone();
+        let a = acc.step(&theta, &theta_dot, &target, None).unwrap().clone();
+        // Independent J_m and W at (x̄, θ).
+        let model = acc.model().clone();
+        let mut data = flexbase::Data::new(&model);
+        let mut q = DVector::zeros(13);
+        q.rows_mut(0, 6).copy_from(&p.base_estimate);
+        q.rows_mut(6, 7).copy_from(&theta);
+        flexbase::forward_kinematics(&model, &mut data, &q);
+        let jac = flexbase::frame_jacobian(&model, &mut data, acc.task_frame()).clone();
+        let jm = DMatrix::from_fn(6, 7, |r, k| jac[(r, 6 + k)]);
+        let inv = flexbase::mass_matrix(&model, &mut data, &q).clone().try_inverse().unwrap();
+        let wm = inv.view((6, 6), (7, 7)).into_owned();
+        let lambda = (&jm * &wm * jm.transpose()).try_inverse().unwrap();
+        let (mut xd, mut xdd) = ([0.0; 6], [0.0; 6]);
+        acc.task().target_velocity(&target, &rate, &accel, &mut xd, &mut xdd);
+        let (xd, xdd) = (DVector::from_row_slice(&xd), DVector::from_row_slice(&xdd));
+        let d = acc.task().damping().clone();
+        let expected_v = jm.transpose() * &d * &xd;
+        let expected_a = &expected_v + jm.transpose() * &lambda * &xdd;
+        let scale = 1.0 + expected_a.amax();
+        assert!((&v.tau_feedforward - &expected_v).amax() < 1e-9 * scale, "velocity feed-forward");
+        assert!(
+            (&a.tau_feedforward - &expected_a).amax() < 1e-9 * scale,
+            "acceleration feed-forward"
+        );
+        for out in [&v, &a] {
+            for i in 0..7 {
+                let rest = out.tau[i] - out.tau_feedforward[i];
+                assert!((rest - p.tau[i]).abs() < 1e-12 * (1.0 + p.tau[i].abs()), "joint {i}");
+            }
+            assert_eq!(out.base_estimate, p.base_estimate);
+        }
+        assert!(p.tau_feedforward.iter().all(|t| *t == 0.0));
+    }
+}
+
+fn circle_spec(feedforward: Option<&str>) -> ScenarioSpec {
+    let mut spec = ScenarioSpec::from_toml_str(CIRCLE).unwrap();
+    spec.controller.feedforward = feedforward.map(str::to_owned);
+    spec
+}
+
+fn run(spec: ScenarioSpec, model: flexbase::Model) -> Trace {
+    let s = spec.build(model).unwrap();
+    let mut sim =
+        Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+    sim.run(|_, _| {}).unwrap();
+    sim.into_trace()
+}
+
+/// The rms of column `name` over t ≥ `from`.
+fn rms_from(trace: &Trace, name: &str, from: f64) -> f64 {
+    let (t, x) = (trace.column("time").unwrap(), trace.column(name).unwrap());
+    let window: Vec<f64> = t.iter().zip(x).filter(|(t, _)| **t >= from).map(|(_, x)| *x).collect();
+    (window.iter().map(|x| x * x).sum::<f64>() / window.len() as f64).sqrt()
+}
+
+/// The tracking claim on the Panda's 6-DoF base, the 0.1 m circle at 0.5 Hz (8 s: the fade-in
+/// and three turns, the last two measured): the velocity feed-forward divides the proposed
+/// controller's rms tool error by more than 3, the acceleration feed-forward by more than 5
+/// (measured 25.7 → 6.8 → 3.9 mm); the proposed controller with it stays within 1.5× of the
+/// ideal one and at most ⅓ of the reference's; the energy balance closes below 10⁻⁸ J with
+/// the feed-forward's named power term, which is not zero.
+#[test]
+fn feedforward_tracks_the_panda_circle_and_the_energy_balance_closes() {
+    let mut rms = Vec::new();
+    for (variant, ff) in [
+        ("proposed", "none"),
+        ("proposed", "velocity"),
+        ("proposed", "acceleration"),
+        ("ideal", "acceleration"),
+        ("reference", "acceleration"),
+    ] {
+        let mut spec = circle_spec(Some(ff));
+        spec.controller.variant = Some(variant.into());
+        spec.simulation.duration = Some(8.0);
+        let trace = run(spec, panda_mobile_6dof());
+        let e = rms_from(&trace, "e_t", 4.0);
+        let residual = trace.max_abs("energy_residual").unwrap();
+        let ff_energy = trace.max_abs("energy_feedforward").unwrap();
+        eprintln!("{variant} {ff}: e_t rms {e:.3e} m, ∫P_ff up to {ff_energy:.3e} J, residual {residual:.2e} J");
+        assert!(residual < 1e-8, "{variant} {ff}: energy residual {residual:e} J");
+        assert_eq!(ff_energy == 0.0, ff == "none", "{variant} {ff}: feed-forward power");
+        rms.push(e);
+    }
+    assert!(rms[1] < rms[0] / 3.0, "velocity feed-forward: {rms:?}");
+    assert!(rms[2] < rms[0] / 5.0, "acceleration feed-forward: {rms:?}");
+    assert!(rms[2] < 1.5 * rms[3], "proposed against ideal: {rms:?}");
+    assert!(rms[2] < rms[4] / 3.0, "proposed against reference: {rms:?}");
+}
+
+/// The paper's planar system tracking its sinusoid (0.25 Hz, ±0.1 m): the acceleration
+/// feed-forward divides the rms error by more than 5 (measured 30.9 → 3.7 mm) and the energy
+/// balance closes below 10⁻¹⁰ J.
+#[test]
+fn feedforward_tracks_the_paper_sinusoid() {
+    let mut rms = Vec::new();
+    for ff in ["none", "acceleration"] {
+        let mut spec = ScenarioSpec::from_toml_str(SINE).unwrap();
+        spec.controller.feedforward = Some(ff.into());
+        let trace = run(spec, flexbase::builtin::paper_model());
+        let residual = trace.max_abs("energy_residual").unwrap();
+        assert!(residual < 1e-10, "{ff}: energy residual {residual:e} J");
+        rms.push(rms_from(&trace, "e_t", 8.0));
+    }
+    eprintln!("paper sinusoid: e_t rms without {:.3e} m, with {:.3e} m", rms[0], rms[1]);
+    assert!(rms[1] < rms[0] / 5.0, "{rms:?}");
+}
+
+/// Bad feed-forward settings and target rates are refused, naming the key or input.
+#[test]
+fn bad_feedforward_inputs_are_refused_naming_them() {
+    let mut spec = circle_spec(Some("jerk"));
+    let err = spec.clone().build(panda_mobile_6dof()).err().unwrap().to_string();
+    assert!(err.contains("controller.feedforward") && err.contains("`jerk`"), "{err}");
+    spec.controller.feedforward = Some("velocity".into());
+    let text = CIRCLE.replace("shape = \"sinusoid\"", "shape = \"ramp\"");
+    let err = ScenarioSpec::from_toml_str(&text)
+        .unwrap()
+        .build(panda_mobile_6dof())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("target.quadrature") || err.contains("target.period"), "{err}");
+    let mut c = spec.build(panda_mobile_6dof()).unwrap().controller;
+    let e = c.set_target_rate(&[0.0; 6], None).unwrap_err().to_string();
+    assert!(e.contains("target_rate"), "{e}");
+    let e = c.set_target_rate(&[0.0; 7], Some(&[f64::NAN; 7])).unwrap_err().to_string();
+    assert!(e.contains("target_acceleration"), "{e}");
+    assert_eq!(c.settings().feedforward, TargetFeedforward::Velocity);
+}
+
+/// Whether the damping should see the base's motion: along the Panda circle (proposed,
+/// acceleration feed-forward; 0.5 and 1 Hz, the last two turns) the rms of the true
+/// tool-velocity error `|J_m θ̇ + J_b ẋ_b − ẋ_d|`, of the base's share `|J_b ẋ_b|` (which the
+/// damping on `J_m θ̇ − ẋ_d` does not see), and of what the quasi-static estimate's rate
+/// would add, `|J_b dx̄/dt|` (the estimate differentiated along θ̇ and ḟ₀). Printed for
+/// docs/tracking.md; asserted only as far as the numbers carry: the base's share is a
+/// fraction of the velocity error, and the estimate's rate follows the true base rate
+/// (their difference below the base's share itself).
+#[test]
+fn the_base_rate_in_the_damping_measured_on_the_panda_circle() {
+    for hz in [0.5, 1.0] {
+        let mut spec = circle_spec(Some("acceleration"));
+        let period = 1.0 / hz;
+        spec.target.period = Some(period);
+        spec.target.ramp = Some(period);
+        spec.simulation.duration = Some(4.0 * period);
+        let s = spec.build(panda_mobile_6dof()).unwrap();
+        let (plant, target_signal) = (s.plant.clone(), s.inputs.target.clone());
+        let mut probe = s.controller.clone();
+        let mut sim =
+            Simulation::new(s.plant, s.controller, s.inputs, s.settings, s.q0, s.q_dot0).unwrap();
+        let mut data = flexbase::Data::new(&plant);
+        let (mut err, mut base, mut estimate, mut miss) = (0.0, 0.0, 0.0, 0.0);
+        let mut count = 0usize;
+        let mut rate = DVector::zeros(6);
+        while sim.time() < 4.0 * period - 1e-9 {
+            sim.step().unwrap();
+            if sim.time() < 2.0 * period || sim.time() % 0.01 > 1e-3 {
+                continue;
+            }
+            let (q, v) = (sim.q().clone(), sim.q_dot().clone());
+            let (mut target, mut target_rate, mut target_acc) = ([0.0; 7], [0.0; 7], [0.0; 7]);
+            target_signal.eval(sim.time(), &mut target, &mut target_rate);
+            target_signal.eval_acceleration(sim.time(), &mut target_acc);
+            let (mut xd, mut xdd) = ([0.0; 6], [0.0; 6]);
+            probe.task().target_velocity(&target, &target_rate, &target_acc, &mut xd, &mut xdd);
+            flexbase::forward_kinematics(&plant, &mut data, &q);
+            let jac = flexbase::frame_jacobian(&plant, &mut data, probe.task_frame()).clone();
+            let jb = DMatrix::from_fn(6, 6, |r, k| jac[(r, k)]);
+            let jm = DMatrix::from_fn(6, 7, |r, k| jac[(r, 6 + k)]);
+            let (xb_dot, theta, theta_dot) =
+                (v.rows(0, 6).into_owned(), q.rows(6, 7).into_owned(), v.rows(6, 7).into_owned());
+            let base_share = &jb * &xb_dot;
+            let twist_error = &jm * &theta_dot + &base_share - DVector::from_row_slice(&xd);
+            probe.set_target_rate(&target_rate, Some(&target_acc)).unwrap();
+            probe.step(&theta, &theta_dot, &target, None).unwrap();
+            probe.estimate_rate(
+                theta.as_slice(),
+                theta_dot.as_slice(),
+                &target,
+                &target_rate,
+                &mut rate,
+            );
+            let estimated_share = &jb * &rate;
+            err += twist_error.rows(0, 3).norm_squared();
+            base += base_share.rows(0, 3).norm_squared();
+            estimate += estimated_share.rows(0, 3).norm_squared();
+            miss += (&estimated_share - &base_share).rows(0, 3).norm_squared();
+            count += 1;
+        }
+        let rms = |x: f64| (x / count as f64).sqrt();
+        let (err, base, estimate, miss) = (rms(err), rms(base), rms(estimate), rms(miss));
+        eprintln!(
+            "circle {hz} Hz: rms tool velocity error {err:.3e} m/s; base share |J_b ẋ_b| {base:.3e}; \
+             estimate's rate |J_b dx̄/dt| {estimate:.3e}; their difference {miss:.3e} m/s"
+        );
+        assert!(base < err, "{hz} Hz: the base's share {base} exceeds the velocity error {err}");
+        assert!(miss < base, "{hz} Hz: the estimate's rate misses the base rate by {miss}");
+    }
+}
