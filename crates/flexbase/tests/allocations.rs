@@ -507,3 +507,36 @@ fn projected_nullspace_steps_do_not_allocate() {
     assert_eq!(n, 0, "projected null-space steps allocated {n} times after warm-up");
     assert!(regularised, "the singular posture must take the regularised branch");
 }
+
+/// Streamed targets: sending a sample and the real-time step that follows the stream (with
+/// the velocity feed-forward, a pose target on the Panda) allocate nothing.
+#[test]
+fn streamed_target_steps_do_not_allocate() {
+    use flexbase::controller::StreamSettings;
+    use flexbase::scenario::ScenarioSpec;
+    let text = include_str!("../../../scenarios/panda6_circle.toml");
+    let mut c = ScenarioSpec::from_toml_str(text)
+        .unwrap()
+        .build(common::panda_mobile_6dof())
+        .unwrap()
+        .controller;
+    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let mut target = c.target_at(&DVector::from_row_slice(&ready));
+    let stream = c.target_stream(StreamSettings::new(7)).unwrap();
+    let mut tau = [0.0; 7];
+    let mut time = 0.0;
+    let mut script = || {
+        for k in 0..200 {
+            if k % 10 == 0 {
+                time += 0.01;
+                target[0] += 0.001;
+                stream.send(time, &target).unwrap();
+            }
+            black_box(c.step_into(1e-3, &ready, &[0.0; 7], None, None, &mut tau).unwrap());
+        }
+        black_box(c.stream_status());
+    };
+    script();
+    let n = count_allocations(&mut script);
+    assert_eq!(n, 0, "streamed steps allocated {n} times after warm-up");
+}

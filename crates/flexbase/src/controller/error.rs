@@ -95,6 +95,14 @@ pub enum ControllerConfigError {
         /// What is wrong, with the value.
         reason: String,
     },
+    /// A [`StreamSettings`](super::StreamSettings) entry is unusable.
+    #[error("stream setting `{setting}` {reason}")]
+    InvalidStream {
+        /// `natural_frequency`, `max_velocity`, `max_acceleration` or `stale_after`.
+        setting: &'static str,
+        /// What is wrong, with the value.
+        reason: String,
+    },
     /// [`Controller::set_base_pass`](super::Controller::set_base_pass) with an evaluation
     /// that does not apply to the model and task.
     #[error("base pass `{pass}` does not apply to this model and task (these do: {applicable})")]

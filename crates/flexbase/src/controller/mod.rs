@@ -74,6 +74,7 @@ pub mod realtime;
 mod rigid_arm;
 mod setters;
 mod settings;
+pub mod stream;
 pub mod task;
 
 use nalgebra::{DMatrix, DVector};
@@ -88,6 +89,7 @@ pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
 pub use settings::{ControllerSettings, TargetFeedforward, Variant};
+pub use stream::{StreamError, StreamSettings, StreamStatus, TargetStream};
 pub use task::{
     CustomTask, PlanarPoseTask, PositionTask, SpatialPoseTask, Task, TaskEvaluation, TaskPotential,
     MAX_TARGET_LEN,
@@ -181,6 +183,8 @@ pub struct Controller {
     target_acceleration: Vec<f64>,
     target_task_velocity: [f64; MAX_TASK_DIM],
     target_task_acceleration: [f64; MAX_TASK_DIM],
+    /// The streamed target's receiver ([`Controller::target_stream`]), if streaming.
+    stream: Option<Box<stream::StreamReceiver>>,
     /// The shadow check ([`Controller::enable_shadow_check`]; debug builds).
     #[cfg(debug_assertions)]
     shadow: Option<Box<pass::Shadow>>,
@@ -231,6 +235,23 @@ pub(super) fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64])
         }
     }
     cholesky_slice_in_place(w, r).is_ok()
+}
+
+/// A target of `task`'s length, finite, and valid for the task (a unit quaternion within
+/// the task's tolerance).
+pub(crate) fn check_target_for(task: &Task, target: &[f64]) -> Result<(), ControlError> {
+    let len = task.target_len();
+    if target.len() != len {
+        return Err(ControlError::WrongLength {
+            input: "target",
+            expected: len,
+            got: target.len(),
+        });
+    }
+    if target.iter().any(|v| !v.is_finite()) || !task.target_is_valid(target) {
+        return Err(ControlError::NonFiniteInput { input: "target" });
+    }
+    Ok(())
 }
 
 impl Controller {
@@ -381,6 +402,7 @@ impl Controller {
             target_acceleration: vec![0.0; task.target_len()],
             target_task_velocity: [0.0; MAX_TASK_DIM],
             target_task_acceleration: [0.0; MAX_TASK_DIM],
+            stream: None,
             output: ControlOutput {
                 tau: DVector::zeros(n),
                 saturated: false,

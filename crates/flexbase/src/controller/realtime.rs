@@ -343,18 +343,7 @@ impl Controller {
 
     /// A target of the task's length, finite, and valid for the task (a unit quaternion).
     pub(super) fn check_target(&self, target: &[f64]) -> Result<(), ControlError> {
-        let len = self.task.target_len();
-        if target.len() != len {
-            return Err(ControlError::WrongLength {
-                input: "target",
-                expected: len,
-                got: target.len(),
-            });
-        }
-        if target.iter().any(|v| !v.is_finite()) || !self.task.target_is_valid(target) {
-            return Err(ControlError::NonFiniteInput { input: "target" });
-        }
-        Ok(())
+        super::check_target_for(&self.task, target)
     }
 
     /// The target for this step: the given one (stored, ending a blend) or the stored one
@@ -366,6 +355,22 @@ impl Controller {
                 self.rt.target.copy_from_slice(t);
                 self.rt.has_target = true;
                 self.rt.target_blend.active = false;
+            }
+            None if self.stream.is_some() => {
+                let stream = self.stream.as_deref_mut().expect("checked");
+                let len = self.task.target_len();
+                let written = stream.advance(
+                    dt,
+                    &mut self.rt.target[..len],
+                    &mut self.target_rate,
+                    &mut self.target_acceleration,
+                );
+                if written {
+                    self.rt.has_target = true;
+                    self.rt.target_blend.active = false;
+                } else if !self.rt.has_target {
+                    return Err(ControlError::NoTarget);
+                }
             }
             None if !self.rt.has_target => return Err(ControlError::NoTarget),
             None => {

@@ -153,6 +153,53 @@ impl Controller {
         Ok(())
     }
 
+    /// Starts streaming targets ([`super::stream`]): returns the sending side, which any
+    /// thread may use to [`TargetStream::send`](super::TargetStream::send) timestamped
+    /// samples; every step without an explicit target then follows them with the filter of
+    /// `settings`, writing the target, and its rate and acceleration for the feed-forward
+    /// ([`ControllerSettings::feedforward`](super::ControllerSettings::feedforward)). The
+    /// reference starts at rest at the stored target, if there is one, else at the first
+    /// sample (until which a step without a target reports `NoTarget`). Calling it again
+    /// replaces the stream (the old sender's samples are no longer read). Set-up: allocates.
+    ///
+    /// # Errors
+    /// A setting out of range, naming it ([`ControllerConfigError::InvalidSetting`]).
+    pub fn target_stream(
+        &mut self,
+        settings: super::StreamSettings,
+    ) -> Result<super::TargetStream, ControllerConfigError> {
+        let len = self.task.target_len();
+        if let Some((setting, reason)) = settings.problem(len) {
+            return Err(ControllerConfigError::InvalidStream { setting, reason });
+        }
+        let (mut receiver, sender) = super::stream::StreamReceiver::new(&self.task, settings);
+        if self.rt.has_target {
+            receiver.start_at(&self.rt.target);
+        }
+        self.stream = Some(Box::new(receiver));
+        Ok(sender)
+    }
+
+    /// Stops streaming: later steps use the stored target (the stream's last reference) at
+    /// rest. Allocation-free (the receiver is dropped: call it outside the real-time loop,
+    /// or accept one deallocation).
+    pub fn stop_stream(&mut self) {
+        self.stream = None;
+        self.target_rate.fill(0.0);
+        self.target_acceleration.fill(0.0);
+    }
+
+    /// The target's rate and acceleration the feed-forward reads (target_len each): the
+    /// last [`Controller::set_target_rate`], or the stream's reference.
+    pub fn target_rate(&self) -> &[f64] {
+        &self.target_rate
+    }
+
+    /// What the stream did in the last step, or `None` when not streaming.
+    pub fn stream_status(&self) -> Option<super::StreamStatus> {
+        self.stream.as_ref().map(|s| s.status)
+    }
+
     /// Sets the task stiffness `K_d` (r×r column-major; N/m, N·m/rad; planar and position
     /// tasks 3×3, the pose task 6×6 block-diagonal translational then rotational), reached
     /// over `blend_time` (s) by a smoothstep blend (a convex combination of SPD matrices stays

@@ -327,3 +327,200 @@ fn the_base_rate_in_the_damping_measured_on_the_panda_circle() {
         assert!(miss < base, "{hz} Hz: the estimate's rate misses the base rate by {miss}");
     }
 }
+
+// ---- Streamed targets (controller::stream) ----
+
+use flexbase::controller::{ControllerSettings, StreamSettings, Task};
+
+/// The paper's controller with the velocity feed-forward, held at its initial posture.
+fn paper_controller() -> (Controller, Vec<f64>) {
+    let model = flexbase::builtin::paper_model();
+    let task = Task::Planar(flexbase::builtin::paper_task(&model));
+    let settings =
+        ControllerSettings { feedforward: TargetFeedforward::Velocity, ..Default::default() };
+    let mut c = Controller::new(model, task, settings).unwrap();
+    let theta0 = DVector::from_row_slice(&flexbase::builtin::PAPER_INITIAL_POSTURE);
+    let target = c.target_at(&theta0);
+    (c, target)
+}
+
+/// A 10 Hz stream of a moving target (x along a sine, with one 0.2 m jump), followed at
+/// 1 kHz: the reference stays within its velocity and acceleration bounds (C¹), follows the
+/// stream within a bounded lag (and does not overshoot the jump), the jump costs no torque
+/// step (the largest change per cycle, 0.036 N·m, is that of the bounded acceleration), and
+/// repeated or out-of-order samples are refused and counted.
+#[test]
+fn a_10_hz_stream_becomes_a_bounded_c1_reference_without_torque_steps() {
+    let (mut c, start) = paper_controller();
+    let theta = flexbase::builtin::PAPER_INITIAL_POSTURE;
+    c.set_target(&start, 0.0).unwrap();
+    let mut settings = StreamSettings::new(3);
+    settings.max_velocity = vec![0.5, 0.5, 1.0];
+    settings.max_acceleration = vec![2.0, 2.0, 5.0];
+    let stream = c.target_stream(settings).unwrap();
+    let dt = 1e-3;
+    let (mut tau, mut last_tau) = ([0.0; 3], None::<[f64; 3]>);
+    let (mut last_x, mut last_v) = (start[0], 0.0);
+    let (mut max_jump, mut max_lag) = (0.0_f64, 0.0_f64);
+    let desired = |t: f64| {
+        start[0] + 0.05 * (std::f64::consts::TAU * 0.5 * t).sin() + if t >= 2.0 { 0.2 } else { 0.0 }
+    };
+    for k in 0..4000 {
+        let t = k as f64 * dt;
+        if k % 100 == 0 {
+            stream.send(t, &[desired(t), start[1], start[2]]).unwrap();
+            if k == 1500 {
+                // A repeated and an older sample: both refused and counted.
+                for time in [t, t - 0.05] {
+                    let e = stream.send(time, &[0.0, 0.0, 0.0]).unwrap_err();
+                    assert!(e.to_string().contains("not later than"), "{e}");
+                }
+            }
+        }
+        c.step_into(dt, &theta, &[0.0; 3], None, None, &mut tau).unwrap();
+        let target = c.stored_target().unwrap().to_vec();
+        let (x, v) = (target[0], (target[0] - last_x) / dt);
+        assert!(v.abs() <= 0.5 + 1e-9, "t = {t}: |v| = {v}");
+        if k > 0 {
+            assert!(
+                ((v - last_v) / dt).abs() <= 2.0 + 1e-6,
+                "t = {t}: |a| = {}",
+                (v - last_v) / dt
+            );
+        }
+        (last_x, last_v) = (x, v);
+        if let Some(prev) = last_tau {
+            for i in 0..3 {
+                max_jump = max_jump.max((tau[i] - prev[i]).abs());
+            }
+        }
+        last_tau = Some(tau);
+        if (1.0..2.0).contains(&t) || t > 3.0 {
+            max_lag = max_lag.max((x - desired(t)).abs());
+        }
+    }
+    let status = c.stream_status().unwrap();
+    eprintln!("stream: {status:?}; lag {max_lag:.2e} m, largest torque change per cycle {max_jump:.3e} N·m");
+    assert_eq!((status.accepted, status.rejected), (40, 2));
+    assert!(!status.stale);
+    // Measured: 9.1 mm (the extrapolation of a 10 Hz sine's samples) and 0.036 N·m.
+    assert!(max_lag < 0.012, "the reference lags {max_lag} m behind the stream");
+    assert!(max_jump < 0.05, "the torque changed {max_jump} N·m in one cycle");
+}
+
+/// A stream that stops goes stale after `stale_after`: the reference comes to rest at the
+/// last sample (not extrapolating on), and a new sample resumes it.
+#[test]
+fn a_stream_that_stops_goes_stale_and_the_reference_rests_at_the_last_sample() {
+    let (mut c, start) = paper_controller();
+    let theta = flexbase::builtin::PAPER_INITIAL_POSTURE;
+    let stream = c.target_stream(StreamSettings::new(3)).unwrap();
+    let mut tau = [0.0; 3];
+    // No target yet: the step reports it (and the fault policy holds).
+    assert!(c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).is_err());
+    for k in 0..5 {
+        stream.send(0.1 * k as f64, &[start[0] + 0.01 * k as f64, start[1], start[2]]).unwrap();
+        for _ in 0..100 {
+            c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).unwrap();
+        }
+    }
+    // Silence for 2 s: stale after 0.2 s, at rest at the last sample (x₀ + 0.04).
+    for _ in 0..2000 {
+        c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).unwrap();
+    }
+    let status = c.stream_status().unwrap();
+    assert!(status.stale && status.age > 1.9, "{status:?}");
+    let x = c.stored_target().unwrap()[0];
+    assert!((x - (start[0] + 0.04)).abs() < 1e-6, "rests at {x}, not at the last sample");
+    stream.send(10.0, &[start[0], start[1], start[2]]).unwrap();
+    c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).unwrap();
+    assert!(!c.stream_status().unwrap().stale);
+    // Bad samples are refused by the sender.
+    assert!(stream.send(f64::NAN, &start).is_err());
+    assert!(stream.send(11.0, &[0.0; 2]).is_err());
+    assert!(stream.send(11.0, &[f64::INFINITY, 0.0, 0.0]).is_err());
+}
+
+/// A sender thread at 100 Hz and the 1 kHz loop on another: never a torn sample. Every
+/// sample has x − x₀ = y − y₀ exactly, the reference starts with that too, and the two
+/// coordinates go through the same filter with the same bounds, so the reference keeps it
+/// bit for bit unless a read mixed two samples.
+#[test]
+fn a_sender_thread_never_tears_a_sample() {
+    let (mut c, start) = paper_controller();
+    let theta = flexbase::builtin::PAPER_INITIAL_POSTURE;
+    let stream = c.target_stream(StreamSettings::new(3)).unwrap();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (s2, d2, angle) = (stream.clone(), done.clone(), start[2]);
+    let sender = std::thread::spawn(move || {
+        let mut k = 0u64;
+        while !d2.load(std::sync::atomic::Ordering::Relaxed) && k < 1_000_000 {
+            let d = 0.05 * ((k as f64) * 0.37).sin();
+            s2.send(k as f64 * 0.01, &[d, d, angle]).unwrap();
+            k += 1;
+            std::thread::sleep(std::time::Duration::from_micros(100));
+        }
+        k
+    });
+    let mut tau = [0.0; 3];
+    let mut steps = 0u64;
+    // Until 300 samples were read (or 10⁷ steps: a bound on a starved sender).
+    while c.stream_status().map_or(0, |s| s.accepted) < 300 && steps < 10_000_000 {
+        if c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).is_ok() {
+            let t = c.stored_target().unwrap();
+            assert_eq!(t[0], t[1], "step {steps}: a torn sample");
+        }
+        steps += 1;
+    }
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let sent = sender.join().unwrap();
+    let status = c.stream_status().unwrap();
+    eprintln!("sent {sent}, {steps} steps, {status:?}");
+    assert!(status.accepted >= 300, "{status:?}");
+    assert_eq!(status.rejected, 0);
+}
+
+/// A pose stream turning about the world z axis at 0.5 rad/s (10 Hz samples): the reference
+/// quaternion stays unit and follows; its rate is the quaternion derivative of a world
+/// angular velocity bounded by `max_velocity[3]`, which the feed-forward turns back into
+/// that angular velocity.
+#[test]
+fn a_pose_stream_is_filtered_on_so3() {
+    let mut c = circle_spec(Some("velocity")).build(panda_mobile_6dof()).unwrap().controller;
+    let ready = DVector::from_row_slice(&[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
+    let start = c.target_at(&ready);
+    c.set_target(&start, 0.0).unwrap();
+    let mut settings = StreamSettings::new(7);
+    settings.max_velocity[3] = 0.6;
+    let stream = c.target_stream(settings).unwrap();
+    let q0 = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        start[3], start[4], start[5], start[6],
+    ));
+    let at = |t: f64| {
+        let q =
+            nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.5 * t) * q0;
+        [start[0], start[1], start[2], q.w, q.i, q.j, q.k]
+    };
+    let mut tau = [0.0; 7];
+    for k in 0..3000 {
+        let t = k as f64 * 1e-3;
+        if k % 100 == 0 {
+            stream.send(t, &at(t)).unwrap();
+        }
+        c.step_into(1e-3, ready.as_slice(), &[0.0; 7], None, None, &mut tau).unwrap();
+        let x = c.stored_target().unwrap();
+        let norm = (3..7).map(|i| x[i] * x[i]).sum::<f64>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-12, "t = {t}: |q| = {norm}");
+    }
+    // After 3 s the reference turns at the stream's rate, about z, and lags little.
+    let x = c.stored_target().unwrap().to_vec();
+    let (mut v, mut a) = ([0.0; 6], [0.0; 6]);
+    let rate = c.target_rate().to_vec();
+    c.task().target_velocity(&x, &rate, &[0.0; 7], &mut v, &mut a);
+    assert!((v[5] - 0.5).abs() < 1e-3 && v[3].abs() < 1e-6 && v[4].abs() < 1e-6, "ω = {v:?}");
+    let qr = nalgebra::Quaternion::new(x[3], x[4], x[5], x[6]);
+    let d = at(3.0 - 1e-3);
+    let angle =
+        (qr * nalgebra::Quaternion::new(d[3], d[4], d[5], d[6]).conjugate()).vector().norm() * 2.0;
+    assert!(angle < 0.02, "the reference lags {angle} rad");
+}
