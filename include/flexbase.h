@@ -85,6 +85,11 @@ typedef enum {
    * in `tau_out`.
    */
   FLEXBASE_STATUS_FAULT = 12,
+  /**
+   * A streamed target sample's timestamp is not later than the last one sent: the
+   * sample was dropped (and counted).
+   */
+  FLEXBASE_STATUS_OUT_OF_ORDER = 13,
 } FlexbaseStatus;
 
 /**
@@ -172,6 +177,12 @@ typedef enum {
 typedef struct FlexbaseController FlexbaseController;
 
 /**
+ * The sending side of a target stream (opaque; from
+ * [`flexbase_controller_target_stream`], freed with [`flexbase_target_stream_free`]).
+ */
+typedef struct FlexbaseTargetStream FlexbaseTargetStream;
+
+/**
  * What one step did, written by the step functions.
  */
 typedef struct {
@@ -219,6 +230,32 @@ typedef struct {
    */
   bool blending;
 } FlexbaseStepInfo;
+
+/**
+ * What the stream did in the last step ([`flexbase_controller_stream_status`]).
+ */
+typedef struct {
+  /**
+   * Samples accepted so far.
+   */
+  uint64_t accepted;
+  /**
+   * Samples refused as out of order or repeated.
+   */
+  uint64_t rejected;
+  /**
+   * Controller time since the newest sample arrived (s).
+   */
+  double age;
+  /**
+   * The newest sample is older than the stale time: the reference rests at it.
+   */
+  bool stale;
+  /**
+   * The reference's velocity or acceleration bound acted in the last step.
+   */
+  bool limited;
+} FlexbaseStreamStatus;
 
 #ifdef __cplusplus
 extern "C" {
@@ -564,6 +601,64 @@ size_t flexbase_controller_task_dim(const FlexbaseController *controller);
  * `controller` is null (gives 0) or a live handle.
  */
 size_t flexbase_controller_target_len(const FlexbaseController *controller);
+
+/**
+ * Starts streaming targets on `controller` and writes the sender to `*out` (set-up:
+ * allocates; call it before the real-time loop). `natural_frequency` is the reference
+ * filter's ω (rad/s; 40 follows a 10 Hz stream within about 0.15 s), `max_velocity` and
+ * `max_acceleration` its bounds per target coordinate (`len` = the target length each;
+ * for a pose m/s and m/s² for x, y, z, then rad/s and rad/s² for the angular velocity in
+ * entry 3, entries 4–6 unused), `stale_after` (s) the age at which the stream counts as
+ * stale and the reference comes to rest at the newest sample. From then on every step
+ * given no target follows the stream. On error `*out` is null and the handle's message
+ * names the setting.
+ *
+ * # Safety
+ * `controller` a live handle; `max_velocity` and `max_acceleration` point to `len`
+ * doubles; `out` to storage for one pointer.
+ */
+FlexbaseStatus flexbase_controller_target_stream(FlexbaseController *controller,
+                                                 double natural_frequency,
+                                                 const double *max_velocity,
+                                                 const double *max_acceleration,
+                                                 size_t len,
+                                                 double stale_after,
+                                                 FlexbaseTargetStream **out);
+
+/**
+ * Sends a target sample (`len` = the target length, task coordinates as for
+ * [`crate::flexbase_controller_set_target`]) stamped `time` (s, the sender's monotonic
+ * clock). Thread-safe, allocation-free, never blocks the controller's step. A timestamp
+ * not later than the last sample's gives `FLEXBASE_STATUS_OUT_OF_ORDER`; a non-finite
+ * time or value, or a non-unit quaternion, `FLEXBASE_STATUS_NON_FINITE_INPUT`; a wrong
+ * length `FLEXBASE_STATUS_WRONG_LENGTH` (the calling thread's message says which).
+ *
+ * # Safety
+ * `stream` null or a live stream; `target` points to `len` doubles.
+ */
+FlexbaseStatus flexbase_target_stream_send(const FlexbaseTargetStream *stream,
+                                           double time,
+                                           const double *target,
+                                           size_t len);
+
+/**
+ * Frees a stream sender (null is allowed). The controller keeps following the samples it
+ * has; with no sender left the stream goes stale.
+ *
+ * # Safety
+ * `stream` null or from [`flexbase_controller_target_stream`], not yet freed.
+ */
+void flexbase_target_stream_free(FlexbaseTargetStream *stream);
+
+/**
+ * The stream's status after the last step into `*out`; `FLEXBASE_STATUS_UNSUPPORTED`
+ * when the handle is not streaming. Allocation-free.
+ *
+ * # Safety
+ * As [`crate::flexbase_controller_step`]; `out` points to one `FlexbaseStreamStatus`.
+ */
+FlexbaseStatus flexbase_controller_stream_status(FlexbaseController *controller,
+                                                 FlexbaseStreamStatus *out);
 
 #ifdef __cplusplus
 }  // extern "C"

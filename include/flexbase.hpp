@@ -40,6 +40,32 @@ class Error : public std::runtime_error {
 /// The library version, "MAJOR.MINOR.PATCH".
 inline const char* version() noexcept { return flexbase_version(); }
 
+/// The sending side of a target stream (Controller::target_stream): any thread may send
+/// timestamped targets while the controller's loop steps. Move-only; frees the sender.
+class TargetStream {
+ public:
+  TargetStream(TargetStream&& other) noexcept : stream_(other.stream_) { other.stream_ = nullptr; }
+  TargetStream& operator=(TargetStream&& other) noexcept {
+    std::swap(stream_, other.stream_);
+    return *this;
+  }
+  TargetStream(const TargetStream&) = delete;
+  TargetStream& operator=(const TargetStream&) = delete;
+  ~TargetStream() { flexbase_target_stream_free(stream_); }
+
+  /// Sends `target` (len values) stamped `time` (s, the sender's monotonic clock).
+  /// Thread-safe, allocation-free; FLEXBASE_STATUS_OUT_OF_ORDER for a timestamp not later
+  /// than the last one (flexbase_last_error() on this thread says why).
+  FlexbaseStatus send(double time, const double* target, std::size_t len) const noexcept {
+    return flexbase_target_stream_send(stream_, time, target, len);
+  }
+
+ private:
+  friend class Controller;
+  explicit TargetStream(FlexbaseTargetStream* stream) noexcept : stream_(stream) {}
+  FlexbaseTargetStream* stream_ = nullptr;
+};
+
 /// The compliance controller behind one C handle.
 class Controller {
  public:
@@ -188,6 +214,27 @@ class Controller {
     std::vector<double> q(nv), q_dot(nv);
     check(flexbase_controller_scenario_initial_state(handle_, q.data(), nv, q_dot.data(), nv));
     return {std::move(q), std::move(q_dot)};
+  }
+
+  /// Starts streaming targets (set-up: allocates): the reference follows the samples with
+  /// the filter's natural frequency (rad/s) and the per-coordinate bounds (target_len()
+  /// values each), stale after `stale_after` s. Throws Error.
+  TargetStream target_stream(double natural_frequency, const std::vector<double>& max_velocity,
+                             const std::vector<double>& max_acceleration,
+                             double stale_after = 0.2) {
+    if (max_velocity.size() != max_acceleration.size()) {
+      throw Error(FLEXBASE_STATUS_WRONG_LENGTH, "max_velocity and max_acceleration differ in length");
+    }
+    FlexbaseTargetStream* stream = nullptr;
+    check(flexbase_controller_target_stream(handle_, natural_frequency, max_velocity.data(),
+                                            max_acceleration.data(), max_velocity.size(),
+                                            stale_after, &stream));
+    return TargetStream(stream);
+  }
+  /// The stream's status after the last step (FLEXBASE_STATUS_UNSUPPORTED when not
+  /// streaming).
+  FlexbaseStatus stream_status(FlexbaseStreamStatus* out) noexcept {
+    return flexbase_controller_stream_status(handle_, out);
   }
 
   /// The last error message of this controller ("" after a successful call).

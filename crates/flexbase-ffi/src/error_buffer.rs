@@ -78,6 +78,11 @@ pub fn set_thread_error(message: &str) {
     THREAD_ERROR.with(|e| e.borrow_mut().set(format_args!("{message}")));
 }
 
+/// Sets this thread's error from format arguments (no allocation).
+pub fn set_thread_error_fmt(args: std::fmt::Arguments<'_>) {
+    THREAD_ERROR.with(|e| e.borrow_mut().set(args));
+}
+
 /// This thread's creation error as a C string (the thread-local buffer does not move
 /// while the thread lives).
 pub fn thread_error_ptr() -> *const c_char {

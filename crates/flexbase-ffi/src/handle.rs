@@ -393,6 +393,37 @@ impl FlexbaseController {
         FlexbaseStatus::Ok
     }
 
+    /// Starts streaming targets (set-up; allocates): the sender, or the status with the
+    /// message set.
+    pub fn target_stream(
+        &mut self,
+        settings: flexbase::controller::StreamSettings,
+    ) -> Result<flexbase::controller::TargetStream, FlexbaseStatus> {
+        match self.controller.target_stream(settings) {
+            Ok(stream) => {
+                self.error.clear();
+                Ok(stream)
+            }
+            Err(e) => Err(self.fail(FlexbaseStatus::InvalidGain, e)),
+        }
+    }
+
+    /// The stream's status of the last step, if streaming.
+    pub fn stream_status(&self) -> Option<flexbase::controller::StreamStatus> {
+        self.controller.stream_status()
+    }
+
+    /// `FLEXBASE_STATUS_UNSUPPORTED` with `message`.
+    pub fn fail_unsupported(&mut self, message: &str) -> FlexbaseStatus {
+        self.fail(FlexbaseStatus::Unsupported, message)
+    }
+
+    /// The handle's target length.
+    pub fn target_len(&self) -> usize {
+        use flexbase::controller::TaskPotential;
+        self.controller.task().target_len()
+    }
+
     /// Forgets the dynamic state.
     pub fn reset(&mut self) {
         self.controller.reset();

@@ -28,11 +28,13 @@
 
 mod error_buffer;
 mod handle;
+mod stream;
 
 use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 pub use handle::FlexbaseController;
+pub use stream::*;
 
 use error_buffer::{set_thread_error, thread_error_ptr};
 
@@ -99,6 +101,9 @@ pub enum FlexbaseStatus {
     /// Another fault of the sample (the message says which): the fault policy's torque is
     /// in `tau_out`.
     Fault = 12,
+    /// A streamed target sample's timestamp is not later than the last one sent: the
+    /// sample was dropped (and counted).
+    OutOfOrder = 13,
 }
 
 /// The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never

@@ -490,3 +490,90 @@ fn target_rate_through_the_c_abi_equals_the_rust_controller() {
         flexbase_controller_free(h);
     }
 }
+
+/// Streamed targets through the C ABI: a sender thread sends 10 Hz samples while the loop
+/// steps without a target; the status counts them; out-of-order, wrong-length and NaN
+/// samples get their statuses and messages on the sending thread; bad settings are refused
+/// naming the setting; a handle that is not streaming says so.
+#[test]
+fn streamed_targets_through_the_c_abi() {
+    let h = from_scenario(PAPER_SIM1, None).unwrap();
+    let mut status = FlexbaseStreamStatus::default();
+    // SAFETY: live handle, out pointer.
+    assert_eq!(
+        unsafe { flexbase_controller_stream_status(h, &mut status) },
+        FlexbaseStatus::Unsupported
+    );
+    let (v, a) = ([0.5, 0.5, 1.0], [2.0, 2.0, 5.0]);
+    let mut stream = std::ptr::null_mut();
+    // SAFETY: live handle, 3 doubles each, out pointer.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_target_stream(h, -1.0, v.as_ptr(), a.as_ptr(), 3, 0.2, &mut stream),
+            FlexbaseStatus::InvalidGain
+        );
+        assert!(
+            stream.is_null() && last_error(h).contains("natural_frequency"),
+            "{}",
+            last_error(h)
+        );
+        assert_eq!(
+            flexbase_controller_target_stream(h, 40.0, v.as_ptr(), a.as_ptr(), 3, 0.2, &mut stream),
+            FlexbaseStatus::Ok
+        );
+    }
+    let mut target = [0.0; 3];
+    // SAFETY: live handle, 3 doubles.
+    unsafe { flexbase_controller_scenario_target(h, 0.0, target.as_mut_ptr(), 3) };
+    struct Sender(*mut FlexbaseTargetStream);
+    // SAFETY: a FlexbaseTargetStream is documented as usable from any thread.
+    unsafe impl Send for Sender {}
+    let sender = Sender(stream);
+    let base = target;
+    let thread = std::thread::spawn(move || {
+        let sender = sender;
+        for k in 0..5 {
+            let sample = [base[0] + 0.01 * k as f64, base[1], base[2]];
+            // SAFETY: a live stream, 3 doubles.
+            let s = unsafe {
+                flexbase_target_stream_send(sender.0, 0.1 * k as f64, sample.as_ptr(), 3)
+            };
+            assert_eq!(s, FlexbaseStatus::Ok);
+        }
+        // SAFETY: as above.
+        unsafe {
+            let s = flexbase_target_stream_send(sender.0, 0.1, base.as_ptr(), 3);
+            assert_eq!(s, FlexbaseStatus::OutOfOrder);
+            assert!(message(flexbase_last_error()).contains("not later than"));
+            assert_eq!(
+                flexbase_target_stream_send(sender.0, 1.0, base.as_ptr(), 2),
+                FlexbaseStatus::WrongLength
+            );
+            let nan = [f64::NAN; 3];
+            assert_eq!(
+                flexbase_target_stream_send(sender.0, 1.0, nan.as_ptr(), 3),
+                FlexbaseStatus::NonFiniteInput
+            );
+            assert_eq!(
+                flexbase_target_stream_send(std::ptr::null(), 1.0, base.as_ptr(), 3),
+                FlexbaseStatus::NullPointer
+            );
+        }
+        sender
+    });
+    let sender = thread.join().unwrap();
+    let mut tau = [0.0; 3];
+    for _ in 0..500 {
+        let (s, _) = step(h, &THETA0, &[0.0; 3], None, &mut tau);
+        assert_eq!(s, FlexbaseStatus::Ok, "{}", last_error(h));
+    }
+    // SAFETY: live handle, out pointer; then both freed once.
+    unsafe {
+        assert_eq!(flexbase_controller_stream_status(h, &mut status), FlexbaseStatus::Ok);
+        flexbase_target_stream_free(sender.0);
+        flexbase_controller_free(h);
+    }
+    // The loop read only the newest sample (all five were sent before it started).
+    assert_eq!((status.accepted, status.rejected), (1, 1), "{status:?}");
+    assert!(status.stale, "{status:?}");
+}
