@@ -61,19 +61,41 @@
 //! per `Task::dim`/`target_len`/`frame` instead of two took 18 off the paper step and 330
 //! off bench_6p7), not analysed further. All within the issue's 3 %.
 //!
-//! **Session of 2026-12-21 (issue 23, the projected null space).** Same commands, a release
-//! build of this tree; the null-space rows add `fixed:5+nullspace:PROJECTION`
-//! (`examples/control_calls.rs`; K_n = 2, D_n = 1…0.1 about a posture 0.1 rad from θ):
+//! **Session of 2026-12-21 (issue 23: the projected null space, moving targets).** Same
+//! commands, a release build of the final tree against the review's counts (953c45d's
+//! reviewed tree); the new rows add suffixes to the estimator argument of
+//! `examples/control_calls.rs`: `+nullspace:PROJECTION` (K_n = 2, D_n = 1…0.1 about a
+//! posture 0.1 rad from θ), `+feedforward:velocity|acceleration` (a constant target rate
+//! and acceleration), `+stream` (a target stream, a sample sent every tenth call inside the
+//! measured call):
 //!
-//! | call | panda_6dof | bench_6p7 |
+//! | call | review | now |
 //! |---|---:|---:|
-//! | control step, N = 5, no null-space term | 33,765 | 33,365 |
-//! | the same, unprojected null-space potential | 35,265 | 34,863 |
-//! | the same, static projection | 39,371 | 38,975 |
-//! | the same, dynamically consistent projection | 67,914 | 66,733 |
+//! | control step, paper model, N = 3 | 5,451 | 5,516 (+1.2 %) |
+//! | control step, bench_1p3, N = 3 | 5,454 | 5,519 (+1.2 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,327 | 33,587 (+0.8 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 33,718 | 33,993 (+0.8 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,498 | 30,727 (+0.8 %) |
+//! | control step, paper model, Newton 2 steps | 6,197 | 6,258 (+1.0 %) |
+//! | closed-loop step, paper simulation 1 | 14,271 | 14,509 (+1.7 %) |
+//! | plant RK4 step, bench_6p7 | 46,225 | 46,317 (+0.2 %) |
+//! | panda_6dof N = 5, unprojected null space (`+nullspace:unprojected`) | | 35,265 |
+//! | panda_6dof N = 5, static projection (`+nullspace:static`) | | 38,948 |
+//! | panda_6dof N = 5, dynamically consistent projection | | 67,914 |
+//! | bench_6p7 N = 5, static / dynamically consistent projection | | 38,975 / 66,733 |
+//! | panda_6dof N = 5, velocity feed-forward (`+feedforward:velocity`) | | 34,590 |
+//! | panda_6dof N = 5, acceleration feed-forward (task inertia: CRBA, Cholesky) | | 65,084 |
+//! | panda_6dof N = 5, following a target stream (`+stream`) | | 35,206 |
+//! | paper N = 3, velocity / acceleration feed-forward | | 5,717 / 10,077 |
+//! | paper N = 3, target stream / stream and acceleration feed-forward | | 6,101 / 10,730 |
 //!
-//! The plain step is within +0.2 % of the review's 33,718 (panda) and +0.1 % of 33,327
-//! (bench_6p7): the law's new branch is not taken without a null-space term.
+//! The plain steps pay for the new branches' checks (a feed-forward and a null-space
+//! projection tested per step, two more output fields, the eighth power term in the closed
+//! loop's record): all within the issue's 3 %. The unprojected, static and dynamically
+//! consistent rows were measured on the first of this session's trees that had them; the
+//! static row (38,948) on the final one. The first version of the static projection ran a
+//! Jacobi eigen-decomposition every step (56,302); the certified Cholesky shortcut took it
+//! to 39,371.
 //!
 //! **Review of 2026-12-17** (the estimate's purpose as a type, one Cholesky, one
 //! symmetric-from-upper): same commands, a release build of 953c45d against the reviewed

@@ -15,7 +15,10 @@
 //! which measures what the indirection of a user-defined task costs; a
 //! `+nullspace:PROJECTION` suffix (`unprojected`, `static`, `dynamically_consistent`; e.g.
 //! `fixed:5+nullspace:static`) adds the null-space term of `scenarios/panda6_*_nullspace.toml`
-//! (K_n = 2 N·m/rad, D_n = 1…0.1 N·m·s/rad) about a posture 0.1 rad from θ.
+//! (K_n = 2 N·m/rad, D_n = 1…0.1 N·m·s/rad) about a posture 0.1 rad from θ; a
+//! `+feedforward:velocity` or `+feedforward:acceleration` suffix adds the moving target's
+//! feed-forward with a constant target rate, and `+stream` follows a target stream (one
+//! sample every 10 steps, sent inside the measured call).
 //! `examples/estimator_table.rs --callgrind` runs this for every row of its table.
 
 #[path = "../benches/support/bench_models.rs"]
@@ -29,7 +32,7 @@ use std::process::ExitCode;
 use control_setups::{control_setup_with, ControlSetup, PlantRk4};
 use flexbase::controller::{
     Controller, ControllerSettings, CustomTask, Estimator, NullSpacePotential, NullSpaceProjection,
-    Task,
+    StreamSettings, TargetFeedforward, TargetStream, Task,
 };
 use flexbase::scenario::{ScenarioSpec, PAPER_SIM1};
 use flexbase::sim::Simulation;
@@ -38,6 +41,23 @@ use flexbase::Model;
 #[inline(never)]
 fn call_control(s: &mut ControlSetup) {
     black_box(s.controller.step(&s.theta, &s.theta_dot, &s.target, None).unwrap());
+}
+
+/// One real-time step following a target stream; every tenth call sends a sample first.
+#[inline(never)]
+fn call_stream(
+    s: &mut ControlSetup,
+    stream: &TargetStream,
+    k: usize,
+    target: &mut [f64],
+    tau: &mut [f64],
+) {
+    if k % 10 == 0 {
+        target[0] += 1e-4;
+        stream.send(k as f64 * 1e-3, target).unwrap();
+    }
+    let (theta, theta_dot) = (s.theta.as_slice(), s.theta_dot.as_slice());
+    black_box(s.controller.step_into(1e-3, theta, theta_dot, None, None, tau).unwrap());
 }
 
 #[inline(never)]
@@ -78,6 +98,20 @@ fn main() -> ExitCode {
             let default_n =
                 if args[1].contains("6p7") || args[1].contains("panda") { 5 } else { 3 };
             let spec = args.get(4).map(String::as_str).unwrap_or("");
+            let (spec, streamed) = match spec.strip_suffix("+stream") {
+                Some(spec) => (spec, true),
+                None => (spec, false),
+            };
+            let (spec, feedforward) = match spec.split_once("+feedforward:") {
+                Some((spec, name)) => match TargetFeedforward::parse(name) {
+                    Some(f) => (spec, f),
+                    None => {
+                        eprintln!("unknown feed-forward `{name}`: none, velocity or acceleration");
+                        return ExitCode::from(2);
+                    }
+                },
+                None => (spec, TargetFeedforward::None),
+            };
             let (spec, nullspace) = match spec.split_once("+nullspace:") {
                 Some((spec, name)) => match NullSpaceProjection::parse(name) {
                     Some(p) => (spec, Some(p)),
@@ -122,6 +156,28 @@ fn main() -> ExitCode {
                 let settings = ControllerSettings { nullspace: Some(ns), ..c.settings().clone() };
                 s.controller =
                     Controller::new(c.model().clone(), c.task().clone(), settings).unwrap();
+            }
+            if feedforward != TargetFeedforward::None {
+                let c = &s.controller;
+                let settings = ControllerSettings { feedforward, ..c.settings().clone() };
+                s.controller =
+                    Controller::new(c.model().clone(), c.task().clone(), settings).unwrap();
+                let len = s.target.len();
+                let rate: Vec<f64> = (0..len).map(|i| if i < 3 { 0.1 } else { 0.0 }).collect();
+                let acceleration: Vec<f64> =
+                    (0..len).map(|i| if i < 3 { 0.5 } else { 0.0 }).collect();
+                s.controller.set_target_rate(&rate, Some(&acceleration)).unwrap();
+            }
+            if streamed {
+                let len = s.target.len();
+                let stream = s.controller.target_stream(StreamSettings::new(len)).unwrap();
+                let n = s.theta.len();
+                let mut tau = vec![0.0; n];
+                let mut target = s.target.clone();
+                for k in 0..iterations {
+                    call_stream(&mut s, &stream, k, &mut target, &mut tau);
+                }
+                return ExitCode::SUCCESS;
             }
             for _ in 0..iterations {
                 call_control(&mut s);

@@ -210,8 +210,13 @@ impl Law {
                 o.tau_nullspace[c] = ks[c] + ds[c];
             }
         }
-        // The moving target's feed-forward: τ_ff = J_mᵀ(D_d ẋ_d [+ Λ ẍ_d]).
-        o.tau_feedforward.fill(0.0);
+        for c in 0..n {
+            o.tau[c] = o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c];
+        }
+        // The moving target's feed-forward: τ_ff = J_mᵀ(D_d ẋ_d [+ Λ ẍ_d]), added last (so
+        // that τ sums as the audit's hold power does). Without one `tau_feedforward` stays
+        // the zeros it was built with (the feed-forward is fixed at construction; a fault
+        // zeroes it too).
         if p.feedforward != TargetFeedforward::None {
             let mut f = [0.0; R];
             for (col, v) in dd.chunks_exact(R).zip(&p.target_velocity[..R]) {
@@ -235,11 +240,8 @@ impl Law {
                     s += col[i] * f[i];
                 }
                 o.tau_feedforward[c] = s;
+                o.tau[c] += s;
             }
-        }
-        for c in 0..n {
-            o.tau[c] =
-                o.tau_gravity[c] + o.tau_stiffness[c] + o.tau_damping[c] + o.tau_feedforward[c];
         }
         // Singularity proxy: smallest Cholesky pivot of J_m J_mᵀ relative to its diagonal.
         let mut jjt = [[0.0; R]; R];
