@@ -44,6 +44,7 @@ pub mod study;
 pub mod sweep;
 pub mod text;
 mod torque;
+mod tracking;
 
 use clap::{Parser, Subcommand};
 
@@ -78,6 +79,9 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Identify the base's K_b from measurements (or make synthetic ones): fit, synth.
     Identify(identify::IdentifyArgs),
+    /// Tracking study: a scenario's sinusoid target at several frequencies, the three
+    /// controllers with and without feed-forward; tracking.csv, summary, figures.
+    Tracking(tracking::TrackingArgs),
 }
 
 /// `FLEXBASE_SHADOW_CHECK=1` asks every controller to repeat its fast evaluation passes by
@@ -106,5 +110,6 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Paper(args) => paper::run(&args),
         Command::Sweep(args) => sweep::run(&args).map(drop),
         Command::Identify(args) => identify::run(&args),
+        Command::Tracking(args) => tracking::run(&args),
     }
 }

@@ -38,10 +38,10 @@ pub struct PaperArgs {
 
 /// One run to make: name, scenario (with its variant and iterations set), and optionally
 /// the job whose final state is its initial state.
-struct Job {
-    name: &'static str,
-    scenario: Scenario,
-    after: Option<usize>,
+pub(crate) struct Job {
+    pub(crate) name: String,
+    pub(crate) scenario: Scenario,
+    pub(crate) after: Option<usize>,
 }
 
 fn variant_of(
@@ -67,7 +67,7 @@ fn variant_of(
 /// Runs jobs on all cores, each as soon as the job it starts from has finished; results in
 /// job order. Every run is deterministic, so the results equal a serial run's bit for bit.
 /// A job may only depend on an earlier one (so the one it waits for is running or done).
-fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
+pub(crate) fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
     let n = jobs.len();
     let jobs: Vec<Mutex<Option<Job>>> = jobs.into_iter().map(|j| Mutex::new(Some(j))).collect();
     let results: Vec<Mutex<Option<Result<Run, Failure>>>> =
@@ -104,7 +104,7 @@ fn run_parallel(jobs: Vec<Job>) -> Result<Vec<Run>, Failure> {
                         job.name
                     )))
                 } else {
-                    run_report::simulate(job.name, job.scenario, |_, _| {})
+                    run_report::simulate(&job.name, job.scenario, |_, _| {})
                 };
                 *results[i].lock().expect("result lock") = Some(result);
                 finished.notify_all();
@@ -140,29 +140,29 @@ pub fn run(args: &PaperArgs) -> Result<(), Failure> {
     let sim2_job = |name: &'static str, n: usize| -> Result<Job, Failure> {
         let mut spec = variant_of(&sim2.spec, "proposed", Some(n), None);
         spec.initial.from_scenario = None;
-        Ok(Job { name, scenario: build(spec)?, after: Some(1) })
+        Ok(Job { name: name.into(), scenario: build(spec)?, after: Some(1) })
     };
     // The longest run first; simulation 2 starts as soon as its initial state is ready.
     let jobs = vec![
         Job {
-            name: "sim1_proposed_converged",
+            name: "sim1_proposed_converged".into(),
             scenario: build(variant_of(&sim1.spec, "proposed", None, Some(1e-12)))?,
             after: None,
         },
         Job {
-            name: "sim1_proposed_n3",
+            name: "sim1_proposed_n3".into(),
             scenario: build(variant_of(&sim1.spec, "proposed", Some(3), None))?,
             after: None,
         },
         sim2_job("sim2_proposed_n3", 3)?,
         sim2_job("sim2_proposed_n5", 5)?,
         Job {
-            name: "sim1_reference",
+            name: "sim1_reference".into(),
             scenario: build(variant_of(&sim1.spec, "reference", None, None))?,
             after: None,
         },
         Job {
-            name: "sim1_ideal",
+            name: "sim1_ideal".into(),
             scenario: build(variant_of(&sim1.spec, "ideal", None, None))?,
             after: None,
         },

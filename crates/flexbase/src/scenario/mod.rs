@@ -39,11 +39,16 @@ pub const PAPER_SIM1: &str = include_str!("../../../../scenarios/paper_sim1.toml
 /// step of the end-effector moment.
 pub const PAPER_SIM2: &str = include_str!("../../../../scenarios/paper_sim2.toml");
 
-/// Built-in scenarios by name: `paper` (= `paper_sim1`), `paper_sim1`, `paper_sim2`.
+/// The paper's planar system tracking a sinusoid (`scenarios/paper_sinusoid.toml`).
+pub const PAPER_SINUSOID: &str = include_str!("../../../../scenarios/paper_sinusoid.toml");
+
+/// Built-in scenarios by name: `paper` (= `paper_sim1`), `paper_sim1`, `paper_sim2`,
+/// `paper_sinusoid`.
 pub fn builtin(name: &str) -> Option<&'static str> {
     match name {
         "paper" | "paper_sim1" => Some(PAPER_SIM1),
         "paper_sim2" => Some(PAPER_SIM2),
+        "paper_sinusoid" => Some(PAPER_SINUSOID),
         _ => None,
     }
 }
