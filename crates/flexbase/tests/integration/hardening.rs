@@ -629,7 +629,7 @@ fn a_duration_of_49999_s_is_refused_before_reserving_13_gb() {
     let (path, message) = scenario_error(&sim1_with("duration = 30.0", "duration = 49999.0"));
     assert_eq!(path, "simulation.duration");
     assert!(
-        message.contains("49999001 rows × 36 columns") && message.contains("1 GiB"),
+        message.contains("49999001 rows × 37 columns") && message.contains("1 GiB"),
         "{message}"
     );
     // Recording every 100th step fits.
