@@ -434,3 +434,32 @@ fn bad_projection_settings_are_refused_naming_the_key() {
         assert!(err.contains(message), "{key} = {value}: {err}");
     }
 }
+
+/// Assumptions 1 and 2 (`flexbase check`) with the null-space term: the term does not depend
+/// on x_b, so α_g, α_c and the contraction bound are those of the controller without it,
+/// bit for bit, for every projection; both hold on the Panda's 6-DoF base.
+#[test]
+fn assumptions_are_unchanged_by_the_nullspace_term() {
+    use flexbase::controller::assumptions::{check_assumptions, SampleRegion};
+    let region = |c: &Controller| SampleRegion {
+        samples: 200,
+        base_box: vec![0.05; 6],
+        arm_ranges: None,
+        targets: vec![c
+            .clone()
+            .target_at(&DVector::from_row_slice(&[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]))],
+        seed: 2306,
+    };
+    let plain = panda_controller(None);
+    let reference = check_assumptions(&plain, &region(&plain));
+    assert!(reference.assumption1 && reference.assumption2, "{reference:?}");
+    for projection in [
+        NullSpaceProjection::Unprojected,
+        NullSpaceProjection::Static,
+        NullSpaceProjection::DynamicallyConsistent,
+    ] {
+        let c = panda_controller(Some(projection));
+        let report = check_assumptions(&c, &region(&c));
+        assert_eq!(report, reference, "{projection:?}");
+    }
+}
