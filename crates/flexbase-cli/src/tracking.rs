@@ -217,46 +217,58 @@ fn measure(f: f64, variant: &'static str, feedforward: &'static str, run: &Run) 
     }
 }
 
+impl Row {
+    /// The measured values with their `tracking.csv` and `summary.json` keys, in column
+    /// order (after frequency_hz, frequency_over_first_base_mode, variant, feedforward).
+    fn values(&self) -> [(&'static str, f64); 6] {
+        [
+            ("e_t_rms_m", self.e_t_rms),
+            ("e_t_max_m", self.e_t_max),
+            ("e_r_rms_rad", self.e_r_rms),
+            ("e_r_max_rad", self.e_r_max),
+            ("base_estimate_gap_rms", self.estimate_gap_rms),
+            ("energy_residual_max_j", self.energy_residual_max),
+        ]
+    }
+}
+
 fn write_table(out: &Path, name: &str, f1: Option<f64>, rows: &[Row]) -> Result<(), Failure> {
     let io = |e: std::io::Error| Failure::run(format!("writing the tracking table: {e}"));
     let ratio = |f: f64| f1.map_or(f64::NAN, |f1| f / f1);
-    let mut csv = String::from(
-        "frequency_hz,frequency_over_first_base_mode,variant,feedforward,e_t_rms_m,e_t_max_m,\
-         e_r_rms_rad,e_r_max_rad,base_estimate_gap_rms,energy_residual_max_j\n",
-    );
+    let Some(first) = rows.first() else { return Ok(()) };
+    let mut csv = String::from("frequency_hz,frequency_over_first_base_mode,variant,feedforward");
+    for (key, _) in first.values() {
+        let _ = write!(csv, ",{key}");
+    }
+    csv.push('\n');
     for r in rows {
-        let _ = writeln!(
+        let _ = write!(
             csv,
-            "{},{:.6e},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+            "{},{:.6e},{},{}",
             r.frequency,
             ratio(r.frequency),
             r.variant,
-            r.feedforward,
-            r.e_t_rms,
-            r.e_t_max,
-            r.e_r_rms,
-            r.e_r_max,
-            r.estimate_gap_rms,
-            r.energy_residual_max
+            r.feedforward
         );
+        for (_, v) in r.values() {
+            let _ = write!(csv, ",{v:.6e}");
+        }
+        csv.push('\n');
     }
     std::fs::write(out.join("tracking.csv"), csv).map_err(io)?;
     let finite = |x: f64| if x.is_finite() { json!(x) } else { json!(null) };
     let runs: Vec<_> = rows
         .iter()
         .map(|r| {
-            json!({
-                "frequency_hz": r.frequency,
-                "frequency_over_first_base_mode": finite(ratio(r.frequency)),
-                "variant": r.variant,
-                "feedforward": r.feedforward,
-                "e_t_rms_m": finite(r.e_t_rms),
-                "e_t_max_m": finite(r.e_t_max),
-                "e_r_rms_rad": finite(r.e_r_rms),
-                "e_r_max_rad": finite(r.e_r_max),
-                "base_estimate_gap_rms": finite(r.estimate_gap_rms),
-                "energy_residual_max_j": finite(r.energy_residual_max),
-            })
+            let mut o = serde_json::Map::new();
+            o.insert("frequency_hz".into(), json!(r.frequency));
+            o.insert("frequency_over_first_base_mode".into(), finite(ratio(r.frequency)));
+            o.insert("variant".into(), json!(r.variant));
+            o.insert("feedforward".into(), json!(r.feedforward));
+            for (key, v) in r.values() {
+                o.insert(key.into(), finite(v));
+            }
+            serde_json::Value::Object(o)
         })
         .collect();
     let doc = json!({

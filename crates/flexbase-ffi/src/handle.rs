@@ -298,7 +298,13 @@ impl FlexbaseController {
 
     /// Sets the stored target.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> FlexbaseStatus {
-        match self.controller.set_target(target, blend_time) {
+        let result = self.controller.set_target(target, blend_time);
+        self.input_result(result)
+    }
+
+    /// The status of a setter's input check: a wrong length, else a non-finite input.
+    fn input_result(&mut self, result: Result<(), ControlError>) -> FlexbaseStatus {
+        match result {
             Ok(()) => self.ok(),
             Err(e) => {
                 let status = match e {
@@ -316,16 +322,8 @@ impl FlexbaseController {
         rate: &[f64],
         acceleration: Option<&[f64]>,
     ) -> FlexbaseStatus {
-        match self.controller.set_target_rate(rate, acceleration) {
-            Ok(()) => self.ok(),
-            Err(e) => {
-                let status = match e {
-                    ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
-                    _ => FlexbaseStatus::NonFiniteInput,
-                };
-                self.fail(status, e)
-            }
-        }
+        let result = self.controller.set_target_rate(rate, acceleration);
+        self.input_result(result)
     }
 
     /// Sets K_d.

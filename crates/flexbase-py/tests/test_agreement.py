@@ -27,6 +27,16 @@ def close(a, b, what):
     assert err <= TOL, f"{what}: {a} vs {b} (relative error {err:.3e})"
 
 
+def agree(got, expected):
+    """A `to_dict()` equals a CLI JSON object: the same keys, numbers within TOL."""
+    assert got.keys() == expected.keys()
+    for key, value in expected.items():
+        if isinstance(value, (list, float)):
+            close(got[key], value, key)
+        else:
+            assert got[key] == value, key
+
+
 def rng_inputs(seed, n):
     rng = np.random.default_rng(seed)
     theta0 = np.array(flexbase.PAPER_INITIAL_POSTURE)
@@ -61,12 +71,7 @@ def test_torque_agrees_with_cli(run_cli, case):
         args += ["--iterations", iterations]
     expected = json.loads(run_cli(*args).stdout)
     got = controller.step(theta, theta_dot, target, base).to_dict()
-    assert got.keys() == expected.keys()
-    for key, value in expected.items():
-        if isinstance(value, list) or isinstance(value, float):
-            close(got[key], value, key)
-        else:
-            assert got[key] == value, key
+    agree(got, expected)
     # The attribute API says the same as to_dict.
     out = controller.step(theta, theta_dot, target, base)
     close(out.tau, expected["tau"], "tau")

@@ -10,7 +10,7 @@ import pytest
 
 import flexbase
 
-from test_agreement import close, vec
+from test_agreement import agree, vec
 
 SCENARIO = "scenarios/panda6_reach_nullspace.toml"
 THETA = np.array([0.1, -0.7, 0.1, -2.3, 0.1, 1.6, 0.8])
@@ -23,12 +23,7 @@ def test_projected_step_agrees_with_cli(repo, run_cli):
     args = ["torque", SCENARIO, "--theta", vec(THETA), "--theta-dot", vec(THETA_DOT), "--json"]
     expected = json.loads(run_cli(*args).stdout)
     got = controller.step(THETA, THETA_DOT).to_dict()
-    assert got.keys() == expected.keys()
-    for key, value in expected.items():
-        if isinstance(value, (list, float)):
-            close(got[key], value, key)
-        else:
-            assert got[key] == value, key
+    agree(got, expected)
     assert got["nullspace_projection"] == "static"
     assert got["nullspace_regularised"] is False
     assert np.max(np.abs(got["tau_nullspace_projection"])) > 1e-3

@@ -10,7 +10,7 @@ import pytest
 
 import flexbase
 
-from test_agreement import close, vec
+from test_agreement import agree, vec
 
 SCENARIO = "scenarios/panda6_circle.toml"
 THETA = np.array([0.1, -0.7, 0.1, -2.3, 0.1, 1.6, 0.8])
@@ -27,12 +27,7 @@ def test_feedforward_step_agrees_with_cli(repo, run_cli):
     args = ["torque", SCENARIO, "--theta", vec(THETA), "--theta-dot", vec(THETA_DOT),
             "--target-rate", vec(RATE), "--target-acceleration", vec(ACCELERATION), "--json"]
     expected = json.loads(run_cli(*args).stdout)
-    assert got.keys() == expected.keys()
-    for key, value in expected.items():
-        if isinstance(value, (list, float)):
-            close(got[key], value, key)
-        else:
-            assert got[key] == value, key
+    agree(got, expected)
     assert np.max(np.abs(got["tau_feedforward"])) > 1e-3
 
 

@@ -249,6 +249,7 @@ mod test_support {
                 amplitude: vec![0.5, 0.0, 0.0],
                 shape: Shape::PrefilteredStep { start: 0.0 },
                 quadrature: Vec::new(),
+                waypoints: Vec::new(),
             },
             wrench: Signal::constant(vec![0.0; 6]),
             wrench_frame: model.tool_frame().unwrap(),

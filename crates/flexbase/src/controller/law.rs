@@ -21,7 +21,7 @@ use super::task::TaskEvaluation;
 use super::{ControlOutput, NullSpacePotential, NEAR_HALF_TURN_SCALAR};
 use crate::data::Data;
 use crate::dynamics::crba::mass_matrix;
-use crate::dynamics::forward::cholesky_slice_in_place;
+use crate::dynamics::forward::{cholesky_slice_in_place, cholesky_solve_slice_in_place};
 use crate::model::Model;
 
 /// What the law reads: the evaluation at the base estimate and the arm's state.
@@ -290,21 +290,7 @@ impl InertiaWork {
             for c in 0..n {
                 b[m + c] = arm[R * c + i];
             }
-            // L Lᵀ z = b (column-major L).
-            for j in 0..nv {
-                let v = b[j] / factor[j * nv + j];
-                b[j] = v;
-                for k in j + 1..nv {
-                    b[k] -= factor[j * nv + k] * v;
-                }
-            }
-            for j in (0..nv).rev() {
-                let mut v = b[j];
-                for k in j + 1..nv {
-                    v -= factor[j * nv + k] * b[k];
-                }
-                b[j] = v / factor[j * nv + j];
-            }
+            cholesky_solve_slice_in_place(factor, nv, b);
             for c in 0..n {
                 y[R * c + i] = b[m + c];
             }

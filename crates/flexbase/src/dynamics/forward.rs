@@ -129,8 +129,18 @@ pub(crate) fn cholesky_slice_in_place(m: &mut [f64], n: usize) -> Result<(), Dyn
 pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
     assert_eq!(b.len(), n, "cholesky_solve_in_place: b has {} entries, L is {n}×{n}", b.len());
-    let m = &l.as_slice()[..n * n];
-    let x = &mut b.as_mut_slice()[..n];
+    cholesky_solve_slice_in_place(l.as_slice(), n, b.as_mut_slice());
+}
+
+/// [`cholesky_solve_in_place`] on slices: `l` the column-major factor from
+/// [`cholesky_slice_in_place`] (at least n² entries), `b` (at least n) overwritten by x.
+///
+/// # Panics
+/// If a slice is too short (a caller bug).
+#[inline]
+pub(crate) fn cholesky_solve_slice_in_place(l: &[f64], n: usize, b: &mut [f64]) {
+    let m = &l[..n * n];
+    let x = &mut b[..n];
     // L y = b: forward, column by column (axpy on the rows below).
     for j in 0..n {
         let y = x[j] / m[j * n + j];

@@ -375,7 +375,14 @@ fn build_signal(
     if raw.frame.is_some() && path != "wrench" {
         return Err(invalid(&format!("{path}.frame"), "only the wrench has a frame"));
     }
-    Ok(Signal { offset, amplitude, shape, quadrature })
+    let waypoints = match &raw.waypoints {
+        None => Vec::new(),
+        Some(_) if path != "target" => {
+            return Err(invalid(&format!("{path}.waypoints"), "only the target has waypoints"))
+        }
+        Some(rows) => read_waypoints(path, rows, len)?,
+    };
+    Ok(Signal { offset, amplitude, shape, quadrature, waypoints })
 }
 
 fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model, ScenarioError> {
@@ -650,6 +657,42 @@ fn with_realtime(
         }
     };
     Ok(settings)
+}
+
+/// The target's `waypoints` rows `[time, displacement…]`: at most 64, each of `1 + len`
+/// finite values, times strictly increasing from above 0.
+fn read_waypoints(
+    path: &str,
+    rows: &[Vec<f64>],
+    len: usize,
+) -> Result<Vec<(f64, Vec<f64>)>, ScenarioError> {
+    let key = format!("{path}.waypoints");
+    if rows.len() > 64 {
+        return Err(invalid(&key, format!("{} waypoints, at most 64 are accepted", rows.len())));
+    }
+    let mut last = 0.0;
+    let mut out = Vec::with_capacity(rows.len());
+    for (k, row) in rows.iter().enumerate() {
+        let at = format!("{key}[{k}]");
+        if row.len() != len + 1 {
+            return Err(invalid(
+                &at,
+                format!(
+                    "expected {} values (a time, then {len} displacements), got {}",
+                    len + 1,
+                    row.len()
+                ),
+            ));
+        }
+        check_entries(&at, row)?;
+        let t = row[0];
+        if t <= last {
+            return Err(invalid(&at, format!("time {t} s must be later than {last} s")));
+        }
+        last = t;
+        out.push((t, row[1..].to_vec()));
+    }
+    Ok(out)
 }
 
 fn build_nullspace(

@@ -257,6 +257,11 @@ pub struct RawSignal {
     pub quadrature: Option<Vec<f64>>,
     /// Sinusoid only: the fade-in time (s) of its envelope, default one period.
     pub ramp: Option<f64>,
+    /// Target only: a path of waypoints, rows `[time (s), displacement…]` (the displacement
+    /// from the offset, one value per target coordinate; for a pose keep the quaternion's
+    /// zero), times increasing from > 0; a quintic smoothstep between consecutive ones, at
+    /// rest at each ([`crate::sim::Signal::waypoints`]). At most 64.
+    pub waypoints: Option<Vec<Vec<f64>>>,
     /// Wrench only: the frame it acts at (default: the tool frame).
     pub frame: Option<String>,
 }

@@ -150,8 +150,15 @@ impl Shape {
     }
 }
 
-/// A vector signal `offset + amplitude · s(t) + quadrature · c(t)`; at most 8 components
-/// (`c` is [`Shape::quadrature`], zero but for the sinusoid).
+/// A waypoint segment: its start and end displacements and the smoothstep's `(w, ẇ, ẅ)`.
+type Segment<'a> = (&'a [f64], &'a [f64], (f64, f64, f64));
+
+/// The zero displacement a path starts from (as many as a signal has components).
+const ZEROS: [f64; 8] = [0.0; 8];
+
+/// A vector signal `offset + amplitude · s(t) + quadrature · c(t) + path(t)`; at most 8
+/// components (`c` is [`Shape::quadrature`], zero but for the sinusoid; `path` the
+/// [`Signal::waypoints`], zero without them).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Signal {
     /// Value before the shape starts.
@@ -162,6 +169,12 @@ pub struct Signal {
     pub shape: Shape,
     /// Change scaled by the shape's quadrature part (empty: none).
     pub quadrature: Vec<f64>,
+    /// A path of waypoints added to the rest (empty: none): `(time (s), displacement from
+    /// the offset)` in increasing time, the first at rest at zero displacement is implied at
+    /// `t = 0`; between two waypoints the displacement moves by the quintic smoothstep
+    /// `10u³ − 15u⁴ + 6u⁵` of the segment's time, so the path stops at every waypoint with
+    /// continuous rate and acceleration (a pick-and-place motion). After the last, it holds.
+    pub waypoints: Vec<(f64, Vec<f64>)>,
 }
 
 impl Signal {
@@ -173,6 +186,7 @@ impl Signal {
             amplitude: vec![0.0; n],
             shape: Shape::Constant,
             quadrature: Vec::new(),
+            waypoints: Vec::new(),
         }
     }
     /// Number of components.
@@ -197,6 +211,39 @@ impl Signal {
                 rate[i] += self.quadrature[i] * dc;
             }
         }
+        if let Some((a, b, w)) = self.segment(t) {
+            for i in 0..self.offset.len() {
+                let d = b[i] - a[i];
+                value[i] += a[i] + d * w.0;
+                rate[i] += d * w.1;
+            }
+        }
+    }
+
+    /// The waypoint segment at `t`: its start and end displacements and the smoothstep's
+    /// `(w, ẇ, ẅ)` there; `None` without waypoints.
+    fn segment(&self, t: f64) -> Option<Segment<'_>> {
+        let last = self.waypoints.last()?;
+        let zero: &[f64] = &ZEROS[..self.offset.len().min(ZEROS.len())];
+        let mut t0 = 0.0;
+        let mut a = zero;
+        for (t1, b) in &self.waypoints {
+            if t < *t1 {
+                let span = t1 - t0;
+                if t <= t0 || span <= 0.0 {
+                    return Some((a, a, (0.0, 0.0, 0.0)));
+                }
+                let u = (t - t0) / span;
+                let (u2, u3) = (u * u, u * u * u);
+                let w = 10.0 * u3 - 15.0 * u3 * u + 6.0 * u3 * u2;
+                let dw = (30.0 * u2 - 60.0 * u3 + 30.0 * u2 * u2) / span;
+                let ddw = (60.0 * u - 180.0 * u2 + 120.0 * u3) / (span * span);
+                return Some((a, b, (w, dw, ddw)));
+            }
+            t0 = *t1;
+            a = b;
+        }
+        Some((&last.1, &last.1, (0.0, 0.0, 0.0)))
     }
 
     /// Writes the second time derivative at `t` (s) without allocation.
@@ -209,6 +256,11 @@ impl Signal {
             let (_, _, ddc) = self.shape.quadrature(t);
             for i in 0..self.offset.len() {
                 acceleration[i] += self.quadrature[i] * ddc;
+            }
+        }
+        if let Some((a, b, w)) = self.segment(t) {
+            for i in 0..self.offset.len() {
+                acceleration[i] += (b[i] - a[i]) * w.2;
             }
         }
     }

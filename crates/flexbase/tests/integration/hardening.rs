@@ -399,6 +399,7 @@ fn a_closed_loop_stretched_towards_an_unreachable_target_stays_bounded() {
             amplitude: goal.iter().zip(&start).map(|(g, s)| g - s).collect(),
             shape: Shape::Ramp { start: 0.0, duration: 1.0 },
             quadrature: Vec::new(),
+            waypoints: Vec::new(),
         },
         wrench: Signal::constant(vec![0.0; 6]),
         wrench_frame: model.tool_frame().unwrap(),

@@ -96,6 +96,7 @@ fn a_sweep_run_equals_a_standalone_simulation_bit_for_bit() {
             amplitude: vec![0.5, 0.0, 0.0],
             shape: Shape::PrefilteredStep { start: 0.0 },
             quadrature: Vec::new(),
+            waypoints: Vec::new(),
         },
         wrench: Signal::constant(vec![0.0; 6]),
         wrench_frame: model.tool_frame().unwrap(),

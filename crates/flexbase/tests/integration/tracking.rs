@@ -40,6 +40,7 @@ fn sinusoid_shape_derivatives_are_consistent_and_it_starts_at_rest() {
         amplitude: vec![0.1, 0.0],
         shape,
         quadrature: vec![0.0, 0.2],
+        waypoints: Vec::new(),
     };
     let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
     signal.eval(3.0, &mut v, &mut r);
@@ -523,4 +524,107 @@ fn a_pose_stream_is_filtered_on_so3() {
     let angle =
         (qr * nalgebra::Quaternion::new(d[3], d[4], d[5], d[6]).conjugate()).vector().norm() * 2.0;
     assert!(angle < 0.02, "the reference lags {angle} rad");
+}
+
+/// Pick and place on the Panda (`scenarios/panda6_pick_place.toml`, waypoints): at the end
+/// of each dwell (the pick at 2.5 s, the place at 8.5 s) the proposed controller's tool is
+/// within 10⁻⁴ m of the target (measured 15–18 µm) where the reference's is millimetres
+/// off (12–14 mm, the base's sag); the acceleration feed-forward lowers the largest error
+/// in motion (20 → 13.5 mm); the energy balance closes below 10⁻⁸ J.
+#[test]
+fn pick_and_place_reaches_its_points_to_micrometres() {
+    let text = include_str!("../../../../scenarios/panda6_pick_place.toml");
+    let at = |trace: &Trace, t: f64| {
+        let (time, e) = (trace.column("time").unwrap(), trace.column("e_t").unwrap());
+        let k = time.iter().position(|s| *s >= t - 1e-9).unwrap();
+        e[k]
+    };
+    let largest_in_motion = |trace: &Trace| {
+        let (time, e) = (trace.column("time").unwrap(), trace.column("e_t").unwrap());
+        time.iter().zip(e).filter(|(t, _)| **t <= 12.0).fold(0.0_f64, |m, (_, e)| m.max(*e))
+    };
+    let mut largest = Vec::new();
+    for (variant, ff) in
+        [("proposed", "acceleration"), ("proposed", "none"), ("reference", "acceleration")]
+    {
+        let mut spec = ScenarioSpec::from_toml_str(text).unwrap();
+        spec.controller.variant = Some(variant.into());
+        spec.controller.feedforward = Some(ff.into());
+        spec.simulation.duration = Some(12.0);
+        let trace = run(spec, panda_mobile_6dof());
+        let (pick, place) = (at(&trace, 2.5), at(&trace, 8.5));
+        let residual = trace.max_abs("energy_residual").unwrap();
+        eprintln!(
+            "pick and place, {variant} {ff}: e_t at the pick {pick:.2e} m, at the place {place:.2e} m, \
+             largest in motion {:.2e} m, energy residual {residual:.1e} J",
+            largest_in_motion(&trace)
+        );
+        assert!(residual < 1e-8, "{variant} {ff}: {residual:e} J");
+        if variant == "proposed" {
+            assert!(pick < 1e-4 && place < 1e-4, "{variant} {ff}: {pick:e}, {place:e}");
+        } else {
+            assert!(pick > 5e-3 && place > 5e-3, "the reference should sag: {pick:e}, {place:e}");
+        }
+        largest.push(largest_in_motion(&trace));
+    }
+    assert!(largest[0] < 0.8 * largest[1], "feed-forward in motion: {largest:?}");
+}
+
+/// Waypoints: value, rate and acceleration consistent by central differences, at rest at
+/// every waypoint, holding after the last; bad rows refused naming the row.
+#[test]
+fn waypoint_paths_are_smooth_rest_at_each_point_and_bad_rows_are_refused() {
+    let signal = Signal {
+        offset: vec![1.0, -1.0],
+        amplitude: vec![0.0; 2],
+        shape: Shape::Constant,
+        quadrature: Vec::new(),
+        waypoints: vec![(1.0, vec![0.2, 0.0]), (1.5, vec![0.2, 0.0]), (3.0, vec![-0.1, 0.4])],
+    };
+    let eval = |t: f64| {
+        let (mut v, mut r, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        signal.eval(t, &mut v, &mut r);
+        signal.eval_acceleration(t, &mut a);
+        (v, r, a)
+    };
+    let h = 1e-6;
+    for k in 1..400 {
+        let t = 0.01 * k as f64 + 1e-4;
+        let (_, r, a) = eval(t);
+        let ((vp, rp, _), (vm, rm, _)) = (eval(t + h), eval(t - h));
+        for i in 0..2 {
+            assert!(((vp[i] - vm[i]) / (2.0 * h) - r[i]).abs() < 1e-6, "t = {t}: rate");
+            assert!(((rp[i] - rm[i]) / (2.0 * h) - a[i]).abs() < 1e-4, "t = {t}: acceleration");
+        }
+    }
+    for (t, expected) in [
+        (0.0, [1.0, -1.0]),
+        (1.0, [1.2, -1.0]),
+        (1.2, [1.2, -1.0]),
+        (3.0, [0.9, -0.6]),
+        (9.0, [0.9, -0.6]),
+    ] {
+        let (v, r, _) = eval(t);
+        assert!(
+            (v[0] - expected[0]).abs() < 1e-12 && (v[1] - expected[1]).abs() < 1e-12,
+            "t = {t}: {v:?}"
+        );
+        assert!(r.iter().all(|x| x.abs() < 1e-12), "t = {t}: at rest, rate {r:?}");
+    }
+    let text = include_str!("../../../../scenarios/panda6_pick_place.toml");
+    for (from, to, needle) in [
+        ("[2.5, 0.0, 0.0, -0.1,", "[1.0, 0.0, 0.0, -0.1,", "target.waypoints[1]"),
+        ("[4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "[4.0, 0.0]", "target.waypoints[2]"),
+        ("[1.5, 0.0, 0.0, -0.1,", "[-1.5, 0.0, 0.0, -0.1,", "target.waypoints[0]"),
+    ] {
+        let bad = text.replacen(from, to, 1);
+        assert_ne!(bad, text, "{from}");
+        let err = ScenarioSpec::from_toml_str(&bad)
+            .unwrap()
+            .build(panda_mobile_6dof())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
 }
