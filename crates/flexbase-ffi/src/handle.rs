@@ -309,6 +309,7 @@ impl FlexbaseController {
             Err(e) => {
                 let status = match e {
                     ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
+                    ControlError::Streaming => FlexbaseStatus::Unsupported,
                     _ => FlexbaseStatus::NonFiniteInput,
                 };
                 self.fail(status, e)

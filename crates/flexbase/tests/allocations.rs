@@ -509,7 +509,8 @@ fn projected_nullspace_steps_do_not_allocate() {
 }
 
 /// Streamed targets: sending a sample and the real-time step that follows the stream (with
-/// the velocity feed-forward, a pose target on the Panda) allocate nothing.
+/// the acceleration feed-forward of panda6_circle, a pose target on the Panda) allocate
+/// nothing.
 #[test]
 fn streamed_target_steps_do_not_allocate() {
     use flexbase::controller::StreamSettings;

@@ -43,7 +43,7 @@ pub struct PowerTerms {
     /// Finite-N (estimate) correction `−(x̄ − T(x̄))ᵀK_b dx̄/dt`.
     pub finite_n: f64,
     /// Hold and limiter power `θ̇ᵀ(τ_applied − τ_law)`: what the applied torque differs from
-    /// the law's unlimited `τ_g + τ_c + τ_d` at the same instant (the zero-order hold of
+    /// the law's unlimited `τ_g + τ_c + τ_d + τ_ff` at the same instant (the zero-order hold of
     /// sampled control, torque rate and magnitude limits). Exactly 0 in continuous control
     /// without limits.
     pub hold: f64,
@@ -73,7 +73,7 @@ impl PowerTerms {
     }
 }
 
-/// The hold and limiter power `θ̇ᵀ(τ_applied − (τ_g + τ_c + τ_d))` (W) for arm rates
+/// The hold and limiter power `θ̇ᵀ(τ_applied − (τ_g + τ_c + τ_d + τ_ff))` (W) for arm rates
 /// `theta_dot` (rad/s, m/s), the applied arm torques and the law's output at the same state
 /// ([`PowerTerms::hold`]).
 pub fn hold_power(theta_dot: &[f64], applied: &[f64], law: &ControlOutput) -> f64 {

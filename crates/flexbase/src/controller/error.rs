@@ -37,6 +37,10 @@ pub enum ControlError {
     /// A step without a target before any target was given or set.
     #[error("no target given and none stored (pass one, or call set_target first)")]
     NoTarget,
+    /// [`Controller::set_target`](super::Controller::set_target) while a target stream owns the
+    /// target ([`Controller::target_stream`](super::Controller::target_stream)).
+    #[error("a target stream owns the target: send it as a sample, or stop_stream first")]
+    Streaming,
 }
 
 /// A controller that cannot be built from its configuration.

@@ -225,13 +225,19 @@ impl Law {
                 }
             }
             if accelerate {
+                // Λ = (J_m W J_mᵀ)⁻¹, regularised with the null-space term's threshold (the
+                // default 0.01 without one). A non-finite inertia gives a NaN feed-forward,
+                // which the step reports, rather than a silent zero.
                 let weighted = &self.weighted[..R * n];
-                let inertia = Projector::<R>::new(arm, weighted, DEFAULT_SINGULAR_VALUE_THRESHOLD);
+                let threshold = p
+                    .nullspace
+                    .map_or(DEFAULT_SINGULAR_VALUE_THRESHOLD, |ns| ns.singular_value_threshold);
+                let inertia = Projector::<R>::new(arm, weighted, threshold);
                 let mut a = [0.0; R];
                 a.copy_from_slice(&p.target_acceleration[..R]);
                 let la = inertia.inverse_apply(&a);
                 for i in 0..R {
-                    f[i] += la[i];
+                    f[i] += if inertia.finite { la[i] } else { f64::NAN };
                 }
             }
             for (c, col) in arm.chunks_exact(R).enumerate() {

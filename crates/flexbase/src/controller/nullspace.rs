@@ -366,13 +366,16 @@ pub(crate) struct Projector<'a, const R: usize> {
     inverse: [[f64; R]; R],
     /// Whether a direction was regularised.
     pub(crate) regularised: bool,
+    /// Whether `A` was finite (a NaN inertia makes it not: the caller must not use `A⁺`).
+    pub(crate) finite: bool,
 }
 
 impl<'a, const R: usize> Projector<'a, R> {
     /// The projector for `jacobian` and `weighted` (R×n each, column-major), with the
     /// regularisation threshold `threshold` (a singular-value ratio, in (0, 1)). A task
-    /// Jacobian that is zero or not finite gives `A⁺ = 0` (no projection: `Nᵀ = I`) and
-    /// counts as regularised.
+    /// Jacobian that is zero (or so small that the floor underflows) gives `A⁺ = 0` (no
+    /// projection: `Nᵀ = I`) and counts as regularised; a non-finite one gives `A⁺ = 0` with
+    /// `finite` false, and the projected torque is NaN (the step reports it).
     pub(crate) fn new(jacobian: &'a [f64], weighted: &'a [f64], threshold: f64) -> Self {
         let mut a = [[0.0; R]; R];
         for (jc, yc) in jacobian.chunks_exact(R).zip(weighted.chunks_exact(R)) {
@@ -391,7 +394,7 @@ impl<'a, const R: usize> Projector<'a, R> {
             }
         }
         if let Some(inverse) = certified_inverse(&a, threshold) {
-            return Self { jacobian, weighted, inverse, regularised: false };
+            return Self { jacobian, weighted, inverse, regularised: false, finite: true };
         }
         let mut v = [[0.0; R]; R];
         symmetric_eigen(&mut a, &mut v);
@@ -402,10 +405,11 @@ impl<'a, const R: usize> Projector<'a, R> {
             mu_max = mu_max.max(row[i]);
         }
         let mut inverse = [[0.0; R]; R];
-        if !(finite && mu_max > 0.0 && mu_max.is_finite()) {
-            return Self { jacobian, weighted, inverse, regularised: true };
-        }
         let floor = threshold * threshold * mu_max;
+        let finite = finite && mu_max.is_finite();
+        if !(finite && floor.is_normal()) {
+            return Self { jacobian, weighted, inverse, regularised: true, finite };
+        }
         let mut regularised = false;
         for i in 0..R {
             let mu = a[i][i].max(0.0);
@@ -423,7 +427,7 @@ impl<'a, const R: usize> Projector<'a, R> {
                 }
             }
         }
-        Self { jacobian, weighted, inverse, regularised }
+        Self { jacobian, weighted, inverse, regularised, finite: true }
     }
 
     /// `A⁺ v` (r entries): with `W = (M⁻¹)_θθ`, `A⁺ = Λ` is the task inertia.

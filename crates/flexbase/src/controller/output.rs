@@ -19,10 +19,11 @@ pub struct ControlOutput {
     pub rate_limited: Vec<bool>,
     /// Gravity compensation g_m(x̄, θ) (11).
     pub tau_gravity: DVector<f64>,
-    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12), plus −K_n(θ − θ_n) with a null-space
-    /// potential.
+    /// Stiffness term −(∂V_c/∂θ)ᵀ(x̄, θ) (12), plus the null-space stiffness: −K_n(θ − θ_n)
+    /// unprojected, Nᵀ(−K_n(θ − θ_n)) projected.
     pub tau_stiffness: DVector<f64>,
-    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14), plus −D_n θ̇ with a null-space potential.
+    /// Damping term −J_mᵀ D_d J_m θ̇ (13), (14), plus the null-space damping: −D_n θ̇
+    /// unprojected, −Nᵀ D_n N θ̇ projected.
     pub tau_damping: DVector<f64>,
     /// The null-space term's share of `tau_stiffness + tau_damping` (n; N·m, N):
     /// −K_n(θ − θ_n) − D_n θ̇ unprojected, `Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇` projected

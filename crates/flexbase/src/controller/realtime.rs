@@ -355,12 +355,21 @@ impl Controller {
                 self.rt.target.copy_from_slice(t);
                 self.rt.has_target = true;
                 self.rt.target_blend.active = false;
+                if let Some(stream) = self.stream.as_deref_mut() {
+                    // An explicit target while streaming: the stream's reference restarts
+                    // at rest there (so a later step without a target does not jump back),
+                    // and its rates no longer apply.
+                    stream.start_at(t);
+                    self.target_rate.fill(0.0);
+                    self.target_acceleration.fill(0.0);
+                }
             }
             None if self.stream.is_some() => {
                 let stream = self.stream.as_deref_mut().expect("checked");
                 let len = self.task.target_len();
                 let written = stream.advance(
                     dt,
+                    self.rt.has_target,
                     &mut self.rt.target[..len],
                     &mut self.target_rate,
                     &mut self.target_acceleration,

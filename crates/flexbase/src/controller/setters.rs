@@ -87,9 +87,13 @@ impl Controller {
     /// target); `blend_time = 0`, or no stored target yet, sets it at once. Allocation-free.
     ///
     /// # Errors
-    /// A wrong length, a non-finite value or a non-unit quaternion (`target`), or a blend
-    /// time that is not finite and non-negative (`blend_time`); nothing is changed then.
+    /// A wrong length, a non-finite value or a non-unit quaternion (`target`), a blend
+    /// time that is not finite and non-negative (`blend_time`), or a target stream attached
+    /// ([`ControlError::Streaming`]: the stream owns the target); nothing is changed then.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> Result<(), ControlError> {
+        if self.stream.is_some() {
+            return Err(ControlError::Streaming);
+        }
         self.check_target(target)?;
         let len = target.len();
         if !(blend_time.is_finite() && blend_time >= 0.0) {

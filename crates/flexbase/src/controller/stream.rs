@@ -4,9 +4,9 @@
 //!
 //! - **Hand-off** ([`TargetStream`], from [`Controller::target_stream`]): a sequence lock of
 //!   atomics (no mutex, no allocation, no `unsafe`). [`TargetStream::send`] is wait-free
-//!   for one writer (several writers take turns); the step reads the newest sample, never a
-//!   torn one, and never waits: if a write is under way it keeps the previous sample for
-//!   this cycle.
+//!   for one writer and lock-free for several (they take turns; one preempted mid-write
+//!   stalls the others, never the step); the step reads the newest sample, never a torn one,
+//!   and never waits: if a write is under way it keeps the previous sample for this cycle.
 //! - **Samples** carry the sender's timestamp (s, any monotonic clock of the sender's). A
 //!   sample whose timestamp is not later than the last one sent is refused by `send`
 //!   (out-of-order or repeated; counted in [`StreamStatus::rejected`]). A sample that fails
@@ -17,28 +17,36 @@
 //!   ```text
 //!   x_s = x_k + v_k·min(τ, T_k)          (the newest sample, extrapolated at its rate v_k,
 //!                                         at most one sample interval T_k ahead)
-//!   e = x_s − x_r,   v_c = clamp(v_k + sign(e)·min(ω|e|/2, √(2 a_max |e|)), ±v_max)
+//!   e = x_s − x_r,   v_c = clamp(v_k + sign(e)·min(ω|e|/2, √(a_max |e|)), ±v_max)
 //!   a = clamp(2ω(v_c − v_r), ±a_max),   v_r ← clamp(v_r + a·dt, ±v_max),  x_r ← x_r + v_r·dt
 //!   ```
 //!
 //!   Near the sample this is the critically damped `a = ω²e + 2ω(v_k − v_r)`; far from it
-//!   the commanded speed never exceeds the one from which `a_max` brakes the reference
-//!   onto the sample, so a jump is covered at `v_max` without overshoot (a plain saturated
-//!   second-order filter overshoots by `v_max²/(2a_max)` there).
+//!   the commanded speed never exceeds the one from which half of `a_max` brakes the
+//!   reference onto the sample (the other half is left for the sample's own change of
+//!   rate), so a jump is covered at `v_max` without overshoot (a plain saturated
+//!   second-order filter overshoots by about `v_max²/(2a_max)` there).
 //!
 //!   per target coordinate (position, the planar angle), with `τ` the controller time since
 //!   the sample arrived and `v_k = (x_k − x_{k−1})/(t_k − t_{k−1})` from the sender's
 //!   timestamps. For a pose the orientation is filtered on SO(3): `x_s − x_r` is the rotation
 //!   vector of `q_s ⊗ q_r*`, `v` the world angular velocity, and `q_r ← exp(v_r dt) ⊗ q_r`.
 //!   The reference is C¹ (its velocity is continuous, its acceleration bounded by `a_max`),
-//!   so a jump in the stream becomes a bounded motion, never a torque step.
+//!   so a jump in the stream becomes a bounded motion. Its acceleration still jumps when a
+//!   sample arrives; the acceleration handed to the feed-forward passes a first-order
+//!   low-pass of time constant `2/ω` first, so `Λ ẍ_d` has no step either. The samples'
+//!   rate is clamped to `v_max`; the planar task's angle is unwrapped against the previous
+//!   sample (a stream crossing ±π turns the short way).
 //! - **Stale**: once `τ` exceeds [`StreamSettings::stale_after`] the stream is stale: the
 //!   reference stops extrapolating and comes to rest at the newest sample
 //!   ([`StreamStatus::stale`]); a fresh sample resumes it.
 //!
-//! The controller's time runs only in good steps: during a fault the reference is frozen and
-//! afterwards catches up within its bounds. A step given an explicit target uses that target
-//! and leaves the reference alone.
+//! The reference advances in every step that has a sample (also one whose θ or θ̇ then fails
+//! its check); [`Controller::step_without_sample`](super::Controller::step_without_sample)
+//! freezes it, and after a fault it catches up within its bounds. A step given an explicit
+//! target uses it and restarts the reference there at rest; `set_target` is refused while
+//! streaming (the stream owns the target). A target stored after the stream was attached
+//! (by an explicit step target) is where the reference starts.
 //!
 //! [`Controller::target_stream`]: super::Controller::target_stream
 
@@ -219,6 +227,8 @@ pub(crate) struct StreamReceiver {
     mailbox: Arc<Mailbox>,
     settings: StreamSettings,
     pose: bool,
+    /// The planar task's angle coordinate (unwrapped against the previous sample).
+    angle: Option<usize>,
     /// The mailbox sequence last read.
     sequence: u64,
     /// Newest and previous accepted samples: time stamps and values.
@@ -235,6 +245,10 @@ pub(crate) struct StreamReceiver {
     value: [f64; MAX_TARGET_LEN],
     rate: [f64; MAX_TARGET_LEN],
     acceleration: [f64; MAX_TARGET_LEN],
+    /// The acceleration handed to the feed-forward: `acceleration` through a first-order
+    /// low-pass of time constant 2/ω (the reference's acceleration jumps when a sample
+    /// arrives; Λ ẍ_d would turn that into a torque step).
+    smoothed: [f64; MAX_TARGET_LEN],
     started: bool,
     /// Samples the receiver dropped as not later than the last it accepted.
     stale_reads: u64,
@@ -258,6 +272,7 @@ impl StreamReceiver {
             mailbox: Arc::clone(&mailbox),
             settings,
             pose: matches!(task, super::Task::Pose(_)),
+            angle: matches!(task, super::Task::Planar(_)).then_some(2),
             sequence: 0,
             newest: [0.0; MAX_TARGET_LEN],
             newest_time: 0.0,
@@ -269,6 +284,7 @@ impl StreamReceiver {
             value: [0.0; MAX_TARGET_LEN],
             rate: [0.0; MAX_TARGET_LEN],
             acceleration: [0.0; MAX_TARGET_LEN],
+            smoothed: [0.0; MAX_TARGET_LEN],
             started: false,
             stale_reads: 0,
             status: StreamStatus::default(),
@@ -282,6 +298,7 @@ impl StreamReceiver {
         self.value[..len].copy_from_slice(&target[..len]);
         self.rate = [0.0; MAX_TARGET_LEN];
         self.acceleration = [0.0; MAX_TARGET_LEN];
+        self.smoothed = [0.0; MAX_TARGET_LEN];
         self.started = true;
     }
 
@@ -303,6 +320,20 @@ impl StreamReceiver {
             return; // torn: a write came in between; the next cycle reads it
         }
         self.sequence = s1;
+        if let Some(i) = self.angle {
+            // The planar angle is a number on a circle: take the sample's turn nearest the
+            // previous sample's (or the reference's), so that a stream crossing ±π moves
+            // the short way.
+            let near = if self.samples > 0 {
+                self.newest[i]
+            } else if self.started {
+                self.value[i]
+            } else {
+                sample[i]
+            };
+            let tau = std::f64::consts::TAU;
+            sample[i] = near + (sample[i] - near - tau * ((sample[i] - near) / tau).round());
+        }
         if self.samples > 0 && time <= self.newest_time {
             // Only after a sender's clock went back between two reads (the mailbox refuses
             // older samples): dropped, counted.
@@ -322,17 +353,25 @@ impl StreamReceiver {
         }
         self.sample_rate = [0.0; MAX_TARGET_LEN];
         self.interval = 0.0;
+        // The samples' rate, from their timestamps, clamped to the reference's speed bounds
+        // (a burst of samples microseconds apart must not give an infinite rate).
         if self.samples >= 2 {
             let dt = self.newest_time - self.previous_time;
             self.interval = dt;
+            let st = &self.settings;
             for i in 0..len {
-                self.sample_rate[i] = (self.newest[i] - self.previous[i]) / dt;
+                let v = (self.newest[i] - self.previous[i]) / dt;
+                let v_max = st.max_velocity[i];
+                self.sample_rate[i] = if v.is_finite() { v.clamp(-v_max, v_max) } else { 0.0 };
             }
             if self.pose {
                 let w = rotation_vector(&self.newest[3..7], &self.previous[3..7]);
-                for i in 0..3 {
-                    self.sample_rate[3 + i] = w[i] / dt;
+                let mut omega = [w[0] / dt, w[1] / dt, w[2] / dt];
+                if omega.iter().any(|x| !x.is_finite()) {
+                    omega = [0.0; 3];
                 }
+                scale_to(&mut omega, st.max_velocity[3]);
+                self.sample_rate[3..6].copy_from_slice(&omega);
                 self.sample_rate[6] = 0.0;
             }
         }
@@ -344,10 +383,16 @@ impl StreamReceiver {
     pub(crate) fn advance(
         &mut self,
         dt: f64,
+        has_target: bool,
         target: &mut [f64],
         target_rate: &mut [f64],
         target_acceleration: &mut [f64],
     ) -> bool {
+        if !self.started && has_target {
+            // A target stored after the stream was attached: start there, not at the first
+            // sample.
+            self.start_at(target);
+        }
         self.poll();
         if !self.started {
             return false;
@@ -382,18 +427,28 @@ impl StreamReceiver {
             limited |= self.advance_orientation(dt, stale, ahead);
         }
         self.status.limited = limited;
+        if self.value[..len].iter().chain(&self.rate[..len]).any(|x| !x.is_finite()) {
+            // Cannot happen with finite samples and bounds; if it does, rest at the newest
+            // sample rather than hand a NaN on.
+            let newest = self.newest;
+            self.start_at(&newest[..len]);
+        }
+        let k = dt / (2.0 / w + dt);
+        for i in 0..len {
+            self.smoothed[i] += k * (self.acceleration[i] - self.smoothed[i]);
+        }
         target[..len].copy_from_slice(&self.value[..len]);
         target_rate[..len].copy_from_slice(&self.rate[..len]);
-        target_acceleration[..len].copy_from_slice(&self.acceleration[..len]);
+        target_acceleration[..len].copy_from_slice(&self.smoothed[..len]);
         if self.pose {
             // q̇ = ½ ω ⊗ q,  q̈ = ½ (ω̇ ⊗ q + ω ⊗ q̇).
             let q = quat(&self.value[3..7]);
             let omega = nalgebra::Quaternion::new(0.0, self.rate[3], self.rate[4], self.rate[5]);
             let alpha = nalgebra::Quaternion::new(
                 0.0,
-                self.acceleration[3],
-                self.acceleration[4],
-                self.acceleration[5],
+                self.smoothed[3],
+                self.smoothed[4],
+                self.smoothed[5],
             );
             let dq = omega * q * 0.5;
             let ddq = (alpha * q + omega * dq) * 0.5;
@@ -456,9 +511,11 @@ impl StreamReceiver {
 
 /// The speed at which the reference closes a distance `e` (≥ 0): `ω/2·e` near the sample
 /// (so that the law is the critically damped `ω²e + 2ω(v_s − v)` there) and never more than
-/// `√(2 a_max e)`, the speed from which `a_max` stops it within `e`.
+/// `√(a_max e)`, the speed from which half of `a_max` stops it within `e` (the other half
+/// is left for the sample's own change of rate: with all of it the reference overshot a
+/// jump by 24 mm in the test's model).
 fn approach_speed(e: f64, w: f64, a_max: f64) -> f64 {
-    (0.5 * w * e).min((2.0 * a_max * e).sqrt())
+    (0.5 * w * e).min((a_max * e).sqrt())
 }
 
 /// The approach law for one coordinate: the commanded velocity `v_s + sign(e)·speed(|e|)`

@@ -347,7 +347,7 @@ fn paper_controller() -> (Controller, Vec<f64>) {
 
 /// A 10 Hz stream of a moving target (x along a sine, with one 0.2 m jump), followed at
 /// 1 kHz: the reference stays within its velocity and acceleration bounds (C¹), follows the
-/// stream within a bounded lag (and does not overshoot the jump), the jump costs no torque
+/// stream within a bounded lag, does not overshoot the jump, the jump costs no torque
 /// step (the largest change per cycle, 0.036 N·m, is that of the bounded acceleration), and
 /// repeated or out-of-order samples are refused and counted.
 #[test]
@@ -399,13 +399,16 @@ fn a_10_hz_stream_becomes_a_bounded_c1_reference_without_torque_steps() {
         if (1.0..2.0).contains(&t) || t > 3.0 {
             max_lag = max_lag.max((x - desired(t)).abs());
         }
+        // No overshoot of the 0.2 m jump: the stream never exceeds x₀ + 0.25 m (a plain
+        // saturated second-order filter overshot the jump by 35 mm).
+        assert!(x <= start[0] + 0.25 + 1e-4, "t = {t}: the reference overshoots to {x}");
     }
     let status = c.stream_status().unwrap();
     eprintln!("stream: {status:?}; lag {max_lag:.2e} m, largest torque change per cycle {max_jump:.3e} N·m");
     assert_eq!((status.accepted, status.rejected), (40, 2));
     assert!(!status.stale);
-    // Measured: 9.1 mm (the extrapolation of a 10 Hz sine's samples) and 0.036 N·m.
-    assert!(max_lag < 0.012, "the reference lags {max_lag} m behind the stream");
+    // Measured: 6.5 mm (the extrapolation of a 10 Hz sine's samples) and 0.036 N·m.
+    assert!(max_lag < 0.009, "the reference lags {max_lag} m behind the stream");
     assert!(max_jump < 0.05, "the torque changed {max_jump} N·m in one cycle");
 }
 
@@ -442,7 +445,8 @@ fn a_stream_that_stops_goes_stale_and_the_reference_rests_at_the_last_sample() {
     assert!(stream.send(11.0, &[f64::INFINITY, 0.0, 0.0]).is_err());
 }
 
-/// A sender thread at 100 Hz and the 1 kHz loop on another: never a torn sample. Every
+/// A sender thread (a sample every 100 µs or so) and the 1 kHz loop on another: never a torn
+/// sample. Every
 /// sample has x − x₀ = y − y₀ exactly, the reference starts with that too, and the two
 /// coordinates go through the same filter with the same bounds, so the reference keeps it
 /// bit for bit unless a read mixed two samples.
@@ -626,5 +630,78 @@ fn waypoint_paths_are_smooth_rest_at_each_point_and_bad_rows_are_refused() {
             .unwrap()
             .to_string();
         assert!(err.contains(needle), "{needle}: {err}");
+    }
+}
+
+/// A pose stream with the acceleration feed-forward (the Panda circle's controller, 10 Hz
+/// samples of a 0.1 m circle at 0.5 Hz): the feed-forward's acceleration is low-passed, so
+/// the torque has no step when a sample arrives (the largest change per 1 ms cycle stays
+/// near the smooth motion's); `set_target` is refused while streaming; an explicit target
+/// restarts the reference there.
+#[test]
+fn a_pose_stream_with_the_acceleration_feedforward_has_no_torque_steps() {
+    let mut c = circle_spec(Some("acceleration")).build(panda_mobile_6dof()).unwrap().controller;
+    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let start = c.target_at(&DVector::from_row_slice(&ready));
+    c.set_target(&start, 0.0).unwrap();
+    let stream = c.target_stream(StreamSettings::new(7)).unwrap();
+    assert_eq!(c.set_target(&start, 0.0), Err(flexbase::controller::ControlError::Streaming));
+    let circle = |t: f64| {
+        let w = std::f64::consts::TAU * 0.5;
+        let mut x = start.clone();
+        x[0] += 0.1 * (1.0 - (w * t).cos());
+        x[1] += 0.1 * (w * t).sin();
+        x
+    };
+    let (mut tau, mut last) = ([0.0; 7], None::<[f64; 7]>);
+    let (mut at_samples, mut between) = (0.0_f64, 0.0_f64);
+    for k in 0..4000 {
+        let t = k as f64 * 1e-3;
+        if k % 100 == 0 {
+            stream.send(t, &circle(t)).unwrap();
+        }
+        c.step_into(1e-3, &ready, &[0.0; 7], None, None, &mut tau).unwrap();
+        if let (Some(prev), true) = (last, t > 1.0) {
+            let jump = (0..7).fold(0.0_f64, |m, i| m.max((tau[i] - prev[i]).abs()));
+            if k % 100 == 0 {
+                at_samples = at_samples.max(jump);
+            } else {
+                between = between.max(jump);
+            }
+        }
+        last = Some(tau);
+    }
+    eprintln!("pose stream, acceleration feed-forward: largest torque change per cycle at a sample {at_samples:.3e} N·m, between samples {between:.3e} N·m");
+    assert!(
+        at_samples < 3.0 * between.max(1e-3),
+        "a step at the samples: {at_samples} vs {between}"
+    );
+    // An explicit target restarts the reference at rest there.
+    let here = circle(4.0);
+    c.step_into(1e-3, &ready, &[0.0; 7], Some(&here), None, &mut tau).unwrap();
+    c.step_into(1e-3, &ready, &[0.0; 7], None, None, &mut tau).unwrap();
+    let x = c.stored_target().unwrap();
+    assert!((x[0] - here[0]).abs() < 1e-3, "the reference jumped back: {} vs {}", x[0], here[0]);
+}
+
+/// The planar angle crossing ±π in a stream: the reference turns the short way.
+#[test]
+fn a_planar_stream_crossing_pi_turns_the_short_way() {
+    let (mut c, start) = paper_controller();
+    let theta = flexbase::builtin::PAPER_INITIAL_POSTURE;
+    let stream = c.target_stream(StreamSettings::new(3)).unwrap();
+    let pi = std::f64::consts::PI;
+    let mut tau = [0.0; 3];
+    for k in 0..2000 {
+        let t = k as f64 * 1e-3;
+        if k % 100 == 0 {
+            // From π − 0.2 up through π to −π + 0.2 (wrapped as atan2 gives it).
+            let a = pi - 0.2 + 0.4 * t / 2.0;
+            let wrapped = a - std::f64::consts::TAU * (a / std::f64::consts::TAU).round();
+            stream.send(t, &[start[0], start[1], wrapped]).unwrap();
+        }
+        c.step_into(1e-3, &theta, &[0.0; 3], None, None, &mut tau).unwrap();
+        let angle = c.stored_target().unwrap()[2];
+        assert!((angle - pi).abs() < 0.3, "t = {t}: the reference angle {angle} went the long way");
     }
 }
