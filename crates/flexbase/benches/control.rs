@@ -79,12 +79,13 @@
 //! | control step, paper model, Newton 2 steps | 6,197 | 6,258 (+1.0 %) |
 //! | closed-loop step, paper simulation 1 | 14,271 | 14,509 (+1.7 %) |
 //! | plant RK4 step, bench_6p7 | 46,225 | 46,317 (+0.2 %) |
-//! | panda_6dof N = 5, unprojected null space (`+nullspace:unprojected`) | | 35,525 |
-//! | panda_6dof N = 5, static projection (`+nullspace:static`) | | 38,952 |
-//! | panda_6dof N = 5, dynamically consistent projection | | 67,645 |
-//! | bench_6p7 N = 5, static / dynamically consistent projection | | 38,552 / 66,026 |
+//! | panda_6dof N = 5, unprojected null space (`+nullspace:unprojected`) | | 35,460 |
+//! | panda_6dof N = 5, static projection (`+nullspace:static`) | | 38,922 |
+//! | panda_6dof N = 5, dynamically consistent projection | | 66,776 |
+//! | panda_6dof N = 5, dynamically consistent projection and acceleration feed-forward | | 67,448 |
+//! | bench_6p7 N = 5, static / dynamically consistent projection | | 38,531 / 65,546 |
 //! | panda_6dof N = 5, velocity feed-forward (`+feedforward:velocity`) | | 34,590 |
-//! | panda_6dof N = 5, acceleration feed-forward (task inertia: CRBA, Cholesky) | | 65,084 |
+//! | panda_6dof N = 5, acceleration feed-forward (task inertia: CRBA, Cholesky) | | 64,576 |
 //! | panda_6dof N = 5, following a target stream (`+stream`) | | 35,206 |
 //! | paper N = 3, velocity / acceleration feed-forward | | 5,717 / 10,077 |
 //! | paper N = 3, target stream / stream and acceleration feed-forward | | 6,101 / 10,730 |
@@ -93,7 +94,9 @@
 //! projection tested per step, two more output fields, the eighth power term in the closed
 //! loop's record): all within the 3 %. The first version of the static projection
 //! ran a Jacobi eigen-decomposition every step (56,302 on the Panda); the certified
-//! Cholesky shortcut took it to 39,371, the final tree measures 38,952.
+//! Cholesky shortcut took it to 39,371, the final tree measures 38,922 (the null-space and
+//! feed-forward rows after the last look: one inertia factorised in place, one
+//! `(J_mWJ_mᵀ)⁺` for both; the plain panda step then measured 33,957).
 //!
 //! **Review of 2026-12-17** (the estimate's purpose as a type, one Cholesky, one
 //! symmetric-from-upper): same commands, a release build of 953c45d against the reviewed

@@ -63,9 +63,9 @@ pub(super) struct Law {
     projected_rates: Vec<f64>,
     /// `Y = J_m W` (r×n column-major, at most [`MAX_TASK_DIM`] rows).
     weighted: Vec<f64>,
-    /// The inertia of the dynamically consistent projection: its own kinematics at
-    /// `(x̄, θ)` (so the passes' data stay as they were), q, the Cholesky factor of `M`
-    /// (nv×nv) and a right-hand side (nv).
+    /// The inertia of the dynamically consistent projection and the task inertia: its own
+    /// kinematics and mass matrix at `(x̄, θ)` (so the passes' data stay as they were; the
+    /// mass matrix is factored in place), q and a right-hand side (nv).
     inertia: Box<InertiaWork>,
 }
 
@@ -73,7 +73,6 @@ pub(super) struct Law {
 struct InertiaWork {
     data: Data,
     q: DVector<f64>,
-    factor: Vec<f64>,
     rhs: Vec<f64>,
 }
 
@@ -92,7 +91,6 @@ impl Law {
             inertia: Box::new(InertiaWork {
                 data: Data::new(model),
                 q: DVector::zeros(nv),
-                factor: vec![0.0; nv * nv],
                 rhs: vec![0.0; nv],
             }),
         }
@@ -167,27 +165,33 @@ impl Law {
             .nullspace
             .is_some_and(|ns| ns.projection == NullSpaceProjection::DynamicallyConsistent);
         let accelerate = p.feedforward == TargetFeedforward::Acceleration;
-        if dynamic || accelerate {
+        // Its `(J_m W J_mᵀ)⁺` serves both (Λ is that inverse), regularised with the
+        // null-space term's threshold (the default 0.01 without one).
+        let threshold =
+            p.nullspace.map_or(DEFAULT_SINGULAR_VALUE_THRESHOLD, |ns| ns.singular_value_threshold);
+        let inertial = if dynamic || accelerate {
             let y = &mut self.weighted[..R * n];
             self.inertia.weighted_jacobian::<R>(p.model, x, p.theta, arm, y);
-        }
+            Some(Projector::<R>::new(arm, &self.weighted[..R * n], threshold))
+        } else {
+            None
+        };
         if let Some(ns) = p.nullspace {
             let ks = &mut self.nullspace_stiffness[..n];
             let ds = &mut self.nullspace_damping[..n];
-            let weighted = match ns.projection {
+            let projector = match ns.projection {
                 NullSpaceProjection::Unprojected => None,
-                NullSpaceProjection::Static => Some(arm),
-                NullSpaceProjection::DynamicallyConsistent => Some(&self.weighted[..R * n]),
+                NullSpaceProjection::Static => Some(Projector::<R>::new(arm, arm, threshold)),
+                NullSpaceProjection::DynamicallyConsistent => inertial,
             };
-            match weighted {
+            match projector {
                 None => {
                     // τ_n = −K_n(θ − θ_n) − D_n θ̇, into the stiffness and damping parts.
                     o.nullspace_potential = ns.evaluate(p.theta, p.theta_dot, ks, ds);
                     o.tau_nullspace_projection.fill(0.0);
                 }
-                Some(weighted) => {
+                Some(projector) => {
                     // τ_n = Nᵀ(−K_n(θ − θ_n)) − Nᵀ D_n N θ̇.
-                    let projector = Projector::<R>::new(arm, weighted, ns.singular_value_threshold);
                     let z = &mut self.projected_rates[..n];
                     z.copy_from_slice(rates);
                     projector.apply(z);
@@ -224,15 +228,9 @@ impl Law {
                     f[i] += col[i] * v;
                 }
             }
-            if accelerate {
-                // Λ = (J_m W J_mᵀ)⁻¹, regularised with the null-space term's threshold (the
-                // default 0.01 without one). A non-finite inertia gives a NaN feed-forward,
-                // which the step reports, rather than a silent zero.
-                let weighted = &self.weighted[..R * n];
-                let threshold = p
-                    .nullspace
-                    .map_or(DEFAULT_SINGULAR_VALUE_THRESHOLD, |ns| ns.singular_value_threshold);
-                let inertia = Projector::<R>::new(arm, weighted, threshold);
+            if let (true, Some(inertia)) = (accelerate, &inertial) {
+                // Λ ẍ_d with Λ = (J_m W J_mᵀ)⁻¹ (regularised). A non-finite inertia gives a
+                // NaN feed-forward, which the step reports, rather than a silent zero.
                 let mut a = [0.0; R];
                 a.copy_from_slice(&p.target_acceleration[..R]);
                 let la = inertia.inverse_apply(&a);
@@ -283,13 +281,14 @@ impl InertiaWork {
         let nv = m + n;
         self.q.as_mut_slice()[..m].copy_from_slice(x);
         self.q.as_mut_slice()[m..nv].copy_from_slice(theta);
-        let mass = mass_matrix(model, &mut self.data, &self.q);
-        let factor = &mut self.factor[..nv * nv];
-        factor.copy_from_slice(&mass.as_slice()[..nv * nv]);
+        mass_matrix(model, &mut self.data, &self.q);
+        // The data are this work's own: factor M in place.
+        let factor = self.data.mass_matrix.as_mut_slice();
         if cholesky_slice_in_place(factor, nv).is_err() {
             y.fill(f64::NAN);
             return;
         }
+        let factor = &factor[..nv * nv];
         for i in 0..R {
             let b = &mut self.rhs[..nv];
             b[..m].fill(0.0);

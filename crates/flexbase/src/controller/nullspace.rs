@@ -357,6 +357,7 @@ fn certified_inverse<const R: usize>(a: &[[f64; R]; R], threshold: f64) -> Optio
 /// The projector `Nᵀ = I − Jᵀ A⁺ Y` of one cycle, with `Y = J W` and `A = J W Jᵀ` (module
 /// docs): built from the task Jacobian's arm columns and `Y`, applied to joint vectors.
 /// Allocation-free; `R` is the task dimension.
+#[derive(Clone, Copy)]
 pub(crate) struct Projector<'a, const R: usize> {
     /// `J_m` (R×n, column-major: column c is `jacobian[R·c..R·c + R]`).
     jacobian: &'a [f64],
