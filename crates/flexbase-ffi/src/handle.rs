@@ -417,12 +417,6 @@ impl FlexbaseController {
         self.fail(FlexbaseStatus::Unsupported, message)
     }
 
-    /// The handle's target length.
-    pub fn target_len(&self) -> usize {
-        use flexbase::controller::TaskPotential;
-        self.controller.task().target_len()
-    }
-
     /// Forgets the dynamic state.
     pub fn reset(&mut self) {
         self.controller.reset();

@@ -532,7 +532,9 @@ fn quat(v: &[f64]) -> nalgebra::Quaternion<f64> {
 }
 
 /// The rotation vector (rad, world axes) of `a ⊗ b*` for unit quaternions `(w, x, y, z)`:
-/// the rotation that takes b to a, the shorter way.
+/// the rotation that takes b to a, the shorter way. By `atan2` of the vector part's norm
+/// and the scalar: nalgebra's `scaled_axis` takes the angle as `2 acos(|w|)`, which loses
+/// angles below about 10⁻⁸ rad, the filter's error near the sample.
 fn rotation_vector(a: &[f64], b: &[f64]) -> [f64; 3] {
     let mut d = quat(a) * quat(b).conjugate();
     if d.w < 0.0 {
@@ -548,13 +550,8 @@ fn rotation_vector(a: &[f64], b: &[f64]) -> [f64; 3] {
 
 /// The unit quaternion of the rotation vector `v` (rad).
 fn exp_rotation(v: &[f64; 3]) -> nalgebra::Quaternion<f64> {
-    let angle = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if angle < 1e-12 {
-        return nalgebra::Quaternion::new(1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]).normalize();
-    }
-    let (s, c) = (0.5 * angle).sin_cos();
-    let k = s / angle;
-    nalgebra::Quaternion::new(c, k * v[0], k * v[1], k * v[2])
+    nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(v[0], v[1], v[2]))
+        .into_inner()
 }
 
 /// Scales `v` to norm at most `max`; whether it did.

@@ -209,8 +209,7 @@ pub struct Simulation {
     target_rate: [f64; crate::controller::MAX_TARGET_LEN],
     /// The target signal's acceleration, for a feed-forward.
     target_acceleration: [f64; crate::controller::MAX_TARGET_LEN],
-    /// Whether the controller has a feed-forward (the target's motion is handed to it).
-    feedforward: bool,
+
     wrench: [f64; 8],
     wrench_rate: [f64; 8],
     held_tau: DVector<f64>,
@@ -348,8 +347,6 @@ impl Simulation {
             target: [0.0; crate::controller::MAX_TARGET_LEN],
             target_rate: [0.0; crate::controller::MAX_TARGET_LEN],
             target_acceleration: [0.0; crate::controller::MAX_TARGET_LEN],
-            feedforward: controller.settings().feedforward
-                != crate::controller::TargetFeedforward::None,
             wrench: [0.0; 8],
             wrench_rate: [0.0; 8],
             held_tau: DVector::zeros(n),
@@ -445,7 +442,9 @@ impl Simulation {
         }
         // A feed-forward reads the target's motion: its rate and acceleration, exact from
         // the signal, handed to the controller (and the audit's copy) with the target.
-        if self.feedforward && (control || audit) {
+        let feedforward =
+            self.controller.settings().feedforward != crate::controller::TargetFeedforward::None;
+        if feedforward && (control || audit) {
             self.inputs.target.eval_acceleration(t, &mut self.target_acceleration[..tl]);
             let (rate, acceleration) =
                 (&self.target_rate[..tl], Some(&self.target_acceleration[..tl]));

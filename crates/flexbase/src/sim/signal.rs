@@ -92,17 +92,8 @@ impl Shape {
             return ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         }
         // The envelope w(τ) and its derivatives.
-        let (w, dw, ddw) = if ramp > 0.0 && tau < ramp {
-            let u = tau / ramp;
-            let (u2, u3) = (u * u, u * u * u);
-            (
-                10.0 * u3 - 15.0 * u3 * u + 6.0 * u3 * u2,
-                (30.0 * u2 - 60.0 * u3 + 30.0 * u2 * u2) / ramp,
-                (60.0 * u - 180.0 * u2 + 120.0 * u3) / (ramp * ramp),
-            )
-        } else {
-            (1.0, 0.0, 0.0)
-        };
+        let (w, dw, ddw) =
+            if ramp > 0.0 && tau < ramp { quintic_step(tau / ramp, ramp) } else { (1.0, 0.0, 0.0) };
         let omega = std::f64::consts::TAU / period;
         let (sin, cos) = (omega * tau).sin_cos();
         // Products with w: (w f)' = w' f + w f', (w f)'' = w'' f + 2 w' f' + w f''.
@@ -148,6 +139,18 @@ impl Shape {
             Shape::Sinusoid { .. } => (0.0, 0.0),
         }
     }
+}
+
+/// The quintic smoothstep `w(u) = 10u³ − 15u⁴ + 6u⁵` at `u ∈ [0, 1]` of a span of `span`
+/// seconds, with its time derivatives: `(w, dw/dt, d²w/dt²)` (0 and 1 at the ends with zero
+/// rate and acceleration).
+fn quintic_step(u: f64, span: f64) -> (f64, f64, f64) {
+    let (u2, u3) = (u * u, u * u * u);
+    (
+        10.0 * u3 - 15.0 * u3 * u + 6.0 * u3 * u2,
+        (30.0 * u2 - 60.0 * u3 + 30.0 * u2 * u2) / span,
+        (60.0 * u - 180.0 * u2 + 120.0 * u3) / (span * span),
+    )
 }
 
 /// A waypoint segment: its start and end displacements and the smoothstep's `(w, ẇ, ẅ)`.
@@ -233,12 +236,7 @@ impl Signal {
                 if t <= t0 || span <= 0.0 {
                     return Some((a, a, (0.0, 0.0, 0.0)));
                 }
-                let u = (t - t0) / span;
-                let (u2, u3) = (u * u, u * u * u);
-                let w = 10.0 * u3 - 15.0 * u3 * u + 6.0 * u3 * u2;
-                let dw = (30.0 * u2 - 60.0 * u3 + 30.0 * u2 * u2) / span;
-                let ddw = (60.0 * u - 180.0 * u2 + 120.0 * u3) / (span * span);
-                return Some((a, b, (w, dw, ddw)));
+                return Some((a, b, quintic_step((t - t0) / span, span)));
             }
             t0 = *t1;
             a = b;
