@@ -192,7 +192,14 @@ def evaluate(model, data, fid, q, v, a, tau):
     }
 
 
-def dynamics_fixture(name, model, names, kinds, seed):
+def dynamics_fixture(name, model, names, kinds, seed, armature=None):
+    if armature is not None:
+        # Rotor inertias on the named joints (Pinocchio's `armature`: added to M's
+        # diagonal, to RNEA as armature * a, and to ABA's articulated joint inertia).
+        arm = np.zeros(model.nv)
+        for joint, value in armature.items():
+            arm[names.index(joint)] = value
+        model.armature = arm
     data = model.createData()
     fid = frame_id(model, FRAME)
     rng = np.random.default_rng(seed)
@@ -209,13 +216,16 @@ def dynamics_fixture(name, model, names, kinds, seed):
             a = rng.uniform(-3.0, 3.0, nv)
             tau = rng.uniform(-20.0, 20.0, nv)
         cases.append(evaluate(model, data, fid, q, v, a, tau))
-    return {
+    doc = {
         "model": name,
         "generator": GENERATOR,
         "frame": FRAME,
         "joints": names,
         "cases": cases,
     }
+    if armature is not None:
+        doc["armature"] = armature
+    return doc
 
 
 # ------------------------------------------------------------ controller ----
@@ -363,6 +373,13 @@ def main():
     for name, seed in (("bench_1p3", 13), ("bench_6p7", 67)):
         model, names, kinds = load_urdf(name)
         write(name, dynamics_fixture(name, model, names, kinds, seed))
+    # The 7-DoF arm of bench_6p7 with rotor inertias of the FR3's order (0.195 kg·m² on
+    # joints 1-4, 0.074 on 5-7, as franky-sim's MJCF), the base joints without.
+    model, names, kinds = load_urdf("bench_6p7")
+    arm = names[6:]
+    armature = {j: (0.195 if k < 4 else 0.074) for k, j in enumerate(arm)}
+    write("bench_6p7_armature",
+          dynamics_fixture("bench_6p7", model, names, kinds, 76, armature))
     model, names, kinds = build_paper()
     write("paper", dynamics_fixture("paper", model, names, kinds, 4))
     write("controller_paper", controller_fixture(model, 2024))

@@ -80,6 +80,30 @@ pub enum ModelError {
         /// The bad mass (kg).
         value: f64,
     },
+    /// A negative or non-finite rotor inertia.
+    #[error(
+        "joint `{joint}`: armature (rotor inertia) must be finite and non-negative, got {value}"
+    )]
+    InvalidArmature {
+        /// Joint name.
+        joint: String,
+        /// The bad value (kg·m², kg).
+        value: f64,
+    },
+    /// A list of rotor inertias of the wrong length.
+    #[error("armature: expected one value per arm joint ({expected}), got {got}")]
+    ArmatureLength {
+        /// The number of arm joints.
+        expected: usize,
+        /// The number given.
+        got: usize,
+    },
+    /// A rotor inertia on a fixed joint (it has no motion to add inertia to).
+    #[error("joint `{joint}` is fixed and cannot have an armature (rotor inertia)")]
+    ArmatureOnFixedJoint {
+        /// Joint name.
+        joint: String,
+    },
     /// A rotational inertia that no rigid body can have.
     #[error("link `{link}`: rotational inertia is not physical: {reason}")]
     InvalidInertia {

@@ -11,7 +11,8 @@
 //! absolute coordinates):
 //! 1. outwards: `vᵢ = v_λ + Sᵢ q̇ᵢ`, `cᵢ = v_λ × Sᵢ q̇ᵢ`, `Iᴬᵢ = Iᵢ`,
 //!    `pᴬᵢ = vᵢ ×* Iᵢ vᵢ`;
-//! 2. inwards: `Uᵢ = Iᴬᵢ Sᵢ`, `Dᵢ = Sᵢᵀ Uᵢ`, `uᵢ = τᵢ − Sᵢᵀ pᴬᵢ`, and the parent gains
+//! 2. inwards: `Uᵢ = Iᴬᵢ Sᵢ`, `Dᵢ = Sᵢᵀ Uᵢ + rᵢ` (`rᵢ` the rotor inertia,
+//!    [`crate::Joint::armature`]), `uᵢ = τᵢ − Sᵢᵀ pᴬᵢ`, and the parent gains
 //!    `Iᴬᵢ − Uᵢ Uᵢᵀ / Dᵢ` and `pᴬᵢ + (Iᴬᵢ − Uᵢ Uᵢᵀ/Dᵢ) cᵢ + Uᵢ uᵢ / Dᵢ`;
 //! 3. outwards: `aᵢ = a_λ + cᵢ`, `q̈ᵢ = (uᵢ − Uᵢᵀ aᵢ) / Dᵢ`, `aᵢ += Sᵢ q̈ᵢ`, from the
 //!    world's acceleration `a₀ = (0, −g)` (gravity as an upward acceleration of the world).
@@ -305,7 +306,9 @@ fn recursion(
             JointKind::Prismatic => ia.fixed_columns::<3>(3) * subspaces[i].linear,
             JointKind::Revolute => ia * s,
         };
-        let d = s.dot(&u);
+        // Dᵢ = Sᵢᵀ Iᴬᵢ Sᵢ plus the rotor's inertia (it turns with the joint rate only).
+        let armature = joints[i].armature;
+        let d = if armature != 0.0 { s.dot(&u) + armature } else { s.dot(&u) };
         if !(d > 0.0 && d.is_finite()) {
             return Err(DynamicsError::SingularMassMatrix { pivot: i, value: d });
         }

@@ -7,7 +7,8 @@ use crate::kinematics::joint_kinematics;
 use crate::model::Model;
 
 /// The joint-space mass matrix `M(q)` (kg, kg·m, kg·m²), full and symmetric, by the
-/// composite rigid-body algorithm. Updates the joint placements of
+/// composite rigid-body algorithm, with each joint's rotor inertia ([`crate::Joint::armature`])
+/// on its diagonal. Updates the joint placements of
 /// [`crate::forward_kinematics`] itself (not the named frames). Result in
 /// [`Data::mass_matrix`].
 #[track_caller]
@@ -32,7 +33,9 @@ pub(crate) fn mass_matrix_after_kinematics(model: &Model, data: &mut Data) {
     data.mass_matrix.as_mut_slice().fill(0.0);
     for i in 0..nv {
         let f = data.composite_inertias[i].mul_motion(&data.motion_subspaces[i]);
-        data.mass_matrix[(i, i)] = data.motion_subspaces[i].dot(&f);
+        let armature = model.joints()[i].armature;
+        let mii = data.motion_subspaces[i].dot(&f);
+        data.mass_matrix[(i, i)] = if armature != 0.0 { mii + armature } else { mii };
         let mut j = model.joints()[i].parent;
         while let Some(k) = j {
             let mij = data.motion_subspaces[k].dot(&f);

@@ -6,7 +6,8 @@ use crate::data::Data;
 use crate::model::Model;
 use crate::spatial::Motion;
 
-/// The kinetic energy `½ q̇ᵀ M(q) q̇` (J), from the bodies' spatial velocities. Reads the
+/// The kinetic energy `½ q̇ᵀ M(q) q̇` (J), from the bodies' spatial velocities and the
+/// rotors' `½ armature_i q̇_i²` ([`crate::Joint::armature`]). Reads the
 /// last [`crate::forward_kinematics`]; writes [`Data::velocities`] and
 /// [`Data::kinetic_energy`].
 #[track_caller]
@@ -29,6 +30,10 @@ pub fn kinetic_energy(model: &Model, data: &mut Data, v: &DVector<f64>) -> f64 {
         let vi = vp.add_scaled(&s, v[i]);
         data.velocities[i] = vi;
         twice += vi.dot(&data.body_inertias[i].mul_motion(&vi));
+        let armature = model.joints()[i].armature;
+        if armature != 0.0 {
+            twice += armature * v[i] * v[i];
+        }
     }
     data.kinetic_energy = 0.5 * twice;
     data.kinetic_energy

@@ -400,7 +400,8 @@ fn recursion<P: PlaneAxes>(
             // S = (0, a): only the linear columns of Iᴬ are needed.
             ia.mul_linear(s.y, s.z)
         };
-        let d = s.dot(&u);
+        let armature = joints[i].armature;
+        let d = if armature != 0.0 { s.dot(&u) + armature } else { s.dot(&u) };
         let di = 1.0 / d;
         // D positive and finite: 1/D > 0 rules out D = +∞, and NaN fails both tests.
         if !(d > 0.0 && di > 0.0) {

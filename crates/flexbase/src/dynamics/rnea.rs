@@ -8,7 +8,8 @@ use crate::model::Model;
 use crate::spatial::Motion;
 
 /// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` (N·m, N) by the recursive
-/// Newton–Euler algorithm; gravity enters as an upward acceleration of the world. Runs
+/// Newton–Euler algorithm; gravity enters as an upward acceleration of the world, and each
+/// joint's rotor inertia adds `armature_i · q̈_i` ([`crate::Joint::armature`]). Runs
 /// the joint placements of [`crate::forward_kinematics`] itself (not the named frames).
 /// Result in [`Data::tau`].
 ///
@@ -71,7 +72,9 @@ pub(crate) fn rnea_after_kinematics(
     }
     for i in (0..nv).rev() {
         let f = data.forces[i];
-        data.tau[i] = data.motion_subspaces[i].dot(&f);
+        let armature = model.joints()[i].armature;
+        let tau = data.motion_subspaces[i].dot(&f);
+        data.tau[i] = if armature != 0.0 { tau + armature * a[i] } else { tau };
         if let Some(p) = model.joints()[i].parent {
             data.forces[p] += f;
         }

@@ -26,6 +26,7 @@
 //! axis = [0, 0, 1]               # joint frame; required unless fixed
 //! limits = { lower = -3.14, upper = 3.14, velocity = 5.0, effort = 200.0 }
 //!                                # optional, each entry optional
+//! armature = 0.0                 # rotor inertia through the gear (kg·m², kg); default 0
 //! [[frames]]                     # extra named frames (links are frames already)
 //! name = "tool"
 //! link = "column"
@@ -37,8 +38,17 @@
 //! damping = [1400.0]             # D_b, same forms; N·s/m, N·m·s/rad
 //! ```
 //!
-//! An overlay has only `gravity`, `tool_frame`, `[base]` and `[[frames]]`, all optional,
-//! and replaces (gravity, tool frame, base) or extends (frames) the model it is applied to.
+//! An overlay has only `gravity`, `tool_frame`, `[base]`, `[[frames]]` and `[armature]`, all
+//! optional, and replaces (gravity, tool frame, base, the named joints' armature) or extends
+//! (frames) the model it is applied to. `[armature]` maps joint names to rotor inertias
+//! (kg·m² for revolute, kg for prismatic joints; MJCF's `armature`), for a URDF, which has
+//! no such element:
+//!
+//! ```toml
+//! [armature]
+//! panda_joint1 = 0.195
+//! panda_joint7 = 0.074
+//! ```
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Deserialize;
@@ -110,6 +120,7 @@ struct RawJoint {
     origin: Option<RawOrigin>,
     axis: Option<Vec<f64>>,
     limits: Option<RawLimits>,
+    armature: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -153,6 +164,8 @@ struct RawOverlay {
     base: Option<RawBase>,
     #[serde(default)]
     frames: Vec<RawFrame>,
+    /// Rotor inertia by joint name (kg·m², kg).
+    armature: Option<std::collections::BTreeMap<String, f64>>,
 }
 
 /// Parses a TOML model file (see the module docs) into a [`ModelSpec`], without building
@@ -228,6 +241,24 @@ pub fn apply_overlay(spec: &mut ModelSpec, overlay: &str) -> Result<(), LoadErro
         spec.base = Some(base(b).map_err(wrap)?);
     }
     spec.frames.extend(frames(&raw.frames).map_err(wrap)?);
+    if let Some(armature) = &raw.armature {
+        for (name, &value) in armature {
+            let path = format!("armature.{name}");
+            let value = finite(&path, value).map_err(wrap)?;
+            if value < 0.0 {
+                let message = format!("must be non-negative (kg·m², kg), got {value}");
+                return Err(wrap(invalid(path, message)));
+            }
+            let Some(joint) = spec.joints.iter_mut().find(|j| &j.name == name) else {
+                let message = format!("no joint is named `{name}`");
+                return Err(wrap(invalid(path, message)));
+            };
+            if joint.joint_type == JointType::Fixed {
+                return Err(wrap(invalid(path, "a fixed joint has no armature")));
+            }
+            joint.armature = value;
+        }
+    }
     Ok(())
 }
 
@@ -288,6 +319,20 @@ fn joint(path: &str, raw: &RawJoint) -> Result<JointSpec, LoadError> {
             ))
         }
     };
+    let armature = match (raw.armature, joint_type) {
+        (None, _) => 0.0,
+        (Some(_), JointType::Fixed) => {
+            return Err(invalid(format!("{path}.armature"), "a fixed joint has no armature"))
+        }
+        (Some(a), _) => {
+            let a = finite(&format!("{path}.armature"), a)?;
+            if a < 0.0 {
+                let message = format!("must be non-negative (kg·m², kg), got {a}");
+                return Err(invalid(format!("{path}.armature"), message));
+            }
+            a
+        }
+    };
     let limits = match &raw.limits {
         None => JointLimits::default(),
         Some(_) if joint_type == JointType::Fixed => {
@@ -313,6 +358,7 @@ fn joint(path: &str, raw: &RawJoint) -> Result<JointSpec, LoadError> {
         placement: origin(&format!("{path}.origin"), raw.origin.as_ref())?,
         axis,
         limits,
+        armature,
     })
 }
 
@@ -526,6 +572,31 @@ damping = [10]
             ),
             "{err:?}"
         );
+    }
+
+    #[test]
+    fn armature_is_read_from_joints_and_overlays_and_checked() {
+        let spec =
+            spec_from_toml_str(&edited("name = \"elbow\"", "name = \"elbow\"\narmature = 0.25"))
+                .unwrap();
+        let elbow = spec.joints.iter().find(|j| j.name == "elbow").unwrap();
+        assert_eq!(elbow.armature, 0.25);
+        let err =
+            spec_from_toml_str(&edited("name = \"elbow\"", "name = \"elbow\"\narmature = -1.0"))
+                .unwrap_err();
+        assert!(err.to_string().contains("armature") && err.to_string().contains("-1"), "{err}");
+
+        let mut spec = spec_from_toml_str(PENDULUM).unwrap();
+        apply_overlay(&mut spec, "[armature]\nelbow = 0.5").unwrap();
+        assert_eq!(spec.joints.iter().find(|j| j.name == "elbow").unwrap().armature, 0.5);
+        let model = spec.build().unwrap();
+        let i = model.joint_index("elbow").unwrap();
+        assert_eq!(model.joints()[i].armature, 0.5);
+        let err = apply_overlay(&mut spec, "[armature]\nknee = 0.5").unwrap_err().to_string();
+        assert!(err.contains("overlay: ") && err.contains("armature.knee"), "{err}");
+        assert!(err.contains("no joint is named `knee`"), "{err}");
+        let err = apply_overlay(&mut spec, "[armature]\nelbow = nan").unwrap_err().to_string();
+        assert!(err.contains("armature.elbow"), "{err}");
     }
 
     #[test]

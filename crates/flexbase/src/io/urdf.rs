@@ -132,6 +132,7 @@ fn joint(j: &urdf_rs::Joint) -> Result<JointSpec, LoadError> {
         placement: placement(xyz, rpy),
         axis,
         limits: limits(&path, j)?,
+        armature: 0.0,
     })
 }
 

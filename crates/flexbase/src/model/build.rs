@@ -199,6 +199,17 @@ impl ModelSpec {
                     return Err(ModelError::ZeroAxis { joint: js.name.clone() });
                 }
             }
+            if !(js.armature.is_finite() && js.armature >= 0.0) {
+                return Err(ModelError::InvalidArmature {
+                    joint: js.name.clone(),
+                    value: js.armature,
+                });
+            }
+            if js.joint_type == JointType::Fixed && js.armature != 0.0 {
+                return Err(ModelError::ArmatureOnFixedJoint { joint: js.name.clone() });
+            }
+            let what = || format!("the armature of joint `{}` (kg·m², kg)", js.name);
+            within(what, js.armature, MAX_INERTIA)?;
             let l = &js.limits;
             for (what, v) in [
                 ("lower", l.lower),
@@ -428,6 +439,7 @@ impl Walk<'_> {
                         placement,
                         axis: Unit::new_normalize(js.axis),
                         limits: js.limits,
+                        armature: js.armature,
                     });
                     self.bodies.push(Inertia::zero());
                     self.subtree_end.push(idx);

@@ -47,6 +47,9 @@ pub struct Joint {
     pub axis: Unit<Vector3<f64>>,
     /// Limits as declared.
     pub limits: JointLimits,
+    /// Rotor inertia reflected through the gear (kg·m², kg), on the joint's diagonal of the
+    /// mass matrix ([`JointSpec::armature`]).
+    pub armature: f64,
 }
 
 /// A named frame of a built [`Model`].
@@ -132,6 +135,8 @@ pub(crate) struct PlanarJoint {
     pub(crate) axis_sign: f64,
     /// Body mass (kg).
     pub(crate) mass: f64,
+    /// The joint's rotor inertia ([`Joint::armature`]; kg·m², kg).
+    pub(crate) armature: f64,
     /// Body centre of mass in the joint frame (m).
     pub(crate) center_of_mass: Vector3<f64>,
     /// `nᵀ I_c n`: the body's rotational inertia about its centre of mass about the normal
@@ -213,6 +218,7 @@ impl PlaneHint {
                 revolute: j.kind == JointKind::Revolute,
                 axis_sign,
                 mass: bodies[i].mass,
+                armature: j.armature,
                 center_of_mass: bodies[i].center_of_mass,
                 normal_inertia: nu.dot(&(sym * nu)),
                 translation: project(parent_rotation * j.placement.translation.vector),
@@ -411,6 +417,41 @@ impl Model {
         }
         out.hints = KernelHints::new(&out.joints, &out.bodies, &out.frames);
         Ok(out)
+    }
+
+    /// A copy of this model with rotor inertias `armature` (one per arm joint, in DoF order
+    /// from `base_dof()`; kg·m² revolute, kg prismatic; finite, ≥ 0) replacing the arm
+    /// joints' [`Joint::armature`]. The base joints keep theirs.
+    ///
+    /// # Errors
+    /// [`ModelError::ArmatureLength`] for a wrong count, [`ModelError::InvalidArmature`] for
+    /// a negative or non-finite value, [`ModelError::OutOfRange`] beyond [`MAX_INERTIA`].
+    pub fn with_armature(&self, armature: &[f64]) -> Result<Model, ModelError> {
+        let m0 = self.base_dof;
+        if armature.len() != self.arm_dof() {
+            return Err(ModelError::ArmatureLength {
+                expected: self.arm_dof(),
+                got: armature.len(),
+            });
+        }
+        let mut out = self.clone();
+        for (k, &a) in armature.iter().enumerate() {
+            let joint = &mut out.joints[m0 + k];
+            if !(a.is_finite() && a >= 0.0) {
+                return Err(ModelError::InvalidArmature { joint: joint.name.clone(), value: a });
+            }
+            let name = &joint.name;
+            within(|| format!("the armature of joint `{name}` (kg·m², kg)"), a, MAX_INERTIA)?;
+            joint.armature = a;
+        }
+        out.hints = KernelHints::new(&out.joints, &out.bodies, &out.frames);
+        Ok(out)
+    }
+
+    /// The arm joints' rotor inertias ([`Joint::armature`]; kg·m², kg), in DoF order from
+    /// `base_dof()` (allocates).
+    pub fn arm_armature(&self) -> Vec<f64> {
+        self.joints[self.base_dof..].iter().map(|j| j.armature).collect()
     }
 
     /// A copy of this model with a point mass `mass` (kg) added at `position` (m) in the

@@ -109,6 +109,12 @@ pub struct JointSpec {
     pub axis: Vector3<f64>,
     /// Optional limits.
     pub limits: JointLimits,
+    /// Rotor inertia reflected through the gear (kg·m² for a revolute joint, kg for a
+    /// prismatic one; ≥ 0, default 0): added to the joint's diagonal of the mass matrix, as
+    /// MJCF's `armature`. A motor of inertia `J_r` behind a gear of ratio `k` gives
+    /// `k² J_r`. The gyroscopic coupling of a spinning rotor with the link (Spong's
+    /// "reduced" model neglects it, as MuJoCo does) is not modelled.
+    pub armature: f64,
 }
 
 /// A named frame (tool, sensor) rigidly attached to a link.

@@ -420,6 +420,18 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
             .with_arm_masses(masses)
             .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
     }
+    if let Some(armature) = &o.armature {
+        let p = format!("{path}.armature");
+        if armature.len() != model.arm_dof() {
+            return Err(invalid(
+                &p,
+                format!("expected {} values, got {}", model.arm_dof(), armature.len()),
+            ));
+        }
+        out = out
+            .with_armature(armature)
+            .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
+    }
     if let Some(pl) = &o.payload {
         let p = format!("{path}.payload");
         let frame = match &pl.frame {

@@ -70,6 +70,10 @@ pub struct RawOverrides {
     /// Arm link masses (kg), replacing each arm body's mass (point masses keep their
     /// place; rotational inertia is scaled by the same ratio).
     pub arm_masses: Option<Vec<f64>>,
+    /// Rotor inertias of the arm joints (kg·m², kg; one per arm joint), replacing the
+    /// model's ([`crate::Joint::armature`]): what the plant has, or what the controller
+    /// assumes.
+    pub armature: Option<Vec<f64>>,
 }
 
 /// A point payload attached to a frame.

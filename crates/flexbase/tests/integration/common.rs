@@ -177,6 +177,7 @@ pub fn random_spec(rng: &mut Rng, name: &str, shape: RandomShape) -> ModelSpec {
             placement: rng.placement(0.4),
             axis: rng.unit_vector() * rng.uniform(0.5, 2.0),
             limits: JointLimits::default(),
+            armature: 0.0,
         });
         links.push(LinkSpec { name: child, inertia: rng.inertia() });
     };
@@ -279,6 +280,15 @@ pub fn identity_models() -> Vec<Model> {
     let chain = random_chain();
     let masses: Vec<f64> = (0..chain.arm_dof()).map(|k| 0.5 + 0.4 * k as f64).collect();
     models.push(chain.with_arm_masses(&masses).unwrap());
+    // Rotor inertias (armature): the planar path (paper), a 7-DoF arm on a 6-DoF base with
+    // FR3-like values, and a branching tree with prismatic joints.
+    let armature = |model: Model, values: &dyn Fn(usize) -> f64| {
+        let a: Vec<f64> = (0..model.arm_dof()).map(values).collect();
+        model.with_armature(&a).unwrap()
+    };
+    models.push(armature(flexbase::builtin::paper_model(), &|k| 0.3 + 0.2 * k as f64));
+    models.push(armature(panda_mobile_6dof(), &|k| if k < 4 { 0.195 } else { 0.074 }));
+    models.push(armature(random_tree(), &|k| 0.05 * (k + 1) as f64));
     models
 }
 

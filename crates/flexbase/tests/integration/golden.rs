@@ -148,3 +148,25 @@ fn bench_6p7_urdf_matches_pinocchio() {
     assert_eq!((model.dof(), model.base_dof()), (13, 6));
     check_model(&model, include_str!("../golden/bench_6p7.json"));
 }
+
+/// Rotor inertias (armature) against Pinocchio's `model.armature`: the mass matrix, RNEA,
+/// ABA and the kinetic energy of bench_6p7 with FR3-like values on the arm joints, given
+/// to flexbase through the overlay's `[armature]` table.
+#[test]
+fn bench_6p7_with_armature_matches_pinocchio() {
+    let fixture = include_str!("../golden/bench_6p7_armature.json");
+    let doc: Value = serde_json::from_str(fixture).unwrap();
+    let mut overlay = include_str!("../../../../models/bench_6p7.overlay.toml").to_string();
+    overlay.push_str("\n[armature]\n");
+    for (joint, value) in doc["armature"].as_object().unwrap() {
+        overlay.push_str(&format!("{joint} = {}\n", value.as_f64().unwrap()));
+    }
+    let model = flexbase::io::model_from_urdf_str(
+        include_str!("../../../../models/bench_6p7.urdf"),
+        Some(&overlay),
+    )
+    .unwrap();
+    let armature = model.arm_armature();
+    assert_eq!(armature, [0.195, 0.195, 0.195, 0.195, 0.074, 0.074, 0.074]);
+    check_model(&model, fixture);
+}

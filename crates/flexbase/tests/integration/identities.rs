@@ -232,6 +232,8 @@ fn kinetic_energy_matches_body_by_body_sum() {
                 let omega = log_rotation(&(rp[k] * rm[k].transpose())) / (2.0 * H);
                 let inertia = r0[k] * body.rotational * r0[k].transpose();
                 sum += 0.5 * body.mass * c_dot.norm_squared() + 0.5 * omega.dot(&(inertia * omega));
+                // The rotor turns with its joint's rate only.
+                sum += 0.5 * model.joints()[k].armature * v[k] * v[k];
             }
             let t = kinetic_energy(&model, &mut data, &v);
             worst = worst.max((t - sum).abs() / t.max(1.0));
@@ -697,6 +699,7 @@ fn payload_equals_a_fixed_point_mass_link() {
         placement: tool.placement,
         axis: Vector3::x(),
         limits: Default::default(),
+        armature: 0.0,
     });
     assert_same_dynamics(&derived, &spec.build().unwrap());
 }

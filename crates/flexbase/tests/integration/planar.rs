@@ -278,6 +278,7 @@ fn planar_spec(rng: &mut Rng, name: &str, shape: Shape, root: UnitQuaternion<f64
             placement: Isometry3::from_parts(translation, rotation),
             axis,
             limits: JointLimits::default(),
+            armature: 0.0,
         });
         links.push(LinkSpec { name: child, inertia: rng.inertia() });
         rotations.push(world);
