@@ -48,8 +48,9 @@ typedef enum {
    */
   FLEXBASE_STATUS_INVALID_CONFIG = 4,
   /**
-   * A sample contains NaN or ±∞ (or a target quaternion is not unit): the fault policy
-   * ran and `tau_out` holds its torque.
+   * A sample contains NaN or ±∞: `tau_out` holds what was commanded, by what was still
+   * valid (`fault_action`): the law on the stored target (a bad target), the law with θ̇
+   * differenced from θ (a bad θ̇), or the fault policy (a bad θ).
    */
   FLEXBASE_STATUS_NON_FINITE_INPUT = 5,
   /**
@@ -90,6 +91,17 @@ typedef enum {
    * sample was dropped (and counted).
    */
   FLEXBASE_STATUS_OUT_OF_ORDER = 13,
+  /**
+   * A target that cannot be used: a quaternion further than 1e-3 from unit norm (closer
+   * ones are normalised), or one a custom task refuses. From a step: the law ran on the
+   * stored target (`fault_action` `TARGET_REJECTED`); from a setter: nothing changed.
+   */
+  FLEXBASE_STATUS_INVALID_TARGET = 14,
+  /**
+   * The period `dt` given to a step is not finite and positive: the step ran with the
+   * nominal control period (the torque is the law's) and reports it.
+   */
+  FLEXBASE_STATUS_INVALID_PERIOD = 15,
 } FlexbaseStatus;
 
 /**
@@ -120,6 +132,16 @@ typedef enum {
    * A good cycle after faults: blending from the fault torque back to the law.
    */
   FLEXBASE_FAULT_ACTION_RECOVERING = 5,
+  /**
+   * The target given was unusable (a wrong length, a non-finite value, a quaternion
+   * further than 1e-3 from unit norm): the law ran on the stored target.
+   */
+  FLEXBASE_FAULT_ACTION_TARGET_REJECTED = 6,
+  /**
+   * θ̇ was unusable but θ was good: the law ran with θ̇ differenced from the angles of
+   * the last cycles (gravity, stiffness and damping go on at the current θ).
+   */
+  FLEXBASE_FAULT_ACTION_RATE_FROM_POSITION = 7,
 } FlexbaseFaultAction;
 
 /**
@@ -229,6 +251,17 @@ typedef struct {
    * A gain or target blend is in progress.
    */
   bool blending;
+  /**
+   * The pose task's rotation error exceeds 170°: the restoring moment weakens towards
+   * 180°, where the direction to turn is undefined. Move the target in smaller steps or
+   * blend it.
+   */
+  bool target_near_half_turn;
+  /**
+   * The pose target's quaternion was within 1e-3 of unit norm but not unit: it was
+   * normalised and used.
+   */
+  bool target_normalised;
 } FlexbaseStepInfo;
 
 /**
@@ -405,6 +438,55 @@ FlexbaseStatus flexbase_controller_set_target(FlexbaseController *controller,
                                               const double *target,
                                               size_t target_len,
                                               double blend_time);
+
+/**
+ * Takes over the arm at angles `theta` (`arm_dof` values; rad, m): the call for
+ * ros2_control's `on_activate` or the first cycle of a libfranka callback. It resets the
+ * dynamic state, stores the target that holds the arm where it is at rest when none is
+ * stored (see [`flexbase_controller_set_target_at_rest`]), and seeds the fault policy with
+ * the law at `theta` at rest, so that a fault in the very next cycle holds the arm and then
+ * ramps to its gravity compensation (without it, a fault before any good cycle commands
+ * zero). `previous_command` (`arm_dof` values in the handle's torque-output convention, or
+ * null for zeros: what libfranka's torque control starts from) is taken as the last
+ * command sent, so the first command obeys the rate limit. Allocation-free.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`]; `previous_command` may be null (then
+ * `previous_len` is ignored).
+ */
+FlexbaseStatus flexbase_controller_activate(FlexbaseController *controller,
+                                            const double *theta,
+                                            size_t theta_len,
+                                            const double *previous_command,
+                                            size_t previous_len);
+
+/**
+ * Stores the target that holds the arm where it is at rest at angles `theta`
+ * (`arm_dof` values): the tool pose at the estimated base deflection, iterated to its fixed
+ * point (`flexbase_controller_target_at` is the pose at zero deflection, off by the sag).
+ * Allocation-free, so it may run in the real-time thread (ros2_control activates there);
+ * resets the dynamic state afterwards. On error the stored target is unchanged.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`].
+ */
+FlexbaseStatus flexbase_controller_set_target_at_rest(FlexbaseController *controller,
+                                                      const double *theta,
+                                                      size_t theta_len);
+
+/**
+ * The firmware's own fixed-base gravity `g_fb(θ)` (`arm_dof` values; N·m, N) for the next
+ * step only, in place of the controller's `g_m(0, θ)`: with
+ * `torque_output = "without_fixed_base_gravity"` the step then writes `τ − g_fb`, and the
+ * robot, adding `g_fb` itself, produces exactly `τ` (libfranka: `Model::gravity` of the
+ * same `RobotState`). `FLEXBASE_STATUS_UNSUPPORTED` with the total output. Allocation-free.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`].
+ */
+FlexbaseStatus flexbase_controller_set_fixed_base_gravity(FlexbaseController *controller,
+                                                          const double *gravity,
+                                                          size_t gravity_len);
 
 /**
  * Sets how the target moves, for a controller whose settings have a feed-forward

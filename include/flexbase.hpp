@@ -181,8 +181,28 @@ class Controller {
     return flexbase_controller_set_nullspace_projection(
         handle_, static_cast<std::uint32_t>(projection), singular_value_threshold);
   }
-  /// Forgets warm start, rate-limit history, fault history and blends.
+  /// Forgets warm start, rate-limit history and fault history; finishes blends at their
+  /// goals.
   FlexbaseStatus reset() noexcept { return flexbase_controller_reset(handle_); }
+  /// Takes over the arm at θ (arm_dof()): resets, stores the target at rest when none is
+  /// stored, seeds the fault policy with the law at θ, and takes previous_command
+  /// (arm_dof(), in the torque-output convention; null: zeros) as the last command sent.
+  /// Allocation-free: for on_activate and the first cycle of a libfranka callback.
+  FlexbaseStatus activate(const double* theta, const double* previous_command = nullptr) noexcept {
+    const std::size_t n = arm_dof();
+    return flexbase_controller_activate(handle_, theta, n, previous_command,
+                                        previous_command ? n : 0);
+  }
+  /// Stores the target that holds the arm where it is at rest at θ (arm_dof());
+  /// allocation-free, resets the dynamic state.
+  FlexbaseStatus set_target_at_rest(const double* theta) noexcept {
+    return flexbase_controller_set_target_at_rest(handle_, theta, arm_dof());
+  }
+  /// The firmware's own fixed-base gravity (arm_dof(); N·m) for the next step only: with
+  /// torque_output = without_fixed_base_gravity the two cancel exactly.
+  FlexbaseStatus set_fixed_base_gravity(const double* gravity) noexcept {
+    return flexbase_controller_set_fixed_base_gravity(handle_, gravity, arm_dof());
+  }
 
   /// The base deflection of the last step's law (base_dof() values).
   FlexbaseStatus base_estimate(double* out) noexcept {

@@ -261,6 +261,50 @@ class StepResult:
     def to_dict(self) -> Dict[str, Any]:
         """The keys of ``flexbase torque ... --json``."""
 
+class RealtimeStep:
+    """One real-time cycle: the torque to send and what the step did."""
+
+    @property
+    def tau(self) -> Vector:
+        """The command to send (n,) (N·m, N) in the torque-output convention, after the
+        limits; never NaN."""
+    @property
+    def ok(self) -> bool: ...
+    @property
+    def error(self) -> Optional[str]: ...
+    @property
+    def error_kind(self) -> Optional[str]: ...
+    @property
+    def fault_action(
+        self,
+    ) -> Literal[
+        "none", "hold", "ramp_to_gravity", "gravity", "zero", "recovering",
+        "target_rejected", "rate_from_position",
+    ]: ...
+    @property
+    def fault_cycles(self) -> int: ...
+    @property
+    def overrun(self) -> bool: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def saturated(self) -> bool: ...
+    @property
+    def fallback_weight(self) -> float: ...
+    @property
+    def in_fallback(self) -> bool: ...
+    @property
+    def blending(self) -> bool: ...
+    @property
+    def target_near_half_turn(self) -> bool: ...
+    @property
+    def target_normalised(self) -> bool: ...
+    def to_dict(self) -> Dict[str, Any]: ...
+
 class Controller:
     """The compliance controller of Ott et al. (2006): estimates x̄_b(θ) with N
     iterations of the contraction (8) from 0 and commands
@@ -275,9 +319,54 @@ class Controller:
         tolerance: Optional[float] = None,
         max_iterations: Optional[int] = None,
         warm_start: Optional[bool] = None,
+        torque_output: Optional[Literal["total", "without_fixed_base_gravity"]] = None,
+        fault_policy: Optional[Literal["hold_then_gravity", "zero"]] = None,
+        torque_rate_limits: Optional[Sequence[float]] = None,
+        torque_limits: Optional[Sequence[float]] = None,
+        control_period: Optional[float] = None,
     ) -> None:
         """The controller of ``scenario`` (a Scenario, a built-in name or a ``.toml``
-        path; default ``"paper"``) with optional overrides."""
+        path; default ``"paper"``) with optional overrides. The real-time ones:
+        ``torque_output`` (``without_fixed_base_gravity`` for libfranka, whose firmware
+        adds the fixed-base gravity), ``fault_policy``, ``torque_rate_limits`` (N·m/s per
+        joint, per command of ``control_period`` s, as libfranka's limiter),
+        ``torque_limits`` (N·m)."""
+    def step_realtime(
+        self,
+        dt: float,
+        theta: ArrayLike,
+        theta_dot: Optional[ArrayLike] = None,
+        target: Optional[ArrayLike] = None,
+        base_deflection: Optional[ArrayLike] = None,
+        *,
+        fixed_base_gravity: Optional[ArrayLike] = None,
+    ) -> RealtimeStep:
+        """One real-time cycle (the library's ``step_into``): faults graded by what is
+        valid (a bad target keeps the stored one; a bad θ̇ runs the law on θ̇ differenced
+        from θ; a bad θ runs the fault policy), every command rate-limited as sent.
+        Never raises for a bad sample; ``RealtimeStep.error`` says what was wrong."""
+    def step_without_sample(self, dt: float) -> RealtimeStep:
+        """A cycle without a fresh sample: the fault policy's command."""
+    def activate(self, theta: ArrayLike, previous_command: Optional[ArrayLike] = None) -> None:
+        """Take over the arm at θ: reset, store the target at rest (when none is stored),
+        seed the fault policy, take ``previous_command`` (default zeros) as the last one
+        sent."""
+    def set_target(self, target: ArrayLike, blend_time: float = 0.0) -> None:
+        """The stored target, blended over ``blend_time`` s."""
+    def set_target_at_rest(self, theta: ArrayLike) -> None:
+        """Store the target that holds the arm where it is at rest at θ."""
+    @property
+    def stored_target(self) -> Optional[Vector]:
+        """The stored target, or None."""
+    def set_task_stiffness(self, stiffness: ArrayLike, blend_time: float = 0.0) -> None:
+        """K_d (r×r, SPD), blended over ``blend_time`` s."""
+    def set_task_damping(self, damping: ArrayLike, blend_time: float = 0.0) -> None:
+        """D_d (r×r, symmetric PSD), blended over ``blend_time`` s."""
+    @property
+    def torque_output(self) -> Literal["total", "without_fixed_base_gravity"]:
+        """The convention of ``step_realtime``'s torque."""
+    def last_output(self) -> StepResult:
+        """The last step's full output."""
     def step(
         self,
         theta: ArrayLike,

@@ -287,6 +287,10 @@ impl FlexbaseController {
                     ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
                     ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
                     ControlError::NoTarget => FlexbaseStatus::NoTarget,
+                    ControlError::NotUnitQuaternion { .. } | ControlError::InvalidTarget => {
+                        FlexbaseStatus::InvalidTarget
+                    }
+                    ControlError::InvalidPeriod { .. } => FlexbaseStatus::InvalidPeriod,
                     _ => FlexbaseStatus::Fault,
                 };
                 self.error
@@ -309,12 +313,38 @@ impl FlexbaseController {
             Err(e) => {
                 let status = match e {
                     ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
-                    ControlError::Streaming => FlexbaseStatus::Unsupported,
+                    ControlError::Streaming | ControlError::FixedBaseGravityUnused => {
+                        FlexbaseStatus::Unsupported
+                    }
+                    ControlError::NotUnitQuaternion { .. } | ControlError::InvalidTarget => {
+                        FlexbaseStatus::InvalidTarget
+                    }
+                    ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
+                    ControlError::NoTarget => FlexbaseStatus::NoTarget,
                     _ => FlexbaseStatus::NonFiniteInput,
                 };
                 self.fail(status, e)
             }
         }
+    }
+
+    /// Takes over the arm at `theta` ([`flexbase::controller::Controller::activate`]).
+    pub fn activate(&mut self, theta: &[f64], previous: Option<&[f64]>) -> FlexbaseStatus {
+        let result = self.controller.activate(theta, previous);
+        self.input_result(result)
+    }
+
+    /// Stores the target at rest at `theta`, allocation-free
+    /// ([`flexbase::controller::Controller::set_target_at_rest`]).
+    pub fn set_target_at_rest(&mut self, theta: &[f64]) -> FlexbaseStatus {
+        let result = self.controller.set_target_at_rest(theta);
+        self.input_result(result)
+    }
+
+    /// The firmware's fixed-base gravity for the next step.
+    pub fn set_fixed_base_gravity(&mut self, gravity: &[f64]) -> FlexbaseStatus {
+        let result = self.controller.set_fixed_base_gravity(gravity);
+        self.input_result(result)
     }
 
     /// Sets the target's rate and acceleration (the feed-forward's input).
@@ -564,6 +594,8 @@ fn step_info(i: &StepInfo) -> FlexbaseStepInfo {
         fallback_weight: i.fallback_weight,
         in_fallback: i.in_fallback,
         blending: i.blending,
+        target_near_half_turn: i.target_near_half_turn,
+        target_normalised: i.target_normalised,
     }
 }
 
@@ -575,6 +607,8 @@ fn fault_action(a: FaultAction) -> FlexbaseFaultAction {
         FaultAction::Gravity => FlexbaseFaultAction::Gravity,
         FaultAction::Zero => FlexbaseFaultAction::Zero,
         FaultAction::Recovering => FlexbaseFaultAction::Recovering,
+        FaultAction::TargetRejected => FlexbaseFaultAction::TargetRejected,
+        FaultAction::RateFromPosition => FlexbaseFaultAction::RateFromPosition,
     }
 }
 

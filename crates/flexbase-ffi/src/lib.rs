@@ -79,8 +79,9 @@ pub enum FlexbaseStatus {
     /// Scenario, model, overlay or controller-settings text is invalid (the message names
     /// the key and the value).
     InvalidConfig = 4,
-    /// A sample contains NaN or ±∞ (or a target quaternion is not unit): the fault policy
-    /// ran and `tau_out` holds its torque.
+    /// A sample contains NaN or ±∞: `tau_out` holds what was commanded, by what was still
+    /// valid (`fault_action`): the law on the stored target (a bad target), the law with θ̇
+    /// differenced from θ (a bad θ̇), or the fault policy (a bad θ).
     NonFiniteInput = 5,
     /// The ideal variant was stepped without the true base deflection.
     MissingBaseDeflection = 6,
@@ -104,6 +105,13 @@ pub enum FlexbaseStatus {
     /// A streamed target sample's timestamp is not later than the last one sent: the
     /// sample was dropped (and counted).
     OutOfOrder = 13,
+    /// A target that cannot be used: a quaternion further than 1e-3 from unit norm (closer
+    /// ones are normalised), or one a custom task refuses. From a step: the law ran on the
+    /// stored target (`fault_action` `TARGET_REJECTED`); from a setter: nothing changed.
+    InvalidTarget = 14,
+    /// The period `dt` given to a step is not finite and positive: the step ran with the
+    /// nominal control period (the torque is the law's) and reports it.
+    InvalidPeriod = 15,
 }
 
 /// The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never
@@ -393,6 +401,13 @@ pub struct FlexbaseStepInfo {
     pub in_fallback: bool,
     /// A gain or target blend is in progress.
     pub blending: bool,
+    /// The pose task's rotation error exceeds 170°: the restoring moment weakens towards
+    /// 180°, where the direction to turn is undefined. Move the target in smaller steps or
+    /// blend it.
+    pub target_near_half_turn: bool,
+    /// The pose target's quaternion was within 1e-3 of unit norm but not unit: it was
+    /// normalised and used.
+    pub target_normalised: bool,
 }
 
 /// The fault policy's action in [`FlexbaseStepInfo::fault_action`].
@@ -411,6 +426,12 @@ pub enum FlexbaseFaultAction {
     Zero = 4,
     /// A good cycle after faults: blending from the fault torque back to the law.
     Recovering = 5,
+    /// The target given was unusable (a wrong length, a non-finite value, a quaternion
+    /// further than 1e-3 from unit norm): the law ran on the stored target.
+    TargetRejected = 6,
+    /// θ̇ was unusable but θ was good: the law ran with θ̇ differenced from the angles of
+    /// the last cycles (gravity, stiffness and damping go on at the current θ).
+    RateFromPosition = 7,
 }
 
 /// The base estimate's status in [`FlexbaseStepInfo::estimate_status`].
@@ -549,6 +570,89 @@ pub unsafe extern "C" fn flexbase_controller_set_target(
         with_handle(controller, |h| match slice(target, target_len) {
             Some(t) => h.set_target(t, blend_time),
             None => h.fail_null("target is null"),
+        })
+    }
+}
+
+/// Takes over the arm at angles `theta` (`arm_dof` values; rad, m): the call for
+/// ros2_control's `on_activate` or the first cycle of a libfranka callback. It resets the
+/// dynamic state, stores the target that holds the arm where it is at rest when none is
+/// stored (see [`flexbase_controller_set_target_at_rest`]), and seeds the fault policy with
+/// the law at `theta` at rest, so that a fault in the very next cycle holds the arm and then
+/// ramps to its gravity compensation (without it, a fault before any good cycle commands
+/// zero). `previous_command` (`arm_dof` values in the handle's torque-output convention, or
+/// null for zeros: what libfranka's torque control starts from) is taken as the last
+/// command sent, so the first command obeys the rate limit. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`]; `previous_command` may be null (then
+/// `previous_len` is ignored).
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_activate(
+    controller: *mut FlexbaseController,
+    theta: *const f64,
+    theta_len: usize,
+    previous_command: *const f64,
+    previous_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| {
+            let Some(theta) = slice(theta, theta_len) else {
+                return h.fail_null("theta is null");
+            };
+            let previous = if previous_command.is_null() {
+                None
+            } else {
+                slice(previous_command, previous_len)
+            };
+            h.activate(theta, previous)
+        })
+    }
+}
+
+/// Stores the target that holds the arm where it is at rest at angles `theta`
+/// (`arm_dof` values): the tool pose at the estimated base deflection, iterated to its fixed
+/// point (`flexbase_controller_target_at` is the pose at zero deflection, off by the sag).
+/// Allocation-free, so it may run in the real-time thread (ros2_control activates there);
+/// resets the dynamic state afterwards. On error the stored target is unchanged.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_target_at_rest(
+    controller: *mut FlexbaseController,
+    theta: *const f64,
+    theta_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice(theta, theta_len) {
+            Some(t) => h.set_target_at_rest(t),
+            None => h.fail_null("theta is null"),
+        })
+    }
+}
+
+/// The firmware's own fixed-base gravity `g_fb(θ)` (`arm_dof` values; N·m, N) for the next
+/// step only, in place of the controller's `g_m(0, θ)`: with
+/// `torque_output = "without_fixed_base_gravity"` the step then writes `τ − g_fb`, and the
+/// robot, adding `g_fb` itself, produces exactly `τ` (libfranka: `Model::gravity` of the
+/// same `RobotState`). `FLEXBASE_STATUS_UNSUPPORTED` with the total output. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_set_fixed_base_gravity(
+    controller: *mut FlexbaseController,
+    gravity: *const f64,
+    gravity_len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice(gravity, gravity_len) {
+            Some(g) => h.set_fixed_base_gravity(g),
+            None => h.fail_null("fixed_base_gravity is null"),
         })
     }
 }

@@ -36,6 +36,8 @@ pub struct PyController {
     theta_dot: DVector<f64>,
     base: DVector<f64>,
     target: Vec<f64>,
+    /// The real-time step's torque (n).
+    tau: Vec<f64>,
 }
 
 /// The output of one control step. Arrays are new copies on every attribute access.
@@ -90,6 +92,7 @@ impl PyController {
             theta_dot: DVector::zeros(n),
             base: DVector::zeros(m),
             target: vec![0.0; tl],
+            tau: vec![0.0; n],
         }
     }
 
@@ -153,7 +156,8 @@ impl PyController {
 impl PyController {
     #[new]
     #[pyo3(signature = (scenario=None, *, variant=None, iterations=None, tolerance=None,
-        max_iterations=None, warm_start=None))]
+        max_iterations=None, warm_start=None, torque_output=None, fault_policy=None,
+        torque_rate_limits=None, torque_limits=None, control_period=None))]
     fn new(
         scenario: Option<&Bound<'_, PyAny>>,
         variant: Option<&str>,
@@ -161,6 +165,11 @@ impl PyController {
         tolerance: Option<f64>,
         max_iterations: Option<usize>,
         warm_start: Option<bool>,
+        torque_output: Option<&str>,
+        fault_policy: Option<&str>,
+        torque_rate_limits: Option<Vec<f64>>,
+        torque_limits: Option<Vec<f64>>,
+        control_period: Option<f64>,
     ) -> PyResult<Self> {
         let s: PyScenario = match scenario {
             None => load_arg("paper")?,
@@ -178,13 +187,21 @@ impl PyController {
             }
         };
         let c = &s.inner.controller;
-        let settings = settings_with(
+        let mut settings = settings_with(
             c.settings(),
             variant,
             iterations,
             tolerance,
             max_iterations,
             warm_start,
+        )?;
+        crate::realtime::realtime_overrides(
+            &mut settings,
+            torque_output,
+            fault_policy,
+            torque_rate_limits,
+            torque_limits,
+            control_period,
         )?;
         let inner = controller_with(c, settings)?;
         Ok(Self::wrap(inner, s.inner.inputs.target.offset.clone()))
@@ -220,6 +237,147 @@ impl PyController {
             nullspace_projection,
             feedforward,
         })
+    }
+
+    /// One real-time cycle, as on the robot (`Controller::step_into` of the library): the
+    /// law at the sample, graded by what is valid, the fault policy when nothing is, and
+    /// the rate and magnitude limits on every command. `dt` (s) is the measured period;
+    /// `theta`, `theta_dot` (n,) the arm's angles and rates; `target` (task coordinates)
+    /// replaces the stored target (`None`: the stored one, see `set_target`); a bad target
+    /// keeps the stored one. `fixed_base_gravity` (n,) is the firmware's own gravity vector
+    /// for this step (with `torque_output="without_fixed_base_gravity"`, so that the two
+    /// cancel exactly). Never raises for a bad sample: the returned `RealtimeStep.tau` is
+    /// always the command to send, and `.error` says what was wrong.
+    ///
+    /// Raises `ValueError` only for a `fixed_base_gravity` that cannot be used.
+    #[pyo3(signature = (dt, theta, theta_dot=None, target=None, base_deflection=None, *,
+        fixed_base_gravity=None))]
+    fn step_realtime(
+        &mut self,
+        dt: f64,
+        theta: VectorArg<'_>,
+        theta_dot: Option<VectorArg<'_>>,
+        target: Option<VectorArg<'_>>,
+        base_deflection: Option<VectorArg<'_>>,
+        fixed_base_gravity: Option<VectorArg<'_>>,
+    ) -> PyResult<crate::realtime::PyRealtimeStep> {
+        if let Some(g) = fixed_base_gravity {
+            let g = convert::to_vec(&g);
+            self.inner.set_fixed_base_gravity(&g).map_err(control_error)?;
+        }
+        let theta = convert::to_vec(&theta);
+        let n = self.inner.model().arm_dof();
+        let theta_dot = theta_dot.map_or_else(|| vec![0.0; n], |v| convert::to_vec(&v));
+        let target = target.map(|t| convert::to_vec(&t));
+        let base = base_deflection.map(|b| convert::to_vec(&b));
+        let result = self.inner.step_into(
+            dt,
+            &theta,
+            &theta_dot,
+            target.as_deref(),
+            base.as_deref(),
+            &mut self.tau,
+        );
+        Ok(crate::realtime::PyRealtimeStep::from_result(result, &self.tau))
+    }
+
+    /// A real-time cycle without a fresh sample (a lost or stale one): the fault policy's
+    /// command, limited. `dt` (s) as in `step_realtime`.
+    fn step_without_sample(&mut self, dt: f64) -> crate::realtime::PyRealtimeStep {
+        let result = self.inner.step_without_sample(dt, &mut self.tau);
+        crate::realtime::PyRealtimeStep::from_result(result, &self.tau)
+    }
+
+    /// Takes over the arm at angles `theta` (n,): resets, stores the target that holds the
+    /// arm where it is at rest when none is stored, seeds the fault policy with the law at
+    /// `theta`, and takes `previous_command` (n,; default zeros, where libfranka's torque
+    /// control starts) as the last command sent, so the first one obeys the rate limit.
+    ///
+    /// Raises `ValueError` for a wrong length or a non-finite input.
+    #[pyo3(signature = (theta, previous_command=None))]
+    fn activate(
+        &mut self,
+        theta: VectorArg<'_>,
+        previous_command: Option<VectorArg<'_>>,
+    ) -> PyResult<()> {
+        let theta = convert::to_vec(&theta);
+        let previous = previous_command.map(|p| convert::to_vec(&p));
+        self.inner.activate(&theta, previous.as_deref()).map_err(control_error)
+    }
+
+    /// Sets the stored target (task coordinates) that `step_realtime` without a target
+    /// uses, reached over `blend_time` (s) by a smooth blend (0: at once). A quaternion within
+    /// 1e-3 of unit norm is normalised.
+    ///
+    /// Raises `ValueError` for a bad target or blend time (nothing changes).
+    #[pyo3(signature = (target, blend_time=0.0))]
+    fn set_target(&mut self, target: VectorArg<'_>, blend_time: f64) -> PyResult<()> {
+        let t = convert::to_vec(&target);
+        self.inner.set_target(&t, blend_time).map_err(control_error)
+    }
+
+    /// Stores the target that holds the arm where it is at rest at angles `theta` (n,): the
+    /// tool pose at the estimated base sag (`target_at` is the pose at zero deflection).
+    /// Resets the dynamic state.
+    fn set_target_at_rest(&mut self, theta: VectorArg<'_>) -> PyResult<()> {
+        let t = convert::to_vec(&theta);
+        self.inner.set_target_at_rest(&t).map_err(control_error)
+    }
+
+    /// The stored target (task coordinates), or `None` before any.
+    #[getter]
+    fn stored_target<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner.stored_target().map(|t| convert::array1(py, t))
+    }
+
+    /// Sets the task stiffness K_d (r×r, SPD) over `blend_time` (s). Raises `ValueError`
+    /// for a matrix that is not SPD or of the wrong size (nothing changes).
+    #[pyo3(signature = (stiffness, blend_time=0.0))]
+    fn set_task_stiffness(
+        &mut self,
+        stiffness: numpy::PyReadonlyArray2<'_, f64>,
+        blend_time: f64,
+    ) -> PyResult<()> {
+        let k = column_major(&stiffness);
+        self.inner
+            .set_task_stiffness(&k, blend_time)
+            .map_err(|e| errors::value(format!("set_task_stiffness: {e}")))
+    }
+
+    /// Sets the task damping D_d (r×r, symmetric PSD) over `blend_time` (s). Raises
+    /// `ValueError` for a bad matrix (nothing changes).
+    #[pyo3(signature = (damping, blend_time=0.0))]
+    fn set_task_damping(
+        &mut self,
+        damping: numpy::PyReadonlyArray2<'_, f64>,
+        blend_time: f64,
+    ) -> PyResult<()> {
+        let d = column_major(&damping);
+        self.inner
+            .set_task_damping(&d, blend_time)
+            .map_err(|e| errors::value(format!("set_task_damping: {e}")))
+    }
+
+    /// The torque-output convention of `step_realtime`: `total`, or
+    /// `without_fixed_base_gravity` (for firmware that adds the fixed-base gravity itself,
+    /// as libfranka does).
+    #[getter]
+    fn torque_output(&self) -> &'static str {
+        crate::realtime::torque_output_name(&self.inner)
+    }
+
+    /// The full output of the last step (law parts, base estimate, task error), as
+    /// `StepResult`.
+    fn last_output(&self) -> PyStepResult {
+        let s = self.inner.settings();
+        PyStepResult {
+            output: self.inner.output().clone(),
+            variant: s.variant,
+            estimator: s.estimator,
+            base_pass: self.inner.base_pass(),
+            nullspace_projection: s.nullspace.as_ref().map(|ns| ns.projection),
+            feedforward: s.feedforward,
+        }
     }
 
     /// The commanded torques τ (n,) alone (N·m, N): `step(...).tau` without building the
@@ -650,4 +808,17 @@ impl PyDiagnostics {
             self.inner.status.name()
         )
     }
+}
+
+/// A 2-D array as a column-major vector (the library's matrix setters take that order).
+fn column_major(a: &numpy::PyReadonlyArray2<'_, f64>) -> Vec<f64> {
+    let a = a.as_array();
+    let (rows, cols) = a.dim();
+    let mut out = Vec::with_capacity(rows * cols);
+    for j in 0..cols {
+        for i in 0..rows {
+            out.push(a[(i, j)]);
+        }
+    }
+    out
 }

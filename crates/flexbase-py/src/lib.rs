@@ -8,7 +8,7 @@
 //!
 //! One concept per file: [`model`] (`Model`), [`scenario`] (`Scenario`, loading and
 //! `from_scenario`), [`controller`] (`Controller`, `StepResult`, `Diagnostics`),
-//! [`simulate`] (`simulate`, the run summary), [`check`] (the assumption check),
+//! [`realtime`] (`RealtimeStep`, the real-time step's result), [`simulate`] (`simulate`, the run summary), [`check`] (the assumption check),
 //! [`identify`] (`identify_base`, K_b from a static log; `identify_decay`, D_b from a
 //! ring-down), [`sweep`] (`sweep` and `sweep_merge`: `flexbase sweep` and its merge,
 //! through the CLI's library target),
@@ -20,6 +20,7 @@ pub mod convert;
 pub mod errors;
 pub mod identify;
 pub mod model;
+pub mod realtime;
 pub mod scenario;
 pub mod simulate;
 pub mod sweep;
@@ -49,6 +50,7 @@ fn flexbase_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::PyController>()?;
     m.add_class::<controller::PyStepResult>()?;
     m.add_class::<controller::PyDiagnostics>()?;
+    m.add_class::<realtime::PyRealtimeStep>()?;
     m.add_function(wrap_pyfunction!(model::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::load_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;

@@ -460,12 +460,30 @@ fn the_realtime_api_allocates_nothing_in_any_branch() {
             }
             assert!(c.set_task_stiffness(&[1.0, 2.0, 3.0], 0.0).is_err());
             assert!(c.set_target(&nan, 0.0).is_err());
+            // The graded faults: a bad target (the law on the stored one), a bad rate (the
+            // law on the differenced rate), a bad period; activation, the target at rest
+            // and the firmware's gravity.
+            for i in 0..6 {
+                let r = match i % 3 {
+                    0 => c.step_into(1e-3, still, &[0.0; 3], Some(&nan), None, &mut tau),
+                    1 => c.step_into(1e-3, still, &nan, None, None, &mut tau),
+                    _ => c.step_into(f64::NAN, still, &[0.0; 3], None, None, &mut tau),
+                };
+                seen |= 1 << r.unwrap_err().info.fault_action as u32;
+            }
+            c.activate(still, None).unwrap();
+            c.activate(still, Some(&[0.5, 0.5, 0.5])).unwrap();
+            c.set_target_at_rest(still).unwrap();
+            let _ = c.set_fixed_base_gravity(&[1.0, 2.0, 3.0]);
+            black_box(c.step_into(1e-3, still, &[0.0; 3], None, None, &mut tau).unwrap());
         };
         script();
         let n = count_allocations(&mut script);
         assert_eq!(n, 0, "case {k}: the real-time script allocated {n} times after warm-up");
-        // none, recovering, and hold, ramp, gravity (or zero); the soft base's fall-back.
-        let expected = if k == 1 { 0b10_0001 | 1 << 4 } else { 0b10_1111 };
+        // none, recovering, and hold, ramp, gravity (or zero); target rejected and rate from
+        // position; the soft base's fall-back.
+        let graded = 1 << 6 | 1 << 7;
+        let expected = if k == 1 { 0b10_0001 | 1 << 4 | graded } else { 0b10_1111 | graded };
         let expected = if k == 3 { expected | 1 << 8 } else { expected };
         assert_eq!(seen & expected, expected, "case {k}: branches seen {seen:#b}");
     }

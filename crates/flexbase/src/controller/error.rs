@@ -19,11 +19,34 @@ pub enum ControlError {
         /// Given length.
         got: usize,
     },
-    /// An input contains NaN or infinity (or the target quaternion is not unit).
-    #[error("{input} is not finite (or not a valid target)")]
+    /// An input contains NaN or infinity.
+    #[error("{input} is not finite")]
     NonFiniteInput {
         /// Which input.
         input: &'static str,
+    },
+    /// A pose target whose quaternion `(qw, qx, qy, qz)` is further than
+    /// [`QUATERNION_NORM_TOLERANCE`](super::QUATERNION_NORM_TOLERANCE) from unit norm
+    /// (closer ones are normalised and used).
+    #[error("target: the quaternion's norm is {norm}, not within 1e-3 of 1")]
+    NotUnitQuaternion {
+        /// Its norm.
+        norm: f64,
+    },
+    /// A target that a custom task's potential refuses ([`TaskPotential::target_is_valid`](super::TaskPotential::target_is_valid)).
+    #[error("target: refused by the task's potential")]
+    InvalidTarget,
+    /// [`Controller::set_fixed_base_gravity`](super::Controller::set_fixed_base_gravity) with
+    /// the total output, where nothing is subtracted.
+    #[error("fixed_base_gravity is used only with torque_output = without_fixed_base_gravity")]
+    FixedBaseGravityUnused,
+    /// The period given to [`Controller::step_into`](super::Controller::step_into) is not
+    /// finite and positive: the step ran with the nominal `control_period` (the torque is
+    /// the law's) and reports it.
+    #[error("dt = {dt} s is not a period (must be finite and positive); the nominal control period was used")]
+    InvalidPeriod {
+        /// The period given (s).
+        dt: f64,
     },
     /// The ideal variant needs the true base deflection.
     #[error("the ideal variant needs the true base deflection")]

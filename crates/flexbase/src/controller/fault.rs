@@ -2,9 +2,16 @@
 //! [`super::realtime`]): what is commanded in a cycle without a usable sample, and the
 //! blend back to the law when samples return.
 //!
-//! Inputs: each good cycle's command, gravity compensation `g_m(x̄_b, θ)` and fixed-base
-//! gravity `g_m(0, θ)` (N·m, N; [`Faults::record_good`]); the policy and the period (s) of
-//! a faulty cycle. Outputs: the faulty cycle's command and the [`FaultAction`] taken
+//! Everything here is in the output convention, the torque **sent**
+//! ([`super::TorqueOutput`]): the held command is what was sent, the gravity compensation
+//! is `g_m(x̄_b, θ) − g_fb(θ)` with `g_fb` the fixed-base gravity the firmware adds (zero for
+//! [`super::TorqueOutput::Total`]). A robot that adds its own gravity at its current
+//! posture then keeps doing so through the fault, and the command has no jump when the
+//! posture moved during it.
+//!
+//! Inputs: each good cycle's command as sent, its gravity compensation and the offset
+//! `g_fb` (N·m, N; [`Faults::record_good`]); the policy and the period (s) of a faulty
+//! cycle. Outputs: the faulty cycle's command and the [`FaultAction`] taken
 //! ([`Faults::command`]), and the recovery blend of a good cycle's command
 //! ([`Faults::recover`]). The limits are applied by the caller, after.
 
@@ -15,13 +22,13 @@ use super::realtime::{FaultAction, FaultPolicy};
 pub(super) struct Faults {
     /// Whether a good cycle has happened since construction or reset.
     has_good: bool,
-    /// The last good cycle's command (total, after limits), gravity compensation
-    /// `g_m(x̄, θ)` and fixed-base gravity `g_m(0, θ)` (zeros unless recorded).
-    good_tau: Vec<f64>,
+    /// The last good cycle's command as sent (after limits), its gravity compensation as
+    /// sent, `g_m(x̄, θ) − g_fb(θ)`, and the offset `g_fb(θ)` (zeros for the total output).
+    good_sent: Vec<f64>,
     good_gravity: Vec<f64>,
-    good_fixed_gravity: Vec<f64>,
-    /// The command (total) of the last faulty cycle, the start of the recovery blend.
-    fault_tau: Vec<f64>,
+    good_offset: Vec<f64>,
+    /// The command (as sent) of the last faulty cycle, the start of the recovery blend.
+    fault_sent: Vec<f64>,
     /// Consecutive faulty cycles, and the time spent in the ramp (s).
     fault_cycles: u32,
     ramp_elapsed: f64,
@@ -35,10 +42,10 @@ impl Faults {
     pub(super) fn new(n: usize) -> Self {
         Self {
             has_good: false,
-            good_tau: vec![0.0; n],
+            good_sent: vec![0.0; n],
             good_gravity: vec![0.0; n],
-            good_fixed_gravity: vec![0.0; n],
-            fault_tau: vec![0.0; n],
+            good_offset: vec![0.0; n],
+            fault_sent: vec![0.0; n],
             fault_cycles: 0,
             ramp_elapsed: 0.0,
             recovery_elapsed: 0.0,
@@ -64,15 +71,15 @@ impl Faults {
         self.fault_cycles
     }
 
-    /// The last good cycle's fixed-base gravity `g_m(0, θ)` (N·m, N).
-    pub(super) fn good_fixed_gravity(&self) -> &[f64] {
-        &self.good_fixed_gravity
+    /// The last good cycle's offset `g_fb(θ)` (N·m, N; zeros for the total output).
+    pub(super) fn good_offset(&self) -> &[f64] {
+        &self.good_offset
     }
 
-    /// The recovery blend of a good cycle's command `tau` (in place): from the last fault
-    /// command to the law's over `recovery_time` (s), advanced by `dt` (s). Returns whether
-    /// it changed `tau` (the caller then limits and records it).
-    pub(super) fn recover(&mut self, dt: f64, recovery_time: f64, tau: &mut [f64]) -> bool {
+    /// The recovery blend of a good cycle's command `sent` (in place, as sent): from the
+    /// last fault command to the law's over `recovery_time` (s), advanced by `dt` (s).
+    /// Returns whether it changed `sent` (the caller then limits and records it).
+    pub(super) fn recover(&mut self, dt: f64, recovery_time: f64, sent: &mut [f64]) -> bool {
         if !self.recovering {
             return false;
         }
@@ -86,16 +93,16 @@ impl Faults {
             self.recovering = false;
             return false;
         }
-        for (t, f) in tau.iter_mut().zip(&self.fault_tau) {
+        for (t, f) in sent.iter_mut().zip(&self.fault_sent) {
             *t = (1.0 - s) * f + s * *t;
         }
         true
     }
 
-    /// Records a good cycle: its final command, its gravity compensation and (with
-    /// [`super::TorqueOutput::WithoutFixedBaseGravity`]) its fixed-base gravity.
+    /// Records a good cycle: its final command as sent, its gravity compensation
+    /// `g_m(x̄, θ)` (total) and the offset `g_fb(θ)` of the output convention.
     #[inline]
-    pub(super) fn record_good(&mut self, tau: &[f64], gravity: &[f64], fixed: Option<&[f64]>) {
+    pub(super) fn record_good(&mut self, sent: &[f64], gravity: &[f64], offset: &[f64]) {
         self.has_good = true;
         if self.fault_cycles != 0 {
             self.fault_cycles = 0;
@@ -103,30 +110,45 @@ impl Faults {
         }
         // A loop on equal-length slices, not copy_from_slice: for a few joints a memcpy
         // call costs more (measured: 5,341 against 5,305 instructions per paper step).
-        let n = self.good_tau.len();
-        let (tau, gravity) = (&tau[..n], &gravity[..n]);
-        let (good_tau, good_gravity) = (&mut self.good_tau[..n], &mut self.good_gravity[..n]);
+        let n = self.good_sent.len();
+        let (sent, gravity, offset) = (&sent[..n], &gravity[..n], &offset[..n]);
+        let good_sent = &mut self.good_sent[..n];
+        let good_gravity = &mut self.good_gravity[..n];
+        let good_offset = &mut self.good_offset[..n];
         #[allow(clippy::manual_memcpy)]
         for i in 0..n {
-            good_tau[i] = tau[i];
-            good_gravity[i] = gravity[i];
-        }
-        if let Some(fixed) = fixed {
-            self.good_fixed_gravity.copy_from_slice(fixed);
+            good_sent[i] = sent[i];
+            good_gravity[i] = gravity[i] - offset[i];
+            good_offset[i] = offset[i];
         }
     }
 
-    /// A faulty cycle under `policy`, lasting `dt` (s): the command into `tau` (n; total
-    /// N·m, N) and what was done. Before any good cycle, and under [`FaultPolicy::Zero`],
-    /// the command is zero.
-    pub(super) fn command(&mut self, policy: FaultPolicy, dt: f64, tau: &mut [f64]) -> FaultAction {
+    /// A faulty cycle under `policy`, lasting `dt` (s): the command as sent into `sent` (n;
+    /// N·m, N) and what was done. Under [`FaultPolicy::Zero`] the motor torque is zero
+    /// (sent: `−g_fb`); before any good cycle (and without
+    /// [`super::Controller::activate`]) the command sent is zero: no torque for the total
+    /// output, the firmware's own gravity compensation for the output without it.
+    pub(super) fn command(
+        &mut self,
+        policy: FaultPolicy,
+        dt: f64,
+        sent: &mut [f64],
+    ) -> FaultAction {
         self.fault_cycles = self.fault_cycles.saturating_add(1);
-        let action = match policy {
-            _ if !self.has_good => FaultAction::Zero,
-            FaultPolicy::Zero => FaultAction::Zero,
+        match policy {
+            _ if !self.has_good => {
+                sent.fill(0.0);
+                FaultAction::Zero
+            }
+            FaultPolicy::Zero => {
+                for (s, offset) in sent.iter_mut().zip(&self.good_offset) {
+                    *s = -offset;
+                }
+                FaultAction::Zero
+            }
             FaultPolicy::HoldThenGravity { hold_cycles, ramp_time } => {
                 if self.fault_cycles <= hold_cycles {
-                    tau.copy_from_slice(&self.good_tau);
+                    sent.copy_from_slice(&self.good_sent);
                     FaultAction::Hold
                 } else {
                     self.ramp_elapsed += dt;
@@ -136,7 +158,7 @@ impl Faults {
                         1.0
                     };
                     for ((t, good), gravity) in
-                        tau.iter_mut().zip(&self.good_tau).zip(&self.good_gravity)
+                        sent.iter_mut().zip(&self.good_sent).zip(&self.good_gravity)
                     {
                         *t = (1.0 - s) * good + s * gravity;
                     }
@@ -147,16 +169,13 @@ impl Faults {
                     }
                 }
             }
-        };
-        if action == FaultAction::Zero {
-            tau.fill(0.0);
         }
-        action
     }
 
-    /// After a faulty cycle's command is limited: it is where the recovery blend starts.
-    pub(super) fn end_fault(&mut self, tau: &[f64]) {
-        self.fault_tau.copy_from_slice(tau);
+    /// After a faulty cycle's command is limited (`sent`, as sent): it is where the recovery
+    /// blend starts.
+    pub(super) fn end_fault(&mut self, sent: &[f64]) {
+        self.fault_sent.copy_from_slice(sent);
         self.recovering = true;
         self.recovery_elapsed = 0.0;
     }

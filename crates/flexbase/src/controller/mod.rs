@@ -87,7 +87,9 @@ pub use law::MAX_TASK_DIM;
 pub use nullspace::{NullSpacePotential, NullSpaceProjection};
 pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
-pub use realtime::{FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput};
+pub use realtime::{
+    FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput, QUATERNION_NORM_TOLERANCE,
+};
 pub use settings::{ControllerSettings, TargetFeedforward, Variant};
 pub use stream::{StreamError, StreamSettings, StreamStatus, TargetStream};
 pub use task::{
@@ -239,7 +241,10 @@ pub(super) fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64])
 
 /// A target of `task`'s length, finite, and valid for the task (a unit quaternion within
 /// the task's tolerance).
-pub(crate) fn check_target_for(task: &Task, target: &[f64]) -> Result<(), ControlError> {
+/// Checks a target for `task`. `Ok(true)`: a pose target whose quaternion is within
+/// [`QUATERNION_NORM_TOLERANCE`] of unit norm but not within the task's own 1e-6, to be
+/// normalised before use.
+pub(crate) fn check_target_for(task: &Task, target: &[f64]) -> Result<bool, ControlError> {
     let len = task.target_len();
     if target.len() != len {
         return Err(ControlError::WrongLength {
@@ -248,10 +253,20 @@ pub(crate) fn check_target_for(task: &Task, target: &[f64]) -> Result<(), Contro
             got: target.len(),
         });
     }
-    if target.iter().any(|v| !v.is_finite()) || !task.target_is_valid(target) {
+    if target.iter().any(|v| !v.is_finite()) {
         return Err(ControlError::NonFiniteInput { input: "target" });
     }
-    Ok(())
+    if task.target_is_valid(target) {
+        return Ok(false);
+    }
+    if let Task::Pose(_) = task {
+        let norm = target[3..7].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() <= QUATERNION_NORM_TOLERANCE {
+            return Ok(true);
+        }
+        return Err(ControlError::NotUnitQuaternion { norm });
+    }
+    Err(ControlError::InvalidTarget)
 }
 
 impl Controller {
@@ -421,6 +436,7 @@ impl Controller {
                 base_next: DVector::zeros(m),
                 task_error: DVector::zeros(r),
                 target_near_half_turn: false,
+                target_normalised: false,
                 potential_v0: 0.0,
                 task_potential: 0.0,
                 diagnostics: EstimatorDiagnostics::default(),
@@ -475,14 +491,18 @@ impl Controller {
     /// Forgets the warm-start state (the next cycle starts from 0) and the previous torque
     /// of the rate limit (the next cycle is not rate-limited).
     ///
-    /// Also forgets the fault history, the planar task's winding (its angle error is
-    /// wrapped into (−π, π] again; see [`PlanarPoseTask`]) (the next faulty cycle before a good one commands
-    /// zero torque), the fall-back state and any recovery blend; gain and target blends in
-    /// progress keep going, and the stored target stays.
+    /// Also forgets the fault history (the next faulty cycle before a good one commands
+    /// zero in the output convention; [`Controller::activate`] seeds it instead), the
+    /// planar task's winding (its angle error is wrapped into (−π, π] again; see
+    /// [`PlanarPoseTask`]), the fall-back state, any recovery blend, the rate differenced
+    /// from the angles and a fixed-base gravity given for the next step. Gain and target
+    /// blends in progress are finished: their goals take effect at once. The stored target
+    /// stays. Allocation-free.
     pub fn reset(&mut self) {
         if let Task::Planar(task) = &mut self.task {
             task.angle_center = 0.0;
         }
+        self.finish_blends();
         self.warm.fill(0.0);
         self.limiter.forget();
         self.rt.reset();
@@ -533,20 +553,23 @@ impl Controller {
         let dt = self.settings.control_period;
         self.advance_gain_blends(dt);
         let base = base_deflection.map(|b| b.as_slice());
-        match self.law_step(dt, theta.as_slice(), theta_dot.as_slice(), target, base) {
+        let result = match self.law_step(dt, theta.as_slice(), theta_dot.as_slice(), target, base) {
             Ok(()) => {
                 self.after_good_step(dt);
-                Ok(&self.output)
+                Ok(())
             }
             Err(e) => {
                 self.fault_step(dt, false);
                 Err(e)
             }
-        }
+        };
+        self.rt.has_given_fixed_gravity = false;
+        result.map(|()| &self.output)
     }
 
-    /// The law at one sample into the stored output, with the limits over period `dt` (s).
-    /// On error the output is not meaningful: the caller runs the fault policy.
+    /// The law at one sample into the stored output (before the limits, which the caller
+    /// applies with the recovery blend). On error the output is not meaningful: the caller
+    /// runs the fault policy.
     fn law_step(
         &mut self,
         dt: f64,
@@ -555,7 +578,18 @@ impl Controller {
         target: &[f64],
         base_deflection: Option<&[f64]>,
     ) -> Result<(), ControlError> {
-        self.check_inputs(theta, theta_dot, target, base_deflection)?;
+        let normalise = self.check_inputs(theta, theta_dot, target, base_deflection)?;
+        let mut normalised = [0.0; MAX_TARGET_LEN];
+        let target = if normalise {
+            // A near-unit quaternion (QUATERNION_NORM_TOLERANCE), normalised on the stack.
+            let len = target.len();
+            normalised[..len].copy_from_slice(target);
+            setters::normalize_quaternion(&mut normalised[3..7]);
+            self.output.target_normalised = true;
+            &normalised[..len]
+        } else {
+            target
+        };
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         self.q.as_mut_slice()[m..m + n].copy_from_slice(theta);
         let mut diag = EstimatorDiagnostics::default();
@@ -593,7 +627,6 @@ impl Controller {
             let e = self.output.task_error[2];
             task.angle_center = if e.abs() > std::f64::consts::FRAC_PI_2 { e } else { 0.0 };
         }
-        self.limiter.apply(&self.settings, dt, &mut self.output);
         if self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity {
             self.fixed_base_gravity(theta);
         }
@@ -625,6 +658,12 @@ impl Controller {
     /// `g_m(0, θ)`, the fixed-base arm's gravity torque, into the output (a pass on its own
     /// data, so the law's evaluation is untouched).
     fn fixed_base_gravity(&mut self, theta: &[f64]) {
+        if self.rt.has_given_fixed_gravity {
+            // The firmware's own (Controller::set_fixed_base_gravity).
+            let o = self.output.tau_fixed_base_gravity.as_mut_slice();
+            o.copy_from_slice(&self.rt.given_fixed_gravity);
+            return;
+        }
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let Some(data) = self.rt.fixed_data.as_deref_mut() else { return };
         let q = &mut self.rt.fixed_q;
@@ -643,7 +682,7 @@ impl Controller {
         theta_dot: &[f64],
         target: &[f64],
         base_deflection: Option<&[f64]>,
-    ) -> Result<(), ControlError> {
+    ) -> Result<bool, ControlError> {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         let check = |input: &'static str, v: &[f64], expected: usize| {
             if v.len() != expected {
@@ -656,12 +695,12 @@ impl Controller {
         };
         check("theta", theta, n)?;
         check("theta_dot", theta_dot, n)?;
-        self.check_target(target)?;
+        let normalise = self.check_target(target)?;
         if self.settings.variant == Variant::Ideal {
             let b = base_deflection.ok_or(ControlError::MissingBaseDeflection)?;
             check("base_deflection", b, m)?;
         }
-        Ok(())
+        Ok(normalise)
     }
 
     /// The law at the last evaluation (at `self.x`, with `T(x)` in `x_new`) into the

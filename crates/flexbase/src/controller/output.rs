@@ -62,6 +62,10 @@ pub struct ControlOutput {
     /// unstable equilibrium of the potential). Move the target in smaller steps, or blend it
     /// ([`Controller::set_target`](super::Controller::set_target)). Always false for the planar and position tasks.
     pub target_near_half_turn: bool,
+    /// The pose target's quaternion was within
+    /// [`QUATERNION_NORM_TOLERANCE`](super::QUATERNION_NORM_TOLERANCE) of unit norm but not
+    /// unit, and was normalised for this step.
+    pub target_normalised: bool,
     /// The controller's potential `V_0(x̄, θ) = V_k(x̄) + V_g(x̄, θ) − V_c(x̄, θ)` (J), (15),
     /// minus `V_n(θ)` with a null-space potential.
     pub potential_v0: f64,

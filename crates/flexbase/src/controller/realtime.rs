@@ -18,17 +18,31 @@
 //!
 //! # The fault policy
 //!
-//! A cycle is faulty when its sample cannot be used: a wrong length, NaN or ±∞ in θ, θ̇, the
-//! target or the period, a missing base deflection for the ideal variant, a non-finite law
-//! output, or no sample at all ([`Controller::step_without_sample`], for a lost or stale
-//! one). For a torque-controlled arm without brakes a zero torque drops the arm, so the
-//! default [`FaultPolicy::HoldThenGravity`] holds the last good torque for `hold_cycles`
-//! cycles, then ramps linearly over `ramp_time` to the gravity compensation of the last good
-//! cycle, `g_m(x̄_b, θ)` at its estimate and angles, and holds that. [`FaultPolicy::Zero`]
-//! commands zero torque at once (for robots whose brakes engage). When good samples return,
-//! the command blends from the last fault torque to the law over `recovery_time` (s), so τ
-//! has no jump. Torque rate and magnitude limits apply to the fault torque too (the `Zero`
-//! policy bypasses the rate limit: zero is meant at once).
+//! Faults are graded by what of the sample is still valid:
+//! - a **bad target** (a wrong length, a non-finite value, a quaternion further than
+//!   [`QUATERNION_NORM_TOLERANCE`] from unit) is refused and the stored one kept: the law
+//!   runs on it ([`FaultAction::TargetRejected`]). A quaternion within the tolerance is
+//!   normalised and used ([`StepInfo::target_normalised`]);
+//! - a **bad θ̇** with a good θ runs the law with θ̇ differenced from the angles of the last
+//!   cycles ([`FaultAction::RateFromPosition`]; zero when none is recent): gravity and
+//!   stiffness act at the current θ and the arm stays damped;
+//! - a **bad θ** (a wrong length, NaN or ±∞), a missing base deflection for the ideal
+//!   variant, a non-finite law output, or no sample at all
+//!   ([`Controller::step_without_sample`], for a lost or stale one) leave nothing to run
+//!   the law on: the policy commands.
+//!
+//! For a torque-controlled arm without brakes a zero torque drops the arm, so the default
+//! [`FaultPolicy::HoldThenGravity`] holds the last good command for `hold_cycles` cycles,
+//! then ramps linearly over `ramp_time` to the gravity compensation of the last good cycle,
+//! `g_m(x̄_b, θ)` at its estimate and angles, and holds that. [`FaultPolicy::Zero`]
+//! commands zero motor torque (for robots whose brakes engage). When good samples return,
+//! the command blends from the last fault command to the law over `recovery_time` (s).
+//! All of it is formed in the output convention (below), as sent: a robot that adds its
+//! own gravity goes on adding it at its current posture, and nothing jumps when the arm
+//! moved during the fault. [`Controller::activate`] seeds the policy with the law at the
+//! arm's posture, so a fault in the first cycle holds the arm (before any good cycle and
+//! without it, the command sent is zero). The limits apply to every command, the policy's
+//! too: no transition, fault, recovery or zero, jumps past the rate limit.
 //!
 //! # The continuous fall-back
 //!
@@ -50,8 +64,11 @@
 //! `g(θ)` of its own model) must not get it twice: with
 //! [`TorqueOutput::WithoutFixedBaseGravity`] the step writes `τ − g_m(0, θ)`, the command
 //! minus the arm's gravity torque at zero base deflection (the robot's own term, up to the
-//! difference of its model and ours), so that `firmware g(θ) + τ_out = τ`. Limits apply to
-//! the total τ, the torque the motors produce.
+//! difference of its model and ours), so that `firmware g(θ) + τ_out = τ`; with the
+//! firmware's own vector ([`Controller::set_fixed_base_gravity`]) the two cancel exactly.
+//! The rate limit applies to the torque sent, per command (as libfranka's limiter, which
+//! divides by its fixed 1 ms); the magnitude limit to the motor torque τ
+//! (`limiter.rs`).
 
 use nalgebra::DVector;
 
@@ -113,11 +130,18 @@ pub enum FaultAction {
     Zero = 4,
     /// A good sample after faults: blending from the fault torque back to the law.
     Recovering = 5,
+    /// The target given was unusable (a wrong length, a non-finite value, a quaternion
+    /// further than [`QUATERNION_NORM_TOLERANCE`] from unit): the law ran on the stored one.
+    TargetRejected = 6,
+    /// θ̇ was unusable but θ was good: the law ran with θ̇ differenced from the angles of
+    /// the last cycles (zero when none is recent), so gravity compensation and stiffness act
+    /// at the current θ and the damping goes on.
+    RateFromPosition = 7,
 }
 
 impl FaultAction {
     /// A short snake-case name for reports: `none`, `hold`, `ramp_to_gravity`, `gravity`,
-    /// `zero`, `recovering`.
+    /// `zero`, `recovering`, `target_rejected`, `rate_from_position`.
     pub fn name(&self) -> &'static str {
         match self {
             FaultAction::None => "none",
@@ -126,6 +150,8 @@ impl FaultAction {
             FaultAction::Gravity => "gravity",
             FaultAction::Zero => "zero",
             FaultAction::Recovering => "recovering",
+            FaultAction::TargetRejected => "target_rejected",
+            FaultAction::RateFromPosition => "rate_from_position",
         }
     }
 }
@@ -172,6 +198,9 @@ pub struct StepInfo {
     pub blending: bool,
     /// The pose task's rotation error exceeds 170° ([`super::ControlOutput::target_near_half_turn`]).
     pub target_near_half_turn: bool,
+    /// The given pose target's quaternion was within [`QUATERNION_NORM_TOLERANCE`] of unit
+    /// norm but not unit: it was normalised and used.
+    pub target_normalised: bool,
 }
 
 /// A step whose sample could not be used: why, and what was commanded instead (the torque
@@ -209,6 +238,67 @@ pub(super) struct RealtimeState {
     /// A second data for g_m(0, θ) (only with `WithoutFixedBaseGravity`).
     pub(super) fixed_data: Option<Box<Data>>,
     pub(super) fixed_q: DVector<f64>,
+    /// The firmware's fixed-base gravity for the next step
+    /// ([`Controller::set_fixed_base_gravity`]), when given.
+    pub(super) given_fixed_gravity: Vec<f64>,
+    pub(super) has_given_fixed_gravity: bool,
+    /// A command as sent (n): the fault policy's, or the recovery blend's.
+    pub(super) command: Vec<f64>,
+    /// The rate differenced from the angles, for a cycle whose θ̇ is unusable.
+    pub(super) rate: RateFromPosition,
+}
+
+/// θ̇ differenced from the angles of the last cycles with usable ones: what the law damps
+/// with when a cycle's θ̇ is unusable but its θ is good ([`FaultAction::RateFromPosition`]).
+#[derive(Clone, Debug)]
+pub(super) struct RateFromPosition {
+    /// The last usable angles (rad, m) and the time since them (s).
+    last: Vec<f64>,
+    elapsed: f64,
+    has_last: bool,
+    /// The differenced rate (rad/s, m/s), written by [`RateFromPosition::estimate`].
+    pub(super) estimate: Vec<f64>,
+}
+
+/// Angles older than this (s) are not differenced: the rate is taken as zero instead (the
+/// law then keeps stiffness and gravity and only the damping is lost).
+const RATE_FROM_POSITION_MAX_AGE: f64 = 0.05;
+
+impl RateFromPosition {
+    fn new(n: usize) -> Self {
+        Self { last: vec![0.0; n], elapsed: 0.0, has_last: false, estimate: vec![0.0; n] }
+    }
+
+    /// A cycle of `dt` (s) passed; `theta` (when usable) becomes the last angles.
+    #[inline]
+    fn advance(&mut self, dt: f64, theta: Option<&[f64]>) {
+        match theta {
+            Some(theta) => {
+                self.last.copy_from_slice(theta);
+                self.elapsed = 0.0;
+                self.has_last = true;
+            }
+            None => self.elapsed += dt,
+        }
+    }
+
+    /// `(θ − θ_last) / (elapsed + dt)` into [`RateFromPosition::estimate`], or zeros without
+    /// recent angles.
+    fn estimate(&mut self, dt: f64, theta: &[f64]) {
+        let span = self.elapsed + dt;
+        if self.has_last && span > 0.0 && span <= RATE_FROM_POSITION_MAX_AGE {
+            for ((e, t), l) in self.estimate.iter_mut().zip(theta).zip(&self.last) {
+                *e = (t - l) / span;
+            }
+        } else {
+            self.estimate.fill(0.0);
+        }
+    }
+
+    fn reset(&mut self) {
+        self.has_last = false;
+        self.elapsed = 0.0;
+    }
 }
 
 impl RealtimeState {
@@ -234,6 +324,10 @@ impl RealtimeState {
             fallback: super::fallback::Fallback::new(m),
             fixed_data: fixed.map(Box::new),
             fixed_q: DVector::zeros(nv),
+            given_fixed_gravity: vec![0.0; n],
+            has_given_fixed_gravity: false,
+            command: vec![0.0; n],
+            rate: RateFromPosition::new(n),
         }
     }
 
@@ -245,30 +339,57 @@ impl RealtimeState {
         self.stiffness_blend.active || self.damping_blend.active || self.nullspace_blend.active
     }
 
-    /// Forgets faults, fall-back and recovery (blends keep going).
+    /// Forgets faults, fall-back, recovery, the differenced rate and a given fixed-base
+    /// gravity (the blends are finished by the caller).
     pub(super) fn reset(&mut self) {
         self.faults.reset();
         self.fallback.reset();
+        self.rate.reset();
+        self.has_given_fixed_gravity = false;
     }
 }
+
+/// What a cycle's sample allows ([`Controller::step_into`]): the law on all of it, the law
+/// with a part replaced (a graded fault), or nothing (the fault policy).
+enum Graded {
+    /// The law ran on the sample as given.
+    Good,
+    /// The law ran, with the stored target or with θ̇ differenced from θ: the error and
+    /// what was done.
+    Degraded(ControlError, FaultAction),
+}
+
+/// Pose targets whose quaternion norm is within this of 1 are normalised and used
+/// ([`StepInfo::target_normalised`]): a quaternion typed to 4 decimals is off by up to about
+/// 1e-4. Beyond it the target is refused ([`ControlError::NotUnitQuaternion`]). The law's
+/// own check is 1e-6 (the pose task); normalising changes no direction.
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
 impl Controller {
     /// The real-time control step: the law at the sample (θ in rad or m, θ̇ in rad/s or
     /// m/s, one entry per arm joint) written into `tau_out` (n; N·m, N) in the
     /// [`TorqueOutput`] convention of the settings. `dt` (s) is the actual period since the
-    /// last step; it drives the torque rate limit and the blends, and a `dt` above
+    /// last step; it drives the blends and the fault policy's timing, and a `dt` above
     /// `overrun_factor · control_period` is reported as an overrun ([`StepInfo::overrun`])
-    /// and capped there. `target` (task coordinates, as [`Controller::step`]) replaces the
-    /// stored target and ends a target blend; `None` uses the stored one (see
-    /// [`Controller::set_target`]). `base_deflection` (m, rad) is read only by the ideal
-    /// variant. The full output stays readable with [`Controller::output`].
+    /// and capped there (a `dt` that is not finite and positive is an overrun too, runs with
+    /// the nominal period, and is reported as [`ControlError::InvalidPeriod`]) (the rate limit is per command, [`ControllerSettings::torque_rate_limits`](super::ControllerSettings::torque_rate_limits)). `target`
+    /// (task coordinates, as [`Controller::step`]) replaces the stored target and ends a
+    /// target blend; `None` uses the stored one (see [`Controller::set_target`]).
+    /// `base_deflection` (m, rad) is read only by the ideal variant. The full output stays
+    /// readable with [`Controller::output`].
+    ///
+    /// Faults are graded by what is still valid: a bad `target` keeps the stored one and
+    /// the law runs ([`FaultAction::TargetRejected`]); a bad θ̇ with good θ runs the law with
+    /// θ̇ differenced from θ ([`FaultAction::RateFromPosition`]); a bad θ (or base
+    /// deflection, or a non-finite result) runs the fault policy.
     ///
     /// Allocation-free and panic-free; the cost is bounded by the iteration cap.
     ///
     /// # Errors
-    /// A sample that cannot be used ([`StepError`]): `tau_out` then holds what the fault
-    /// policy commands (never NaN), and the error carries the [`StepInfo`]. Only a `tau_out`
-    /// of the wrong length (a caller bug) leaves it unwritten.
+    /// A sample that was not fully usable ([`StepError`]): `tau_out` then holds what was
+    /// commanded (the graded law's torque or the fault policy's; never NaN), and the error
+    /// carries the [`StepInfo`]. Only a `tau_out` of the wrong length (a caller bug) leaves
+    /// it unwritten.
     pub fn step_into(
         &mut self,
         dt: f64,
@@ -279,21 +400,38 @@ impl Controller {
         tau_out: &mut [f64],
     ) -> Result<StepInfo, StepError> {
         self.check_tau_out(tau_out)?;
+        let period_ok = dt.is_finite() && dt > 0.0;
+        let given_dt = dt;
         let (dt, overrun) = self.effective_period(dt);
         let result = self.sample_step(dt, theta, theta_dot, target, base_deflection);
-        let info = match result {
-            Ok(()) => {
+        let n = self.model.arm_dof();
+        let theta_usable = theta.len() == n && theta.iter().all(|t| t.is_finite());
+        self.rt.rate.advance(dt, theta_usable.then_some(theta));
+        let outcome = match result {
+            Ok(graded) => {
                 self.after_good_step(dt);
-                self.good_step_info(overrun)
+                let mut info = self.good_step_info(overrun);
+                match graded {
+                    // A period that is no period: the law ran with the nominal one, and
+                    // the caller hears of it.
+                    Graded::Good if !period_ok => {
+                        Err(StepError { error: ControlError::InvalidPeriod { dt: given_dt }, info })
+                    }
+                    Graded::Good => Ok(info),
+                    Graded::Degraded(error, action) => {
+                        info.fault_action = action;
+                        Err(StepError { error, info })
+                    }
+                }
             }
             Err(error) => {
                 let info = self.fault_step(dt, overrun);
-                self.write_command(tau_out);
-                return Err(StepError { error, info });
+                Err(StepError { error, info })
             }
         };
+        self.rt.has_given_fixed_gravity = false;
         self.write_command(tau_out);
-        Ok(info)
+        outcome
     }
 
     /// `tau_out` must hold n values (a caller bug otherwise, reported without a step).
@@ -322,8 +460,111 @@ impl Controller {
         self.check_tau_out(tau_out)?;
         let (dt, overrun) = self.effective_period(dt);
         let info = self.fault_step(dt, overrun);
+        self.rt.rate.advance(dt, None);
+        self.rt.has_given_fixed_gravity = false;
         self.write_command(tau_out);
         Err(StepError { error: ControlError::NoSample, info })
+    }
+
+    /// Takes over the arm at angles `theta` (rad, m; n): the point a real-time loop starts
+    /// from (ros2_control's `on_activate`, the first cycle of a libfranka callback).
+    /// Allocation-free. It
+    /// - forgets the dynamic state ([`Controller::reset`]);
+    /// - without a stored target, stores the one that holds the arm where it is at rest
+    ///   ([`Controller::set_target_at_rest`]);
+    /// - evaluates the law at `theta` at rest and records it as the last good cycle, so
+    ///   that a fault in the very next cycle holds that torque and then ramps to the gravity
+    ///   compensation at `theta` (without it, a fault before any good cycle commands zero);
+    /// - takes `previous_command` (n, in the output convention; `None`: zeros, what
+    ///   libfranka's torque control starts from) as the last command sent, so the first
+    ///   command obeys the rate limit.
+    ///
+    /// # Errors
+    /// A wrong length or non-finite `theta` or `previous_command`, no target and none can be
+    /// found, or a non-finite law; the controller is then reset and nothing is recorded.
+    pub fn activate(
+        &mut self,
+        theta: &[f64],
+        previous_command: Option<&[f64]>,
+    ) -> Result<(), ControlError> {
+        let n = self.model.arm_dof();
+        let check = |input: &'static str, v: &[f64]| {
+            if v.len() != n {
+                return Err(ControlError::WrongLength { input, expected: n, got: v.len() });
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ControlError::NonFiniteInput { input });
+            }
+            Ok(())
+        };
+        check("theta", theta)?;
+        if let Some(p) = previous_command {
+            check("previous_command", p)?;
+        }
+        self.reset();
+        if !self.rt.has_target {
+            self.set_target_at_rest(theta)?;
+        }
+        let dt = self.settings.control_period;
+        // At rest: θ̇ = 0.
+        self.rt.rate.estimate.fill(0.0);
+        let zeros = std::mem::take(&mut self.rt.rate.estimate);
+        let target = std::mem::take(&mut self.rt.target);
+        let result = self.law_step(dt, theta, &zeros, &target, None);
+        self.rt.target = target;
+        self.rt.rate.estimate = zeros;
+        if let Err(e) = result {
+            self.reset();
+            return Err(e);
+        }
+        // The law's command at rest, within the magnitude limit, is the good cycle a fault
+        // holds; the rate limit starts from what the robot was sent.
+        self.limiter.forget();
+        self.limiter.apply(&self.settings, &mut self.output);
+        let o = &self.output;
+        self.rt.faults.record_good(
+            self.limiter.sent(),
+            o.tau_gravity.as_slice(),
+            o.tau_fixed_base_gravity.as_slice(),
+        );
+        match previous_command {
+            Some(p) => self.limiter.seed(p),
+            None => {
+                self.rt.command.fill(0.0);
+                let rt = &self.rt;
+                self.limiter.seed(&rt.command);
+            }
+        }
+        self.rt.rate.advance(dt, Some(theta));
+        Ok(())
+    }
+
+    /// The firmware's own fixed-base gravity `g_fb(θ)` (n; N·m, N) for the next step, in
+    /// place of the controller's `g_m(0, θ)`: with
+    /// [`TorqueOutput::WithoutFixedBaseGravity`] the step then writes `τ − g_fb`, and the
+    /// robot, adding `g_fb`, produces exactly `τ` (libfranka: `Model::gravity` of the
+    /// same robot state). Used by the next [`Controller::step_into`] or
+    /// [`Controller::step_without_sample`] only. Allocation-free.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite entry (`fixed_base_gravity`), or
+    /// [`ControlError::FixedBaseGravityUnused`] with the total output (nothing is subtracted
+    /// there); nothing is stored then.
+    pub fn set_fixed_base_gravity(&mut self, gravity: &[f64]) -> Result<(), ControlError> {
+        let n = self.model.arm_dof();
+        if gravity.len() != n {
+            let (expected, got) = (n, gravity.len());
+            return Err(ControlError::WrongLength { input: "fixed_base_gravity", expected, got });
+        }
+        if gravity.iter().any(|g| !g.is_finite()) {
+            return Err(ControlError::NonFiniteInput { input: "fixed_base_gravity" });
+        }
+        if self.settings.torque_output != TorqueOutput::WithoutFixedBaseGravity {
+            return Err(ControlError::FixedBaseGravityUnused);
+        }
+        self.rt.given_fixed_gravity.copy_from_slice(gravity);
+        self.rt.has_given_fixed_gravity = true;
+        Ok(())
     }
 
     /// The period the limits and blends use, and whether `dt` overran: a `dt` that is not
@@ -342,7 +583,9 @@ impl Controller {
     }
 
     /// A target of the task's length, finite, and valid for the task (a unit quaternion).
-    pub(super) fn check_target(&self, target: &[f64]) -> Result<(), ControlError> {
+    /// `Ok(true)`: a pose target whose quaternion norm is within
+    /// [`QUATERNION_NORM_TOLERANCE`] of 1 but not within the law's 1e-6, to be normalised.
+    pub(super) fn check_target(&self, target: &[f64]) -> Result<bool, ControlError> {
         super::check_target_for(&self.task, target)
     }
 
@@ -351,15 +594,19 @@ impl Controller {
     fn resolve_target(&mut self, dt: f64, target: Option<&[f64]>) -> Result<(), ControlError> {
         match target {
             Some(t) => {
-                self.check_target(t)?;
+                let normalise = self.check_target(t)?;
                 self.rt.target.copy_from_slice(t);
+                if normalise {
+                    normalize_quaternion(&mut self.rt.target[3..7]);
+                }
+                self.output.target_normalised = normalise;
                 self.rt.has_target = true;
                 self.rt.target_blend.active = false;
                 if let Some(stream) = self.stream.as_deref_mut() {
                     // An explicit target while streaming: the stream's reference restarts
                     // at rest there (so a later step without a target does not jump back),
                     // and its rates no longer apply.
-                    stream.start_at(t);
+                    stream.start_at(&self.rt.target);
                     self.target_rate.fill(0.0);
                     self.target_acceleration.fill(0.0);
                 }
@@ -396,8 +643,9 @@ impl Controller {
         Ok(())
     }
 
-    /// The law at a sample, into the stored output (τ after limits). On error nothing of
-    /// the output is meaningful; the caller runs the fault policy.
+    /// The law at a sample, into the stored output (τ before limits), graded: a bad target
+    /// falls back to the stored one, a bad θ̇ with good θ to the rate differenced from θ.
+    /// On error nothing of the output is meaningful; the caller runs the fault policy.
     fn sample_step(
         &mut self,
         dt: f64,
@@ -405,30 +653,74 @@ impl Controller {
         theta_dot: &[f64],
         target: Option<&[f64]>,
         base_deflection: Option<&[f64]>,
-    ) -> Result<(), ControlError> {
+    ) -> Result<Graded, ControlError> {
         self.advance_gain_blends(dt);
-        self.resolve_target(dt, target)?;
-        // The stored target is moved out for the law's borrow and put back.
+        self.output.target_normalised = false;
+        let mut graded = Graded::Good;
+        if let Err(e) = self.resolve_target(dt, target) {
+            // A given target that cannot be used: keep the stored one, if any.
+            if target.is_none() || !self.rt.has_target {
+                return Err(e);
+            }
+            graded = Graded::Degraded(e, FaultAction::TargetRejected);
+            if self.rt.target_blend.active {
+                self.resolve_target(dt, None)?;
+            }
+        }
+        let n = self.model.arm_dof();
+        let theta_ok = theta.len() == n && theta.iter().all(|t| t.is_finite());
+        let rate_ok = theta_dot.len() == n && theta_dot.iter().all(|t| t.is_finite());
+        // The stored target (and a differenced rate) are moved out for the law's borrow and
+        // put back.
         let target = std::mem::take(&mut self.rt.target);
-        let result = self.law_step(dt, theta, theta_dot, &target, base_deflection);
+        let result = if theta_ok && !rate_ok {
+            let error = if theta_dot.len() != n {
+                ControlError::WrongLength { input: "theta_dot", expected: n, got: theta_dot.len() }
+            } else {
+                ControlError::NonFiniteInput { input: "theta_dot" }
+            };
+            if matches!(graded, Graded::Good) {
+                graded = Graded::Degraded(error, FaultAction::RateFromPosition);
+            }
+            self.rt.rate.estimate(dt, theta);
+            let rate = std::mem::take(&mut self.rt.rate.estimate);
+            let result = self.law_step(dt, theta, &rate, &target, base_deflection);
+            self.rt.rate.estimate = rate;
+            result
+        } else {
+            self.law_step(dt, theta, theta_dot, &target, base_deflection)
+        };
         self.rt.target = target;
-        result
+        result.map(|()| graded)
     }
 
-    /// After a good law step: the recovery blend and the record of the good cycle.
+    /// After a good law step: the recovery blend, the limits and the record of the good
+    /// cycle.
     #[inline]
     pub(super) fn after_good_step(&mut self, dt: f64) {
         let faults = &mut self.rt.faults;
         if faults.recovering() {
-            let recovery = self.settings.recovery_time;
-            if faults.recover(dt, recovery, self.output.tau.as_mut_slice()) {
-                self.limiter.apply_magnitude(&self.settings, &mut self.output);
+            // The blend is formed as sent: from the last fault command to the law's.
+            let o = &self.output;
+            let command = &mut self.rt.command;
+            for i in 0..command.len() {
+                command[i] = o.tau[i] - o.tau_fixed_base_gravity[i];
             }
+            let recovery = self.settings.recovery_time;
+            if faults.recover(dt, recovery, command) {
+                self.limiter.apply_sent(&self.settings, &self.rt.command, &mut self.output);
+            } else {
+                self.limiter.apply(&self.settings, &mut self.output);
+            }
+        } else {
+            self.limiter.apply(&self.settings, &mut self.output);
         }
         let o = &self.output;
-        let fixed = (self.settings.torque_output == TorqueOutput::WithoutFixedBaseGravity)
-            .then(|| o.tau_fixed_base_gravity.as_slice());
-        faults.record_good(o.tau.as_slice(), o.tau_gravity.as_slice(), fixed);
+        self.rt.faults.record_good(
+            self.limiter.sent(),
+            o.tau_gravity.as_slice(),
+            o.tau_fixed_base_gravity.as_slice(),
+        );
     }
 
     /// What a good step did (after [`Controller::after_good_step`]).
@@ -450,11 +742,13 @@ impl Controller {
             in_fallback: self.rt.fallback.active(),
             blending: self.rt.blending(),
             target_near_half_turn: self.output.target_near_half_turn,
+            target_normalised: self.output.target_normalised,
         }
     }
 
-    /// A faulty cycle: the policy's command ([`super::fault::Faults::command`]; total) into
-    /// the output, limited, the law's parts zeroed.
+    /// A faulty cycle: the policy's command ([`super::fault::Faults::command`], as sent)
+    /// limited into the output (`tau` is it plus the last good offset), the law's parts
+    /// zeroed.
     pub(super) fn fault_step(&mut self, dt: f64, overrun: bool) -> StepInfo {
         let rt = &mut self.rt;
         let o = &mut self.output;
@@ -465,21 +759,20 @@ impl Controller {
         o.tau_nullspace_projection.fill(0.0);
         o.nullspace_regularised = false;
         o.tau_feedforward.fill(0.0);
-        o.tau_fixed_base_gravity.copy_from_slice(rt.faults.good_fixed_gravity());
-        o.diagnostics = Default::default();
-        let action = rt.faults.command(self.settings.fault_policy, dt, o.tau.as_mut_slice());
-        if action == FaultAction::Zero {
-            // Zero at once: past the rate limit.
-            o.tau_fixed_base_gravity.fill(0.0);
-            o.saturated = false;
-            o.torque_limited.fill(false);
-            o.rate_limited.fill(false);
-            self.limiter.record(&o.tau);
+        o.target_normalised = false;
+        o.target_near_half_turn = false;
+        // The robot adds its own gravity at its current posture; the last good one is the
+        // best this cycle knows (or the firmware's, when given).
+        if rt.has_given_fixed_gravity {
+            o.tau_fixed_base_gravity.as_mut_slice().copy_from_slice(&rt.given_fixed_gravity);
         } else {
-            self.limiter.apply(&self.settings, dt, &mut self.output);
+            o.tau_fixed_base_gravity.as_mut_slice().copy_from_slice(rt.faults.good_offset());
         }
+        o.diagnostics = Default::default();
+        let action = rt.faults.command(self.settings.fault_policy, dt, &mut rt.command);
+        self.limiter.apply_sent(&self.settings, &self.rt.command, &mut self.output);
         let rt = &mut self.rt;
-        rt.faults.end_fault(self.output.tau.as_slice());
+        rt.faults.end_fault(self.limiter.sent());
         StepInfo {
             fault_action: action,
             fault_cycles: rt.faults.fault_cycles(),
@@ -492,17 +785,13 @@ impl Controller {
             in_fallback: rt.fallback.active(),
             blending: rt.blending(),
             target_near_half_turn: false,
+            target_normalised: false,
         }
     }
 
-    /// `tau_out = τ` or `τ − g_m(0, θ)` per [`TorqueOutput`].
+    /// `tau_out` = the command sent: `τ` or `τ − g_fb` per [`TorqueOutput`], after the
+    /// limits ([`super::limiter::Limiter::sent`]).
     fn write_command(&self, tau_out: &mut [f64]) {
-        let o = &self.output;
-        for i in 0..tau_out.len() {
-            tau_out[i] = match self.settings.torque_output {
-                TorqueOutput::Total => o.tau[i],
-                TorqueOutput::WithoutFixedBaseGravity => o.tau[i] - o.tau_fixed_base_gravity[i],
-            };
-        }
+        tau_out.copy_from_slice(self.limiter.sent());
     }
 }

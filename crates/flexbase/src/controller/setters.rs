@@ -87,18 +87,29 @@ impl Controller {
     /// target); `blend_time = 0`, or no stored target yet, sets it at once. Allocation-free.
     ///
     /// # Errors
-    /// A wrong length, a non-finite value or a non-unit quaternion (`target`), a blend
+    /// A wrong length, a non-finite value or a quaternion further than
+    /// [`QUATERNION_NORM_TOLERANCE`](super::QUATERNION_NORM_TOLERANCE) from unit (`target`;
+    /// closer ones are normalised), a blend
     /// time that is not finite and non-negative (`blend_time`), or a target stream attached
     /// ([`ControlError::Streaming`]: the stream owns the target); nothing is changed then.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> Result<(), ControlError> {
         if self.stream.is_some() {
             return Err(ControlError::Streaming);
         }
-        self.check_target(target)?;
+        let normalise = self.check_target(target)?;
         let len = target.len();
         if !(blend_time.is_finite() && blend_time >= 0.0) {
             return Err(ControlError::NonFiniteInput { input: "blend_time" });
         }
+        let mut normalised = [0.0; super::MAX_TARGET_LEN];
+        let target = if normalise {
+            // A near-unit quaternion (QUATERNION_NORM_TOLERANCE), normalised.
+            normalised[..len].copy_from_slice(target);
+            normalize_quaternion(&mut normalised[3..7]);
+            &normalised[..len]
+        } else {
+            target
+        };
         if !self.rt.has_target || blend_time == 0.0 {
             self.rt.target.copy_from_slice(target);
             self.rt.has_target = true;
@@ -404,6 +415,88 @@ impl Controller {
             Task::Custom(t) => Err(ControllerConfigError::CustomTaskGains { task: t.name() }),
             _ => Ok(()),
         }
+    }
+
+    /// Ends every gain and target blend at its goal ([`Controller::reset`]).
+    pub(super) fn finish_blends(&mut self) {
+        if self.rt.gain_blending() {
+            self.advance_active_gain_blends(f64::INFINITY);
+        }
+        if self.rt.target_blend.active {
+            let s = self.rt.target_blend.advance(f64::INFINITY);
+            let rt = &mut self.rt;
+            rt.target_blend.mix(s, &mut rt.target);
+            if let Task::Pose(_) = self.task {
+                normalize_quaternion(&mut self.rt.target[3..7]);
+            }
+        }
+    }
+
+    /// Stores the target that holds the arm where it is at rest at angles `theta` (rad, m;
+    /// n): the tool pose at the estimated deflection, `t = f(x̄_b(θ, t), θ)`, iterated to its
+    /// fixed point (with zero task error the estimate is the sag under gravity alone; the
+    /// map contracts as the estimate does, and 50 passes reach rounding for any base the
+    /// estimate handles). [`Controller::target_at`] is the pose at zero deflection instead,
+    /// which on a mobile base is off by the sag (about 1 cm). Allocation-free; forgets the
+    /// dynamic state ([`Controller::reset`]) afterwards, as the passes run the law.
+    ///
+    /// # Errors
+    /// A wrong length or non-finite `theta`, a target stream attached
+    /// ([`ControlError::Streaming`]), or a non-finite law; the stored target is then
+    /// unchanged.
+    pub fn set_target_at_rest(&mut self, theta: &[f64]) -> Result<(), ControlError> {
+        if self.stream.is_some() {
+            return Err(ControlError::Streaming);
+        }
+        let (m, n) = (self.model.base_dof(), self.model.arm_dof());
+        if theta.len() != n {
+            return Err(ControlError::WrongLength {
+                input: "theta",
+                expected: n,
+                got: theta.len(),
+            });
+        }
+        if theta.iter().any(|t| !t.is_finite()) {
+            return Err(ControlError::NonFiniteInput { input: "theta" });
+        }
+        let len = self.task.target_len();
+        let mut target = [0.0; super::MAX_TARGET_LEN];
+        let mut next = [0.0; super::MAX_TARGET_LEN];
+        // The pose at zero deflection starts the iteration.
+        self.q.fill(0.0);
+        self.q.as_mut_slice()[m..m + n].copy_from_slice(theta);
+        crate::forward_kinematics(&self.model, &mut self.data, &self.q);
+        self.task.target_at(&self.data, &mut target[..len]);
+        // At rest: θ̇ = 0 (the differenced-rate scratch, zeroed and moved out for the law).
+        self.rt.rate.estimate.fill(0.0);
+        let zeros = std::mem::take(&mut self.rt.rate.estimate);
+        let dt = self.settings.control_period;
+        let mut result = Ok(());
+        for _ in 0..50 {
+            if let Err(e) = self.law_step(dt, theta, &zeros, &target[..len], None) {
+                result = Err(e);
+                break;
+            }
+            self.q.as_mut_slice()[..m].copy_from_slice(self.output.base_estimate.as_slice());
+            self.q.as_mut_slice()[m..m + n].copy_from_slice(theta);
+            crate::forward_kinematics(&self.model, &mut self.data, &self.q);
+            self.task.target_at(&self.data, &mut next[..len]);
+            let done = target[..len]
+                .iter()
+                .zip(&next[..len])
+                .all(|(a, b)| (a - b).abs() <= 1e-15 * (1.0 + a.abs()));
+            target[..len].copy_from_slice(&next[..len]);
+            if done {
+                break;
+            }
+        }
+        self.rt.rate.estimate = zeros;
+        self.reset();
+        result?;
+        self.rt.target[..len].copy_from_slice(&target[..len]);
+        self.rt.has_target = true;
+        self.rt.target_blend.active = false;
+        Ok(())
     }
 
     /// Advances the gain blends by `dt` and writes the blended gains into the task and the

@@ -104,11 +104,13 @@ pub struct ControllerSettings {
     /// `tau_damping` stay unsaturated, so their sum is the unsaturated command.
     pub torque_limits: Option<Vec<f64>>,
     /// Optional per-joint torque rate limits (N·m/s, N/s; one entry per arm joint, finite
-    /// and positive): a step changes `τ_i` by at most `rate_i · dt` from the previous
-    /// output, with `dt` the period of [`Controller::step_into`](super::Controller::step_into) (capped at
-    /// `overrun_factor · control_period`) or `control_period` for [`Controller::step`](super::Controller::step). Applied before the magnitude limit. The first step after
-    /// [`Controller::new`](super::Controller::new) or [`Controller::reset`](super::Controller::reset) has no previous output and is not
-    /// rate-limited; after a failed step the previous output is the fault policy's torque.
+    /// and positive): each command **sent** (in the [`TorqueOutput`] convention) differs from
+    /// the previous one by at most `rate_i · control_period`, whatever the measured period,
+    /// as libfranka's `limitRate` measures it (its `kMaxTorqueRate` is 1000 N·m/s per 1 ms
+    /// command). Applied after the magnitude limit, to every command: the law's, the fault
+    /// policy's (zero included) and the recovery blend's. The first step after
+    /// [`Controller::new`](super::Controller::new) or [`Controller::reset`](super::Controller::reset) has no previous command and is not
+    /// rate-limited; [`Controller::activate`](super::Controller::activate) gives it one.
     pub torque_rate_limits: Option<Vec<f64>>,
     /// The control period (s) the rate limit assumes between two calls of
     /// [`Controller::step`](super::Controller::step); finite and positive, default 10⁻³ s (1 kHz). Rate limits are a

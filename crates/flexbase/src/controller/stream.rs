@@ -166,12 +166,24 @@ impl TargetStream {
     /// # Errors
     /// A non-finite timestamp, a timestamp not later than the last sample's
     /// ([`StreamError::OutOfOrder`], counted), or a target of the wrong length, non-finite
-    /// or with a non-unit quaternion; the mailbox keeps the previous sample.
+    /// or with a quaternion further than
+    /// [`QUATERNION_NORM_TOLERANCE`](super::QUATERNION_NORM_TOLERANCE) from unit (closer
+    /// ones are normalised); the mailbox keeps the previous sample.
     pub fn send(&self, time: f64, target: &[f64]) -> Result<(), StreamError> {
         if !time.is_finite() {
             return Err(StreamError::BadTime(time));
         }
-        super::check_target_for(&self.task, target).map_err(StreamError::BadTarget)?;
+        let normalise =
+            super::check_target_for(&self.task, target).map_err(StreamError::BadTarget)?;
+        let mut normalised = [0.0; super::MAX_TARGET_LEN];
+        let target = if normalise {
+            // A near-unit quaternion (QUATERNION_NORM_TOLERANCE), normalised.
+            normalised[..target.len()].copy_from_slice(target);
+            super::setters::normalize_quaternion(&mut normalised[3..7]);
+            &normalised[..target.len()]
+        } else {
+            target
+        };
         let m = &self.mailbox;
         // Take the lock: even → odd (another sender holding it: spin, it is a few stores).
         let mut s = m.sequence.load(Ordering::Relaxed);

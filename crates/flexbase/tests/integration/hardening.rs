@@ -119,8 +119,9 @@ fn rate_limits_bound_the_change_per_period_from_the_previous_output() {
     for i in 0..3 {
         assert!((o.tau[i] - held[i]).abs() <= rate * period * (1.0 + 1e-12));
     }
-    // With the zero policy the failed step's output was zero, and the command ramps up
-    // from zero.
+    // The zero policy obeys the rate limit too (libfranka refuses a jump to zero as it
+    // refuses any other): the failed steps ramp the command down to zero, and good ones
+    // ramp it up from there.
     let mut c = controller(ControllerSettings {
         torque_rate_limits: Some(vec![rate; 3]),
         control_period: period,
@@ -128,8 +129,17 @@ fn rate_limits_bound_the_change_per_period_from_the_previous_output() {
         ..Default::default()
     })
     .unwrap();
-    c.step(&theta, &zero, &target, None).unwrap();
-    assert!(c.step(&nan, &zero, &target, None).is_err());
+    let mut previous = c.step(&theta, &zero, &target, None).unwrap().tau.clone();
+    let cycles = (previous.amax() / (rate * period)).ceil() as usize;
+    for k in 0..=cycles {
+        assert!(c.step(&nan, &zero, &target, None).is_err());
+        let tau = c.output().tau.clone();
+        for i in 0..3 {
+            assert!((tau[i] - previous[i]).abs() <= rate * period * (1.0 + 1e-12), "cycle {k}");
+            assert!(tau[i].abs() <= previous[i].abs(), "cycle {k}: towards zero");
+        }
+        previous = tau;
+    }
     assert!(c.output().tau.iter().all(|t| *t == 0.0));
     let o = c.step(&theta, &zero, &target, None).unwrap();
     assert!(o.tau.iter().all(|t| t.abs() <= rate * period * (1.0 + 1e-12)));

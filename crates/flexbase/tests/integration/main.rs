@@ -6,6 +6,7 @@ mod controller;
 mod custom_task;
 mod fuzz_targets;
 mod golden;
+mod graded_faults;
 mod hardening;
 mod identify;
 mod identities;

@@ -192,7 +192,7 @@ fn the_zero_policy_and_a_fault_before_any_good_cycle_command_zero() {
 }
 
 #[test]
-fn an_overrun_is_reported_and_the_rate_limit_uses_the_capped_period() {
+fn an_overrun_is_reported_and_the_rate_limit_is_per_command() {
     let rate = 100.0;
     let mut c = paper(ControllerSettings {
         torque_rate_limits: Some(vec![rate; 3]),
@@ -204,12 +204,23 @@ fn an_overrun_is_reported_and_the_rate_limit_uses_the_capped_period() {
     let mut tau = [0.0; 3];
     c.step_into(DT, theta.as_slice(), &[0.0; 3], Some(&target), None, &mut tau).unwrap();
     target[0] += 0.3;
+    // As libfranka's limiter: per command of one control period, whatever the measured dt
+    // (a late command may not jump further than an on-time one).
     for (dt, overrun, allowed) in
-        [(2e-3, false, 2e-3), (0.1, true, 2.5e-3), (f64::NAN, true, 1e-3), (-1.0, true, 1e-3)]
+        [(2e-3, false, 1e-3), (0.1, true, 1e-3), (f64::NAN, true, 1e-3), (-1.0, true, 1e-3)]
     {
         let before = tau;
-        let info =
-            c.step_into(dt, theta.as_slice(), &[0.0; 3], Some(&target), None, &mut tau).unwrap();
+        let info = match c.step_into(dt, theta.as_slice(), &[0.0; 3], Some(&target), None, &mut tau)
+        {
+            Ok(info) => info,
+            // Not a period: the law ran with the nominal one and says so.
+            Err(e) => {
+                assert!(dt.is_nan() || dt <= 0.0, "dt = {dt}: {e}");
+                assert!(matches!(e.error, ControlError::InvalidPeriod { .. }), "{e}");
+                assert_eq!(e.info.fault_action, FaultAction::None);
+                e.info
+            }
+        };
         assert_eq!(info.overrun, overrun, "dt = {dt}");
         assert!(info.saturated);
         let change = max_abs_diff(&tau, &before);
