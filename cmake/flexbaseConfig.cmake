@@ -45,6 +45,15 @@ if(NOT EXISTS "${flexbase_INCLUDE_DIR}/flexbase.h" OR NOT EXISTS "${_flexbase_li
   return()
 endif()
 
+# The ABI version (the header's FLEXBASE_ABI_VERSION) is the number of the shared library's
+# SONAME, libflexbase_ffi.so.<abi>: a binary linked against it loads only a library of the
+# same ABI.
+file(STRINGS "${flexbase_INCLUDE_DIR}/flexbase.h" _flexbase_abi_line
+     REGEX "^#define FLEXBASE_ABI_VERSION [0-9]+$")
+string(REGEX REPLACE "^#define FLEXBASE_ABI_VERSION ([0-9]+)$" "\\1" flexbase_ABI_VERSION
+       "${_flexbase_abi_line}")
+set(_flexbase_soname "libflexbase_ffi.so.${flexbase_ABI_VERSION}")
+
 if(NOT TARGET flexbase::flexbase)
   if(FLEXBASE_STATIC)
     add_library(flexbase::flexbase STATIC IMPORTED)
@@ -54,10 +63,17 @@ if(NOT TARGET flexbase::flexbase)
       INTERFACE_LINK_LIBRARIES "Threads::Threads;${CMAKE_DL_LIBS};m")
   else()
     add_library(flexbase::flexbase SHARED IMPORTED)
-    # cargo's cdylib has no SONAME: link it by name (-L dir -lflexbase_ffi) and let
-    # CMake's RPATH find it at run time.
-    set_target_properties(flexbase::flexbase PROPERTIES IMPORTED_NO_SONAME TRUE)
+    # cargo writes libflexbase_ffi.so with the SONAME libflexbase_ffi.so.<abi> (its build
+    # script); the loader looks for that name, so the build tree gets a link of that name
+    # beside the library (the installed layout has it, cmake/install.sh).
+    if(NOT EXISTS "${FLEXBASE_LIBRARY_DIR}/${_flexbase_soname}")
+      file(CREATE_LINK "libflexbase_ffi.so" "${FLEXBASE_LIBRARY_DIR}/${_flexbase_soname}"
+           SYMBOLIC RESULT _flexbase_link)
+    endif()
+    set_target_properties(flexbase::flexbase PROPERTIES IMPORTED_SONAME "${_flexbase_soname}")
   endif()
+  # The C++ wrapper is C++17.
+  set_target_properties(flexbase::flexbase PROPERTIES INTERFACE_COMPILE_FEATURES cxx_std_17)
   set_target_properties(flexbase::flexbase PROPERTIES
     IMPORTED_LOCATION "${_flexbase_lib}"
     INTERFACE_INCLUDE_DIRECTORIES "${flexbase_INCLUDE_DIR}")

@@ -23,6 +23,31 @@
 #include <stdint.h>
 
 /**
+ * The library's major version (`FLEXBASE_VERSION_MAJOR`; the workspace version, a test
+ * checks it).
+ */
+#define FLEXBASE_VERSION_MAJOR 0
+
+/**
+ * The library's minor version.
+ */
+#define FLEXBASE_VERSION_MINOR 1
+
+/**
+ * The library's patch version.
+ */
+#define FLEXBASE_VERSION_PATCH 0
+
+/**
+ * The version of this header's ABI: the layout of its structs, the values of its
+ * enumerators and the signatures of its functions. It is the number of the shared
+ * library's SONAME (`libflexbase_ffi.so.1`), so a binary never loads a library of another
+ * ABI; compare it with [`flexbase_abi_version`] to check a library loaded by hand (the C++
+ * wrapper does, at construction).
+ */
+#define FLEXBASE_ABI_VERSION 1
+
+/**
  * The result of every fallible call.
  */
 typedef enum {
@@ -105,7 +130,7 @@ typedef enum {
 } FlexbaseStatus;
 
 /**
- * The fault policy's action in [`FlexbaseStepInfo::fault_action`].
+ * The fault policy's action in `FlexbaseStepInfo.fault_action`.
  */
 typedef enum {
   /**
@@ -145,7 +170,7 @@ typedef enum {
 } FlexbaseFaultAction;
 
 /**
- * The base estimate's status in [`FlexbaseStepInfo::estimate_status`].
+ * The base estimate's status in `FlexbaseStepInfo.estimate_status`.
  */
 typedef enum {
   /**
@@ -295,6 +320,12 @@ extern "C" {
 #endif // __cplusplus
 
 /**
+ * The ABI version of the library loaded ([`FLEXBASE_ABI_VERSION`] of the header it was
+ * built with). A caller built against another header must not use it.
+ */
+uint32_t flexbase_abi_version(void);
+
+/**
  * The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never
  * null, never freed).
  */
@@ -340,7 +371,7 @@ FlexbaseStatus flexbase_controller_new_from_scenario(const char *scenario_toml,
  * time, recovery time, overrun factor, fall-back blend and hysteresis, torque output,
  * e.g. `torque_output = "without_fixed_base_gravity"` for libfranka). No file is read.
  * The handle has no stored target: pass one to the first step or call
- * [`flexbase_controller_set_target`] first (else [`FlexbaseStatus::NoTarget`]).
+ * [`flexbase_controller_set_target`] first (else `FLEXBASE_STATUS_NO_TARGET`).
  *
  * On success `*out` is a new handle; on failure `*out` is null and
  * [`flexbase_last_error`] says why.
@@ -390,7 +421,7 @@ const char *flexbase_controller_last_error(const FlexbaseController *controller)
  * - `tau_out`: `n` doubles, always written (never NaN) unless the status is
  *   `NullPointer` or `WrongLength` for `tau_out` itself.
  *
- * A NaN in a sample returns [`FlexbaseStatus::NonFiniteInput`] with the fault policy's
+ * A NaN in a sample returns `FLEXBASE_STATUS_NON_FINITE_INPUT` with the fault policy's
  * torque in `tau_out`; keep commanding it. Allocation-free.
  *
  * # Safety
@@ -425,6 +456,26 @@ FlexbaseStatus flexbase_controller_step_without_sample(FlexbaseController *contr
                                                        double *tau_out,
                                                        size_t tau_len,
                                                        FlexbaseStepInfo *info);
+
+/**
+ * The stop path, for a handle that can no longer step (poisoned by a caught panic, status
+ * `FLEXBASE_STATUS_PANIC`) or that the caller wants to stop: each call is one cycle of a
+ * linear ramp over 0.5 s from the last torque the handle wrote to the last good cycle's
+ * gravity compensation (in the handle's torque-output convention), then that held, written
+ * into `tau_out` (`arm_dof` values). It reads nothing of the controller, so it works on a
+ * poisoned handle; the next successful step ends it. Command its torque until the robot's
+ * own stop has taken over (libfranka: end the control loop), then free the handle.
+ * Returns `FLEXBASE_STATUS_OK` (also on a poisoned handle), `NULL_POINTER` or
+ * `WRONG_LENGTH`. Allocation-free; `dt` (s) not finite and positive counts as 1 ms.
+ *
+ * # Safety
+ * `controller` is null or a live handle not used concurrently; `tau_out` null or
+ * `tau_len` writable doubles.
+ */
+FlexbaseStatus flexbase_controller_stop_step(FlexbaseController *controller,
+                                             double dt,
+                                             double *tau_out,
+                                             size_t tau_len);
 
 /**
  * Sets the stored task target (`target_len` values in task coordinates, see
@@ -624,7 +675,7 @@ FlexbaseStatus flexbase_controller_base_estimate(FlexbaseController *controller,
 /**
  * For a handle made from a scenario: writes the scenario's initial configuration `q0`
  * and velocity `q̇0` (all DoF, base first: [`flexbase_controller_base_dof`] +
- * [`flexbase_controller_arm_dof`] values each). [`FlexbaseStatus::Unsupported`] for a
+ * [`flexbase_controller_arm_dof`] values each). `FLEXBASE_STATUS_UNSUPPORTED` for a
  * handle made from URDF, or when the scenario starts `from_scenario`.
  *
  * # Safety
@@ -639,7 +690,7 @@ FlexbaseStatus flexbase_controller_scenario_initial_state(FlexbaseController *co
 /**
  * For a handle made from a scenario: writes the scenario's target signal at time `t` (s)
  * into `target_out` (`target_len` values, task coordinates), as flexbase's simulator
- * samples it. [`FlexbaseStatus::Unsupported`] for a handle made from URDF.
+ * samples it. `FLEXBASE_STATUS_UNSUPPORTED` for a handle made from URDF.
  * Allocation-free.
  *
  * # Safety
@@ -709,7 +760,7 @@ FlexbaseStatus flexbase_controller_target_stream(FlexbaseController *controller,
 
 /**
  * Sends a target sample (`len` = the target length, task coordinates as for
- * [`crate::flexbase_controller_set_target`]) stamped `time` (s, the sender's monotonic
+ * `flexbase_controller_set_target`) stamped `time` (s, the sender's monotonic
  * clock). Thread-safe, allocation-free, never blocks the controller's step. A timestamp
  * not later than the last sample's gives `FLEXBASE_STATUS_OUT_OF_ORDER`; a non-finite
  * time or value, or a non-unit quaternion, `FLEXBASE_STATUS_NON_FINITE_INPUT`; a wrong
@@ -737,7 +788,7 @@ void flexbase_target_stream_free(FlexbaseTargetStream *stream);
  * when the handle is not streaming. Allocation-free.
  *
  * # Safety
- * As [`crate::flexbase_controller_step`]; `out` points to one `FlexbaseStreamStatus`.
+ * As `flexbase_controller_step`; `out` points to one `FlexbaseStreamStatus`.
  */
 FlexbaseStatus flexbase_controller_stream_status(FlexbaseController *controller,
                                                  FlexbaseStreamStatus *out);

@@ -37,8 +37,20 @@ class Error : public std::runtime_error {
   FlexbaseStatus status_;
 };
 
-/// The library version, "MAJOR.MINOR.PATCH".
+/// The library version, "MAJOR.MINOR.PATCH" (the header's: FLEXBASE_VERSION_MAJOR, _MINOR,
+/// _PATCH).
 inline const char* version() noexcept { return flexbase_version(); }
+
+/// Throws Error unless the library loaded speaks this header's ABI (FLEXBASE_ABI_VERSION,
+/// also the number of the shared library's SONAME). Every Controller construction checks it.
+inline void check_abi() {
+  if (flexbase_abi_version() != FLEXBASE_ABI_VERSION) {
+    throw Error(FLEXBASE_STATUS_UNSUPPORTED,
+                "flexbase: the library's ABI version is " + std::to_string(flexbase_abi_version()) +
+                    ", this header's is " + std::to_string(FLEXBASE_ABI_VERSION) +
+                    ": rebuild against the library's header");
+  }
+}
 
 /// The sending side of a target stream (Controller::target_stream): any thread may send
 /// timestamped targets while the controller's loop steps. Move-only; frees the sender.
@@ -266,6 +278,10 @@ class Controller {
   explicit Controller(FlexbaseController* handle) noexcept : handle_(handle) {}
 
   static Controller checked(FlexbaseStatus s, FlexbaseController* handle) {
+    if (flexbase_abi_version() != FLEXBASE_ABI_VERSION) {
+      flexbase_controller_free(handle);
+      check_abi();
+    }
     if (s != FLEXBASE_STATUS_OK || handle == nullptr) {
       throw Error(s, flexbase_last_error());
     }

@@ -30,6 +30,10 @@ add_executable(c_smoke c_smoke.c)
 set_target_properties(c_smoke PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_compile_options(c_smoke PRIVATE ${warnings} -pedantic)
 target_link_libraries(c_smoke PRIVATE flexbase::flexbase m)
+# Installed beside an installed flexbase (cmake/install.sh into the same PREFIX), it finds
+# libflexbase_ffi.so.<abi> through $ORIGIN/../lib, not through the build tree's RPATH.
+set_target_properties(c_smoke PROPERTIES INSTALL_RPATH "$ORIGIN/../lib")
+install(TARGETS c_smoke RUNTIME DESTINATION bin)
 
 # The step benchmark needs only flexbase.
 add_executable(bench_step bench_step.cpp)

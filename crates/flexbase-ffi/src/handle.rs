@@ -50,12 +50,22 @@ pub struct FlexbaseController {
     dims: Dims,
     /// The last torque written to a caller (held on a caught panic).
     last_tau: Vec<f64>,
+    /// The stop path's memory ([`FlexbaseController::stop_step`]): the last good cycle's
+    /// gravity compensation as sent, and the time spent stopping (s).
+    stop_gravity: Vec<f64>,
+    stop_elapsed: f64,
+    stop_from: Vec<f64>,
+    stopping: bool,
     scenario: Option<ScenarioData>,
     error: MessageBuffer,
     poisoned: bool,
 }
 
 type Creation = Result<FlexbaseController, (FlexbaseStatus, String)>;
+
+/// The stop path's ramp from the last torque to gravity compensation (s): the fault
+/// policy's default ramp.
+pub const STOP_RAMP_TIME: f64 = flexbase::controller::DEFAULT_RAMP_TIME;
 
 fn config_error(e: impl Display) -> (FlexbaseStatus, String) {
     (FlexbaseStatus::InvalidConfig, e.to_string())
@@ -178,6 +188,10 @@ impl FlexbaseController {
         Self {
             dims,
             last_tau: vec![0.0; n],
+            stop_gravity: vec![0.0; n],
+            stop_elapsed: 0.0,
+            stop_from: vec![0.0; n],
+            stopping: false,
             scenario,
             error: MessageBuffer::default(),
             poisoned: false,
@@ -208,6 +222,29 @@ impl FlexbaseController {
         ));
     }
 
+    /// One cycle of the stop path, which needs nothing of the controller and so works on a
+    /// poisoned handle: from the last torque written, a linear ramp over `STOP_RAMP_TIME` to
+    /// the last good cycle's gravity compensation (as sent), then that held. `dt` (s; not
+    /// finite and positive: 1 ms). `false` for a `tau` of the wrong length (unwritten).
+    pub fn stop_step(&mut self, dt: f64, tau: &mut [f64]) -> bool {
+        if tau.len() != self.last_tau.len() {
+            return false;
+        }
+        if !self.stopping {
+            self.stopping = true;
+            self.stop_elapsed = 0.0;
+            self.stop_from.copy_from_slice(&self.last_tau);
+        }
+        let dt = if dt.is_finite() && dt > 0.0 { dt.min(0.1) } else { 1e-3 };
+        self.stop_elapsed += dt;
+        let s = (self.stop_elapsed / STOP_RAMP_TIME).min(1.0);
+        for ((t, from), g) in tau.iter_mut().zip(&self.stop_from).zip(&self.stop_gravity) {
+            *t = (1.0 - s) * from + s * g;
+        }
+        self.last_tau.copy_from_slice(tau);
+        true
+    }
+
     /// Writes the last torque written to a caller into `tau` (when the lengths match).
     pub fn write_last_torque(&self, tau: &mut [f64]) {
         if tau.len() == self.last_tau.len() {
@@ -216,7 +253,7 @@ impl FlexbaseController {
     }
 
     /// Records a null-pointer error.
-    pub fn fail_null(&mut self, message: &str) -> FlexbaseStatus {
+    pub fn fail_null(&mut self, message: impl Display) -> FlexbaseStatus {
         self.error.set(format_args!("{message}"));
         FlexbaseStatus::NullPointer
     }
@@ -269,9 +306,11 @@ impl FlexbaseController {
         result: Result<StepInfo, StepError>,
         tau: &[f64],
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        self.stopping = false;
         match result {
             Ok(info) => {
                 self.last_tau.copy_from_slice(tau);
+                self.record_stop_gravity();
                 self.error.clear();
                 (FlexbaseStatus::Ok, step_info(&info))
             }
@@ -300,6 +339,15 @@ impl FlexbaseController {
         }
     }
 
+    /// The gravity compensation of a good cycle, as sent, for the stop path.
+    #[inline]
+    fn record_stop_gravity(&mut self) {
+        let o = self.controller.output();
+        for i in 0..self.stop_gravity.len() {
+            self.stop_gravity[i] = o.tau_gravity[i] - o.tau_fixed_base_gravity[i];
+        }
+    }
+
     /// Sets the stored target.
     pub fn set_target(&mut self, target: &[f64], blend_time: f64) -> FlexbaseStatus {
         let result = self.controller.set_target(target, blend_time);
@@ -312,6 +360,10 @@ impl FlexbaseController {
             Ok(()) => self.ok(),
             Err(e) => {
                 let status = match e {
+                    // A setter's value out of range, as the gain setters report theirs.
+                    ControlError::NonFiniteInput { input: "blend_time" } => {
+                        FlexbaseStatus::InvalidGain
+                    }
                     ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
                     ControlError::Streaming | ControlError::FixedBaseGravityUnused => {
                         FlexbaseStatus::Unsupported

@@ -12,8 +12,8 @@
 //!   buffer, and its last-error message is formatted into a fixed buffer.
 //! - **Errors** are a [`FlexbaseStatus`]; no function panics across the boundary (each
 //!   body runs under `catch_unwind`; a caught panic returns
-//!   [`FlexbaseStatus::Panic`] and poisons the handle). Null pointers give
-//!   [`FlexbaseStatus::NullPointer`], wrong lengths [`FlexbaseStatus::WrongLength`].
+//!   `FLEXBASE_STATUS_PANIC` and poisons the handle). Null pointers give
+//!   `FLEXBASE_STATUS_NULL_POINTER`, wrong lengths `FLEXBASE_STATUS_WRONG_LENGTH`.
 //! - **Threads:** one handle per thread. A handle is not synchronised: never call two
 //!   functions on the same handle at once. Different handles share nothing and may be
 //!   used from different threads concurrently; a handle may move between threads between
@@ -114,6 +114,42 @@ pub enum FlexbaseStatus {
     InvalidPeriod = 15,
 }
 
+/// The library's major version (`FLEXBASE_VERSION_MAJOR`; the workspace version, a test
+/// checks it).
+pub const FLEXBASE_VERSION_MAJOR: u32 = 0;
+/// The library's minor version.
+pub const FLEXBASE_VERSION_MINOR: u32 = 1;
+/// The library's patch version.
+pub const FLEXBASE_VERSION_PATCH: u32 = 0;
+/// The version of this header's ABI: the layout of its structs, the values of its
+/// enumerators and the signatures of its functions. It is the number of the shared
+/// library's SONAME (`libflexbase_ffi.so.1`), so a binary never loads a library of another
+/// ABI; compare it with [`flexbase_abi_version`] to check a library loaded by hand (the C++
+/// wrapper does, at construction).
+pub const FLEXBASE_ABI_VERSION: u32 = 1;
+
+// The constant (which the header needs as a literal) is the file's (the SONAME's).
+const _: () = assert!(FLEXBASE_ABI_VERSION == parse_u32(env!("FLEXBASE_ABI_VERSION")));
+
+/// A decimal integer at compile time.
+const fn parse_u32(s: &str) -> u32 {
+    let b = s.as_bytes();
+    let mut i = 0;
+    let mut v = 0u32;
+    while i < b.len() {
+        v = v * 10 + (b[i] - b'0') as u32;
+        i += 1;
+    }
+    v
+}
+
+/// The ABI version of the library loaded ([`FLEXBASE_ABI_VERSION`] of the header it was
+/// built with). A caller built against another header must not use it.
+#[no_mangle]
+pub extern "C" fn flexbase_abi_version() -> u32 {
+    FLEXBASE_ABI_VERSION
+}
+
 /// The version of the library, `MAJOR.MINOR.PATCH` (a static NUL-terminated string; never
 /// null, never freed).
 #[no_mangle]
@@ -131,7 +167,7 @@ pub extern "C" fn flexbase_last_error() -> *const c_char {
     thread_error_ptr()
 }
 
-/// Runs `f` with panics caught: a panic becomes [`FlexbaseStatus::Panic`] with the thread's
+/// Runs `f` with panics caught: a panic becomes `FLEXBASE_STATUS_PANIC` with the thread's
 /// last error set.
 fn guarded(f: impl FnOnce() -> FlexbaseStatus) -> FlexbaseStatus {
     match catch_unwind(AssertUnwindSafe(f)) {
@@ -232,7 +268,7 @@ pub unsafe extern "C" fn flexbase_controller_new_from_scenario(
 /// time, recovery time, overrun factor, fall-back blend and hysteresis, torque output,
 /// e.g. `torque_output = "without_fixed_base_gravity"` for libfranka). No file is read.
 /// The handle has no stored target: pass one to the first step or call
-/// [`flexbase_controller_set_target`] first (else [`FlexbaseStatus::NoTarget`]).
+/// [`flexbase_controller_set_target`] first (else `FLEXBASE_STATUS_NO_TARGET`).
 ///
 /// On success `*out` is a new handle; on failure `*out` is null and
 /// [`flexbase_last_error`] says why.
@@ -410,7 +446,7 @@ pub struct FlexbaseStepInfo {
     pub target_normalised: bool,
 }
 
-/// The fault policy's action in [`FlexbaseStepInfo::fault_action`].
+/// The fault policy's action in `FlexbaseStepInfo.fault_action`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FlexbaseFaultAction {
@@ -434,7 +470,7 @@ pub enum FlexbaseFaultAction {
     RateFromPosition = 7,
 }
 
-/// The base estimate's status in [`FlexbaseStepInfo::estimate_status`].
+/// The base estimate's status in `FlexbaseStepInfo.estimate_status`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FlexbaseEstimateStatus {
@@ -467,7 +503,7 @@ pub enum FlexbaseEstimateStatus {
 /// - `tau_out`: `n` doubles, always written (never NaN) unless the status is
 ///   `NullPointer` or `WrongLength` for `tau_out` itself.
 ///
-/// A NaN in a sample returns [`FlexbaseStatus::NonFiniteInput`] with the fault policy's
+/// A NaN in a sample returns `FLEXBASE_STATUS_NON_FINITE_INPUT` with the fault policy's
 /// torque in `tau_out`; keep commanding it. Allocation-free.
 ///
 /// # Safety
@@ -493,12 +529,19 @@ pub unsafe extern "C" fn flexbase_controller_step(
     let status = unsafe {
         with_handle(controller, |h| {
             // SAFETY: the caller's contract for each pointer and length.
-            let (Some(theta), Some(theta_dot), Some(tau)) = (
-                slice(theta, theta_len),
-                slice(theta_dot, theta_dot_len),
-                slice_mut(tau_out, tau_len),
-            ) else {
-                return h.fail_null("theta, theta_dot or tau_out is null with a non-zero length");
+            let Some(tau) = slice_mut(tau_out, tau_len) else {
+                return h.fail_null("tau_out is null with a non-zero length: no torque written");
+            };
+            // A null θ or θ̇ is a sample that cannot be used: graded as an empty one (a null
+            // θ runs the fault policy, a null θ̇ the law on the rate differenced from θ), so
+            // τ is always written; the status names the argument.
+            let (theta_arg, theta_dot_arg) =
+                (slice(theta, theta_len), slice(theta_dot, theta_dot_len));
+            let null = match (theta_arg.is_none(), theta_dot_arg.is_none()) {
+                (true, true) => Some("theta and theta_dot are null"),
+                (true, false) => Some("theta is null"),
+                (false, true) => Some("theta_dot is null"),
+                (false, false) => None,
             };
             let target = if target.is_null() { None } else { slice(target, target_len) };
             let base = if base_deflection.is_null() {
@@ -506,7 +549,14 @@ pub unsafe extern "C" fn flexbase_controller_step(
             } else {
                 slice(base_deflection, base_deflection_len)
             };
-            let (status, step_info) = h.step(dt, theta, theta_dot, target, base, tau);
+            let (theta, theta_dot) = (theta_arg.unwrap_or(&[]), theta_dot_arg.unwrap_or(&[]));
+            let (mut status, step_info) = h.step(dt, theta, theta_dot, target, base, tau);
+            if let Some(which) = null {
+                status = h.fail_null(format_args!(
+                    "{which} with a non-zero length (fault action: {})",
+                    fault_action_name(step_info.fault_action)
+                ));
+            }
             if !info.is_null() {
                 // SAFETY: non-null, writable `FlexbaseStepInfo` (the caller's contract).
                 *info = step_info;
@@ -550,6 +600,43 @@ pub unsafe extern "C" fn flexbase_controller_step_without_sample(
     };
     // SAFETY: as above.
     unsafe { hold_after_panic(status, controller, tau_out, tau_len) }
+}
+
+/// The stop path, for a handle that can no longer step (poisoned by a caught panic, status
+/// `FLEXBASE_STATUS_PANIC`) or that the caller wants to stop: each call is one cycle of a
+/// linear ramp over 0.5 s from the last torque the handle wrote to the last good cycle's
+/// gravity compensation (in the handle's torque-output convention), then that held, written
+/// into `tau_out` (`arm_dof` values). It reads nothing of the controller, so it works on a
+/// poisoned handle; the next successful step ends it. Command its torque until the robot's
+/// own stop has taken over (libfranka: end the control loop), then free the handle.
+/// Returns `FLEXBASE_STATUS_OK` (also on a poisoned handle), `NULL_POINTER` or
+/// `WRONG_LENGTH`. Allocation-free; `dt` (s) not finite and positive counts as 1 ms.
+///
+/// # Safety
+/// `controller` is null or a live handle not used concurrently; `tau_out` null or
+/// `tau_len` writable doubles.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_stop_step(
+    controller: *mut FlexbaseController,
+    dt: f64,
+    tau_out: *mut f64,
+    tau_len: usize,
+) -> FlexbaseStatus {
+    if controller.is_null() {
+        return FlexbaseStatus::NullPointer;
+    }
+    // SAFETY: a live handle with exclusive access for the call (the caller's contract).
+    let handle = unsafe { &mut *controller };
+    // SAFETY: the caller's contract.
+    let Some(tau) = (unsafe { slice_mut(tau_out, tau_len) }) else {
+        return FlexbaseStatus::NullPointer;
+    };
+    let written = catch_unwind(AssertUnwindSafe(|| handle.stop_step(dt, tau))).unwrap_or(false);
+    if written {
+        FlexbaseStatus::Ok
+    } else {
+        FlexbaseStatus::WrongLength
+    }
 }
 
 /// Sets the stored task target (`target_len` values in task coordinates, see
@@ -902,7 +989,7 @@ pub unsafe extern "C" fn flexbase_controller_base_estimate(
 
 /// For a handle made from a scenario: writes the scenario's initial configuration `q0`
 /// and velocity `q̇0` (all DoF, base first: [`flexbase_controller_base_dof`] +
-/// [`flexbase_controller_arm_dof`] values each). [`FlexbaseStatus::Unsupported`] for a
+/// [`flexbase_controller_arm_dof`] values each). `FLEXBASE_STATUS_UNSUPPORTED` for a
 /// handle made from URDF, or when the scenario starts `from_scenario`.
 ///
 /// # Safety
@@ -926,7 +1013,7 @@ pub unsafe extern "C" fn flexbase_controller_scenario_initial_state(
 
 /// For a handle made from a scenario: writes the scenario's target signal at time `t` (s)
 /// into `target_out` (`target_len` values, task coordinates), as flexbase's simulator
-/// samples it. [`FlexbaseStatus::Unsupported`] for a handle made from URDF.
+/// samples it. `FLEXBASE_STATUS_UNSUPPORTED` for a handle made from URDF.
 /// Allocation-free.
 ///
 /// # Safety
@@ -1080,5 +1167,20 @@ mod tests {
             assert_eq!(held, tau);
             flexbase_controller_free(raw);
         }
+    }
+}
+
+/// The snake-case name of a [`FlexbaseFaultAction`] given as its integer.
+fn fault_action_name(action: u8) -> &'static str {
+    match action {
+        0 => "none",
+        1 => "hold",
+        2 => "ramp_to_gravity",
+        3 => "gravity",
+        4 => "zero",
+        5 => "recovering",
+        6 => "target_rejected",
+        7 => "rate_from_position",
+        _ => "unknown",
     }
 }

@@ -92,7 +92,7 @@ pub unsafe extern "C" fn flexbase_controller_target_stream(
 }
 
 /// Sends a target sample (`len` = the target length, task coordinates as for
-/// [`crate::flexbase_controller_set_target`]) stamped `time` (s, the sender's monotonic
+/// `flexbase_controller_set_target`) stamped `time` (s, the sender's monotonic
 /// clock). Thread-safe, allocation-free, never blocks the controller's step. A timestamp
 /// not later than the last sample's gives `FLEXBASE_STATUS_OUT_OF_ORDER`; a non-finite
 /// time or value, or a non-unit quaternion, `FLEXBASE_STATUS_NON_FINITE_INPUT`; a wrong
@@ -163,7 +163,7 @@ pub unsafe extern "C" fn flexbase_target_stream_free(stream: *mut FlexbaseTarget
 /// when the handle is not streaming. Allocation-free.
 ///
 /// # Safety
-/// As [`crate::flexbase_controller_step`]; `out` points to one `FlexbaseStreamStatus`.
+/// As `flexbase_controller_step`; `out` points to one `FlexbaseStreamStatus`.
 #[no_mangle]
 pub unsafe extern "C" fn flexbase_controller_stream_status(
     controller: *mut FlexbaseController,

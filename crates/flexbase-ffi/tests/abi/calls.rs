@@ -87,6 +87,31 @@ fn version_matches_cargo_and_cmake() {
         .expect("cmake/flexbaseConfigVersion.cmake");
     let wanted = format!("set(PACKAGE_VERSION \"{}\")", env!("CARGO_PKG_VERSION"));
     assert!(cmake.contains(&wanted), "cmake/flexbaseConfigVersion.cmake must contain {wanted}");
+    // The header's version macros, and the ABI version the library reports.
+    let parts: Vec<u32> =
+        env!("CARGO_PKG_VERSION").split('.').map(|p| p.parse().unwrap()).collect();
+    assert_eq!([FLEXBASE_VERSION_MAJOR, FLEXBASE_VERSION_MINOR, FLEXBASE_VERSION_PATCH], parts[..]);
+    assert_eq!(flexbase_abi_version(), FLEXBASE_ABI_VERSION);
+    let header = std::fs::read_to_string(format!("{REPO}/include/flexbase.h")).unwrap();
+    assert!(header.contains(&format!("#define FLEXBASE_ABI_VERSION {FLEXBASE_ABI_VERSION}")));
+}
+
+/// On Linux the shared library's SONAME carries the ABI version (`readelf -d`, when the
+/// release library has been built and readelf is there).
+#[test]
+fn the_shared_library_names_its_abi_in_its_soname() {
+    let lib = format!("{REPO}/target/release/libflexbase_ffi.so");
+    let Ok(out) = std::process::Command::new("readelf").args(["-d", &lib]).output() else {
+        eprintln!("readelf not found: skipped");
+        return;
+    };
+    if !out.status.success() {
+        eprintln!("{lib} not built: skipped");
+        return;
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let wanted = format!("[libflexbase_ffi.so.{FLEXBASE_ABI_VERSION}]");
+    assert!(text.contains("SONAME") && text.contains(&wanted), "{text}");
 }
 
 /// Through the C ABI a step writes exactly the torque of `Controller::step_into` on the
@@ -576,4 +601,130 @@ fn streamed_targets_through_the_c_abi() {
     // The loop read only the newest sample (all five were sent before it started).
     assert_eq!((status.accepted, status.rejected), (1, 1), "{status:?}");
     assert!(status.stale, "{status:?}");
+}
+
+/// Issue 21's C ABI fixes: a null θ still writes τ (the fault policy's) and the message
+/// names the argument; a null θ̇ runs the law on the differenced rate; a bad period is a
+/// status; a bad blend time is the same status from every setter; activation seeds the
+/// policy; the stop path works on any handle; the header speaks C, not Rust paths.
+#[test]
+fn null_samples_periods_blend_times_activation_and_the_stop_path() {
+    let h = from_scenario(PAPER_SIM1, None).unwrap();
+    let mut target = [0.0; 3];
+    // SAFETY: live handle, 3 doubles each.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_activate(h, THETA0.as_ptr(), 3, null(), 0),
+            FlexbaseStatus::Ok
+        );
+        assert_eq!(
+            flexbase_controller_scenario_target(h, 0.0, target.as_mut_ptr(), 3),
+            FlexbaseStatus::Ok
+        );
+    }
+    let mut tau = [f64::NAN; 3];
+    let (s, _) = step(h, &THETA0, &[0.0; 3], Some(&target), &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    let good = tau;
+    let mut info = FlexbaseStepInfo::default();
+    tau = [f64::NAN; 3];
+    // SAFETY: live handle; θ null with a length (the bug under test), others valid.
+    let s = unsafe {
+        flexbase_controller_step(
+            h,
+            1e-3,
+            null(),
+            3,
+            [0.0; 3].as_ptr(),
+            3,
+            null(),
+            0,
+            null(),
+            0,
+            tau.as_mut_ptr(),
+            3,
+            &mut info,
+        )
+    };
+    assert_eq!(s, FlexbaseStatus::NullPointer);
+    assert!(last_error(h).contains("theta is null"), "{}", last_error(h));
+    assert_eq!(info.fault_action, FlexbaseFaultAction::Hold as u8);
+    assert_eq!(tau, good, "the held torque is written");
+    // SAFETY: as above, θ̇ null.
+    let s = unsafe {
+        flexbase_controller_step(
+            h,
+            1e-3,
+            THETA0.as_ptr(),
+            3,
+            null(),
+            3,
+            null(),
+            0,
+            null(),
+            0,
+            tau.as_mut_ptr(),
+            3,
+            &mut info,
+        )
+    };
+    assert_eq!(s, FlexbaseStatus::NullPointer);
+    assert!(last_error(h).contains("theta_dot is null"));
+    assert_eq!(info.fault_action, FlexbaseFaultAction::RateFromPosition as u8);
+    assert!(tau.iter().all(|t| t.is_finite()));
+    // SAFETY: live handle, valid slices; dt NaN.
+    let s = unsafe {
+        flexbase_controller_step(
+            h,
+            f64::NAN,
+            THETA0.as_ptr(),
+            3,
+            [0.0; 3].as_ptr(),
+            3,
+            null(),
+            0,
+            null(),
+            0,
+            tau.as_mut_ptr(),
+            3,
+            &mut info,
+        )
+    };
+    assert_eq!(s, FlexbaseStatus::InvalidPeriod);
+    assert!(last_error(h).contains("dt = NaN"), "{}", last_error(h));
+    assert!(info.overrun && tau.iter().all(|t| t.is_finite()));
+    // The same bad blend time, the same status from the target and the gain setters.
+    let k = [800.0, 0.0, 0.0, 0.0, 800.0, 0.0, 0.0, 0.0, 50.0];
+    // SAFETY: live handle, valid slices.
+    unsafe {
+        assert_eq!(
+            flexbase_controller_set_target(h, target.as_ptr(), 3, -1.0),
+            FlexbaseStatus::InvalidGain
+        );
+        assert_eq!(
+            flexbase_controller_set_task_stiffness(h, k.as_ptr(), 9, -1.0),
+            FlexbaseStatus::InvalidGain
+        );
+    }
+    // The stop path: from the last torque to gravity compensation over 0.5 s.
+    let mut stop = [0.0; 3];
+    for _ in 0..600 {
+        // SAFETY: live handle, 3 doubles.
+        assert_eq!(
+            unsafe { flexbase_controller_stop_step(h, 1e-3, stop.as_mut_ptr(), 3) },
+            FlexbaseStatus::Ok
+        );
+    }
+    assert!(stop.iter().all(|t| t.is_finite()));
+    // SAFETY: live handle; a wrong length is refused.
+    assert_eq!(
+        unsafe { flexbase_controller_stop_step(h, 1e-3, stop.as_mut_ptr(), 2) },
+        FlexbaseStatus::WrongLength
+    );
+    // SAFETY: the handle is live and freed once.
+    unsafe { flexbase_controller_free(h) };
+    let header = std::fs::read_to_string(format!("{REPO}/include/flexbase.h")).unwrap();
+    for rust in ["FlexbaseStatus::", "FlexbaseStepInfo::", "crate::"] {
+        assert!(!header.contains(rust), "the header's comments name `{rust}`");
+    }
 }

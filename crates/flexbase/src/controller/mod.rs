@@ -88,7 +88,8 @@ pub use nullspace::{NullSpacePotential, NullSpaceProjection};
 pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{
-    FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput, QUATERNION_NORM_TOLERANCE,
+    FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput, DEFAULT_HOLD_CYCLES,
+    DEFAULT_RAMP_TIME, QUATERNION_NORM_TOLERANCE,
 };
 pub use settings::{ControllerSettings, TargetFeedforward, Variant};
 pub use stream::{StreamError, StreamSettings, StreamStatus, TargetStream};
