@@ -1101,6 +1101,21 @@ pub unsafe extern "C" fn flexbase_controller_target_len(
     unsafe { dimension(controller, |d| d.target_len) }
 }
 
+/// The snake-case name of a [`FlexbaseFaultAction`] given as its integer.
+fn fault_action_name(action: u8) -> &'static str {
+    match action {
+        0 => "none",
+        1 => "hold",
+        2 => "ramp_to_gravity",
+        3 => "gravity",
+        4 => "zero",
+        5 => "recovering",
+        6 => "target_rejected",
+        7 => "rate_from_position",
+        _ => "unknown",
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1167,20 +1182,5 @@ mod tests {
             assert_eq!(held, tau);
             flexbase_controller_free(raw);
         }
-    }
-}
-
-/// The snake-case name of a [`FlexbaseFaultAction`] given as its integer.
-fn fault_action_name(action: u8) -> &'static str {
-    match action {
-        0 => "none",
-        1 => "hold",
-        2 => "ramp_to_gravity",
-        3 => "gravity",
-        4 => "zero",
-        5 => "recovering",
-        6 => "target_rejected",
-        7 => "rate_from_position",
-        _ => "unknown",
     }
 }
