@@ -373,6 +373,8 @@ impl FlexbaseController {
                     }
                     ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
                     ControlError::NoTarget => FlexbaseStatus::NoTarget,
+                    // The configuration cannot meet its period (activate).
+                    ControlError::WorstCaseTooSlow { .. } => FlexbaseStatus::InvalidConfig,
                     _ => FlexbaseStatus::NonFiniteInput,
                 };
                 self.fail(status, e)

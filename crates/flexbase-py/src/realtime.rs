@@ -40,6 +40,7 @@ pub fn error_kind(e: &ControlError) -> &'static str {
         ControlError::NoTarget => "no_target",
         ControlError::Streaming => "streaming",
         ControlError::FixedBaseGravityUnused => "fixed_base_gravity_unused",
+        ControlError::WorstCaseTooSlow { .. } => "worst_case_too_slow",
         _ => "other",
     }
 }

@@ -48,6 +48,17 @@ pub enum ControlError {
         /// The period given (s).
         dt: f64,
     },
+    /// The worst-case step ([`Controller::measure_worst_case`](super::Controller::measure_worst_case))
+    /// does not fit the control period on this machine.
+    #[error("the worst case of a step, {passes} passes, takes {step_seconds:.3e} s here, more than the control period {control_period} s: lower the iterations or Newton steps, or set a pass_budget")]
+    WorstCaseTooSlow {
+        /// The worst-case passes.
+        passes: usize,
+        /// Their measured time (s).
+        step_seconds: f64,
+        /// The control period (s).
+        control_period: f64,
+    },
     /// The ideal variant needs the true base deflection.
     #[error("the ideal variant needs the true base deflection")]
     MissingBaseDeflection,

@@ -88,7 +88,7 @@ pub use nullspace::{NullSpacePotential, NullSpaceProjection};
 pub use output::ControlOutput;
 pub use pass::{shadow_check_requested, BasePass, SHADOW_CHECK_COMPILED, SHADOW_CHECK_VARIABLE};
 pub use realtime::{
-    FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput, DEFAULT_HOLD_CYCLES,
+    FaultAction, FaultPolicy, StepError, StepInfo, TorqueOutput, WorstCase, DEFAULT_HOLD_CYCLES,
     DEFAULT_RAMP_TIME, QUATERNION_NORM_TOLERANCE,
 };
 pub use settings::{ControllerSettings, TargetFeedforward, Variant};
@@ -242,6 +242,43 @@ pub(super) fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64])
 
 /// A target of `task`'s length, finite, and valid for the task (a unit quaternion within
 /// the task's tolerance).
+/// The worst-case evaluation passes of one step under `settings` (the law's pass included):
+/// the fixed point's cap plus one; Newton's `1 + (1 + MAX_HALVINGS)·steps` plus its
+/// fall-back's.
+pub(crate) fn worst_case_passes_of(settings: &ControllerSettings) -> usize {
+    let fixed_point = settings.iterations.cap() + 1;
+    match settings.estimator {
+        Estimator::FixedPoint => fixed_point,
+        Estimator::Newton { steps } => 1 + (1 + newton::MAX_HALVINGS) * steps + fixed_point,
+    }
+}
+
+/// Fits the tolerance mode's cap into `pass_budget`, and refuses a fixed configuration
+/// whose worst case exceeds it.
+fn with_pass_budget(
+    mut settings: ControllerSettings,
+) -> Result<ControllerSettings, ControllerConfigError> {
+    let Some(budget) = settings.pass_budget else { return Ok(settings) };
+    let newton = match settings.estimator {
+        Estimator::Newton { steps } => 1 + (1 + newton::MAX_HALVINGS) * steps,
+        Estimator::FixedPoint => 0,
+    };
+    if let Iterations::Tolerance { max_iterations, .. } = &mut settings.iterations {
+        // The iterations and the law's pass (and Newton's, before its fall-back).
+        *max_iterations = (*max_iterations).min(budget.saturating_sub(newton + 1));
+    }
+    let worst = worst_case_passes_of(&settings);
+    if worst > budget {
+        return Err(ControllerConfigError::InvalidSetting {
+            setting: "pass_budget",
+            value: budget as f64,
+            reason: "below the worst case of the iterations and Newton steps: lower them, or use \
+                     tolerance mode (its cap is fitted to the budget)",
+        });
+    }
+    Ok(settings)
+}
+
 /// Checks a target for `task`. `Ok(true)`: a pose target whose quaternion is within
 /// [`QUATERNION_NORM_TOLERANCE`] of unit norm but not within the task's own 1e-6, to be
 /// normalised before use.
@@ -356,6 +393,7 @@ impl Controller {
             }
         }
         settings.check_realtime()?;
+        let settings = with_pass_budget(settings)?;
         if let Some((setting, reason)) =
             settings.nullspace.as_ref().and_then(|ns| ns.problem(model.arm_dof()))
         {

@@ -349,6 +349,20 @@ impl RealtimeState {
     }
 }
 
+/// The worst-case step time of a controller on this machine
+/// ([`Controller::measure_worst_case`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorstCase {
+    /// The most evaluation passes a step can take ([`Controller::worst_case_passes`]).
+    pub passes: usize,
+    /// The time of one full pass (s): the fastest of 9 timed.
+    pub pass_seconds: f64,
+    /// `(passes + 1) · pass_seconds` (s): the step's worst case.
+    pub step_seconds: f64,
+    /// The control period it must fit (s).
+    pub control_period: f64,
+}
+
 /// What a cycle's sample allows ([`Controller::step_into`]): the law on all of it, the law
 /// with a part replaced (a graded fault), or nothing (the fault policy).
 enum Graded {
@@ -479,9 +493,13 @@ impl Controller {
     ///   libfranka's torque control starts from) as the last command sent, so the first
     ///   command obeys the rate limit.
     ///
+    /// It also measures the worst-case step time ([`Controller::measure_worst_case`]) and
+    /// refuses a controller that cannot meet its control period in the worst case.
+    ///
     /// # Errors
     /// A wrong length or non-finite `theta` or `previous_command`, no target and none can be
-    /// found, or a non-finite law; the controller is then reset and nothing is recorded.
+    /// found, a non-finite law, or [`ControlError::WorstCaseTooSlow`]; the controller is
+    /// then reset and nothing is recorded.
     pub fn activate(
         &mut self,
         theta: &[f64],
@@ -536,7 +554,51 @@ impl Controller {
             }
         }
         self.rt.rate.advance(dt, Some(theta));
+        // The worst case must fit the period, measured here on this machine.
+        let worst = self.measure_worst_case();
+        if worst.step_seconds > self.settings.control_period {
+            self.reset();
+            return Err(ControlError::WorstCaseTooSlow {
+                passes: worst.passes,
+                step_seconds: worst.step_seconds,
+                control_period: self.settings.control_period,
+            });
+        }
         Ok(())
+    }
+
+    /// The most evaluation passes one step can take under the settings (the estimate's
+    /// iterations, Newton's steps with line search and fall-back, the law's pass), after
+    /// [`ControllerSettings::pass_budget`](super::ControllerSettings::pass_budget).
+    pub fn worst_case_passes(&self) -> usize {
+        super::worst_case_passes_of(&self.settings)
+    }
+
+    /// The worst-case step time on this machine: [`Controller::worst_case_passes`] (plus
+    /// one for the law's own evaluation) times the cost of a full pass, the fastest of 9
+    /// timed at the last step's posture and target (the fastest: a preempted run says
+    /// nothing of the code). Allocation-free; run at set-up ([`Controller::activate`]
+    /// refuses a controller whose worst case exceeds the control period). Leaves the last
+    /// output as it was, but not the warm start.
+    pub fn measure_worst_case(&mut self) -> WorstCase {
+        let passes = self.worst_case_passes();
+        let len = self.task.target_len();
+        let mut target = [0.0; super::MAX_TARGET_LEN];
+        target[..len].copy_from_slice(&self.rt.target[..len]);
+        let mut fastest = f64::INFINITY;
+        for _ in 0..9 {
+            let start = std::time::Instant::now();
+            self.base_map(&target[..len], super::pass::Evaluation::Law, super::pass::Cycle::Alone);
+            fastest = fastest.min(start.elapsed().as_secs_f64());
+        }
+        // The pass overwrote x_new; the law's state is re-evaluated on the next step.
+        self.law_evaluated = false;
+        WorstCase {
+            passes,
+            pass_seconds: fastest,
+            step_seconds: (passes + 1) as f64 * fastest,
+            control_period: self.settings.control_period,
+        }
     }
 
     /// The firmware's own fixed-base gravity `g_fb(θ)` (n; N·m, N) for the next step, in

@@ -143,6 +143,13 @@ pub struct ControllerSettings {
     /// The feed-forward of a moving target (default none, the paper's law); the target's
     /// rate comes from [`Controller::set_target_rate`](super::Controller::set_target_rate).
     pub feedforward: TargetFeedforward,
+    /// The most evaluation passes one step may spend (the estimate's iterations, Newton's
+    /// steps with their line search and fall-back, and the law's own pass): a bound on the
+    /// step's time, `pass_budget × (cost of a pass)`. In tolerance mode it lowers the
+    /// iteration cap to fit; a fixed N or a Newton configuration whose worst case exceeds
+    /// it is refused at construction ([`Controller::worst_case_passes`](super::Controller::worst_case_passes)). `None` (default): the
+    /// iteration caps alone.
+    pub pass_budget: Option<usize>,
 }
 
 impl ControllerSettings {
@@ -207,6 +214,7 @@ impl Default for ControllerSettings {
             fallback_hysteresis: 0.05,
             torque_output: TorqueOutput::Total,
             feedforward: TargetFeedforward::None,
+            pass_budget: None,
         }
     }
 }

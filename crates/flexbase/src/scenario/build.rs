@@ -577,6 +577,7 @@ fn build_controller(
         warm_start: raw.warm_start,
         torque_limits: raw.torque_limits.clone(),
         torque_rate_limits: raw.torque_rate_limits.clone(),
+        pass_budget: raw.pass_budget,
         control_period: raw.control_period.unwrap_or(default_period),
         nullspace: match &raw.nullspace {
             None => None,

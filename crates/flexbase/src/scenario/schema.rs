@@ -122,8 +122,10 @@ pub struct RawController {
     pub plane: Option<RawPlane>,
     /// Per-arm-joint torque magnitude limits (N·m, N), applied last to τ.
     pub torque_limits: Option<Vec<f64>>,
-    /// Per-arm-joint torque rate limits (N·m/s, N/s), applied over `control_period`.
+    /// Per-arm-joint torque rate limits (N·m/s, N/s), per command of `control_period`.
     pub torque_rate_limits: Option<Vec<f64>>,
+    /// The most evaluation passes a step may spend ([`crate::controller::ControllerSettings::pass_budget`]).
+    pub pass_budget: Option<usize>,
     /// The period (s) the rate limit assumes; default `1/simulation.control_rate` for
     /// sampled control, else 10⁻³ s.
     pub control_period: Option<f64>,

@@ -318,3 +318,56 @@ fn reset_finishes_the_blends() {
     assert!(matches!(c.task(), Task::Pose(_)));
     assert_eq!(c.task().stiffness_matrix()[(0, 0)], 800.0);
 }
+
+/// The worst case of a step: passes counted from the settings, a pass budget that fits the
+/// tolerance mode's cap and refuses a fixed configuration beyond it, and activation that
+/// refuses a controller whose measured worst case exceeds its control period.
+#[test]
+fn the_worst_case_is_bounded_by_the_pass_budget_and_checked_at_activation() {
+    use flexbase::controller::{ControllerConfigError, Estimator, Iterations};
+    let c = panda6(ControllerSettings::default());
+    assert_eq!(c.worst_case_passes(), 4, "N = 3 and the law's pass");
+    let newton = panda6(ControllerSettings {
+        estimator: Estimator::Newton { steps: 2 },
+        ..Default::default()
+    });
+    assert_eq!(newton.worst_case_passes(), 1 + 5 * 2 + 4);
+    // In tolerance mode the budget lowers the cap.
+    let tolerant = panda6(ControllerSettings {
+        iterations: Iterations::Tolerance { tolerance: 1e-9, max_iterations: 500 },
+        pass_budget: Some(20),
+        ..Default::default()
+    });
+    assert_eq!(tolerant.worst_case_passes(), 20);
+    // A fixed N beyond the budget is refused by name.
+    let s = PANDA6_REACH;
+    let spec = ScenarioSpec::from_toml_str(s).unwrap().build(panda_mobile_6dof()).unwrap();
+    let e = Controller::new(
+        spec.controller.model().clone(),
+        spec.controller.task().clone(),
+        ControllerSettings {
+            iterations: Iterations::Fixed(30),
+            pass_budget: Some(10),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, ControllerConfigError::InvalidSetting { setting: "pass_budget", .. }),
+        "{e}"
+    );
+    // 1000 iterations at a period of 10 µs cannot be met: activation says so.
+    let mut slow = panda6(ControllerSettings {
+        iterations: Iterations::Fixed(1000),
+        control_period: 1e-5,
+        ..Default::default()
+    });
+    let e = slow.activate(ready().as_slice(), None).unwrap_err();
+    assert!(matches!(e, ControlError::WorstCaseTooSlow { passes: 1001, .. }), "{e}");
+    assert!(e.to_string().contains("pass_budget"), "{e}");
+    let mut c = panda6(ControllerSettings::default());
+    c.activate(ready().as_slice(), None).unwrap();
+    let worst = c.measure_worst_case();
+    assert!(worst.step_seconds < 1e-3 && worst.pass_seconds > 0.0, "{worst:?}");
+    eprintln!("default Panda controller, worst case here: {worst:?}");
+}
