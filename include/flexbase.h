@@ -218,6 +218,56 @@ typedef enum {
 } FlexbaseNullSpaceProjection;
 
 /**
+ * Which vector of the last step's output [`flexbase_controller_output`] writes.
+ */
+typedef enum {
+  /**
+   * The motor torque τ after the limits (arm_dof; N·m, N): the total, whatever the
+   * torque-output convention (what was sent is `TAU - TAU_FIXED_BASE_GRAVITY`).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU = 0,
+  /**
+   * Gravity compensation g_m(x̄, θ) (arm_dof).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_GRAVITY = 1,
+  /**
+   * The stiffness term (arm_dof), null-space stiffness included.
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_STIFFNESS = 2,
+  /**
+   * The damping term (arm_dof), null-space damping included.
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_DAMPING = 3,
+  /**
+   * The null-space term's share of stiffness and damping (arm_dof).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_NULLSPACE = 4,
+  /**
+   * The moving target's feed-forward (arm_dof).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_FEEDFORWARD = 5,
+  /**
+   * The fixed-base gravity subtracted by the firmware convention (arm_dof; zeros for the
+   * total output).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TAU_FIXED_BASE_GRAVITY = 6,
+  /**
+   * The base deflection the law was evaluated at, x̄_b (base_dof; m, rad).
+   */
+  FLEXBASE_OUTPUT_VECTOR_BASE_ESTIMATE = 7,
+  /**
+   * The task error e(x̄, θ) (task_dim; m, rad; world axes, rotation as the task defines).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TASK_ERROR = 8,
+  /**
+   * The tool pose at the estimate, f(x̄, θ), in task coordinates (target_len: planar
+   * x, y, angle; pose x, y, z, qw, qx, qy, qz; position x, y, z), in the model's root
+   * frame (the world, in front of the elastic joints).
+   */
+  FLEXBASE_OUTPUT_VECTOR_TOOL_POSE = 9,
+} FlexbaseOutputVector;
+
+/**
  * An opaque controller handle (C: `FlexbaseController*`), created by
  * `flexbase_controller_new_*` and freed by `flexbase_controller_free`.
  */
@@ -671,6 +721,30 @@ FlexbaseStatus flexbase_controller_target_at_rest(FlexbaseController *controller
 FlexbaseStatus flexbase_controller_base_estimate(FlexbaseController *controller,
                                                  double *out,
                                                  size_t len);
+
+/**
+ * Writes one vector of the last step's output (`which`, [`FlexbaseOutputVector`] as an
+ * integer) into `out`, whose length must be that vector's (see each enumerator). After a
+ * faulty cycle the law's parts are zeros. Allocation-free.
+ *
+ * # Safety
+ * As [`flexbase_controller_step`].
+ */
+FlexbaseStatus flexbase_controller_output(FlexbaseController *controller,
+                                          uint32_t which,
+                                          double *out,
+                                          size_t len);
+
+/**
+ * The name of arm joint `index` (0-based, in the order of θ, θ̇ and τ: the model's DoF
+ * order after the base), a NUL-terminated string owned by the handle (valid until it is
+ * freed), or null for an index out of range or a null handle. Map a driver's joint names
+ * onto this order once, at configuration.
+ *
+ * # Safety
+ * `controller` is null or a live handle.
+ */
+const char *flexbase_controller_joint_name(const FlexbaseController *controller, size_t index);
 
 /**
  * For a handle made from a scenario: writes the scenario's initial configuration `q0`

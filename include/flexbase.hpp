@@ -216,6 +216,16 @@ class Controller {
     return flexbase_controller_set_fixed_base_gravity(handle_, gravity, arm_dof());
   }
 
+  /// One vector of the last step's output (FLEXBASE_OUTPUT_VECTOR_*: the torque parts,
+  /// x̄_b, the task error, the tool pose at the estimate) into `out`, of `len` values (the
+  /// vector's length, see flexbase.h).
+  FlexbaseStatus output(FlexbaseOutputVector which, double* out, std::size_t len) noexcept {
+    return flexbase_controller_output(handle_, static_cast<std::uint32_t>(which), out, len);
+  }
+  /// The name of arm joint `index` in the order of θ (nullptr out of range).
+  const char* joint_name(std::size_t index) const noexcept {
+    return flexbase_controller_joint_name(handle_, index);
+  }
   /// The base deflection of the last step's law (base_dof() values).
   FlexbaseStatus base_estimate(double* out) noexcept {
     return flexbase_controller_base_estimate(handle_, out, base_dof());

@@ -50,6 +50,8 @@ pub struct FlexbaseController {
     dims: Dims,
     /// The last torque written to a caller (held on a caught panic).
     last_tau: Vec<f64>,
+    /// The arm joints' names, in the order of θ (C strings).
+    joint_names: Vec<std::ffi::CString>,
     /// The stop path's memory ([`FlexbaseController::stop_step`]): the last good cycle's
     /// gravity compensation as sent, and the time spent stopping (s).
     stop_gravity: Vec<f64>,
@@ -188,6 +190,10 @@ impl FlexbaseController {
         Self {
             dims,
             last_tau: vec![0.0; n],
+            joint_names: model.joints()[m..]
+                .iter()
+                .map(|j| std::ffi::CString::new(j.name.replace('\0', "?")).expect("no NUL left"))
+                .collect(),
             stop_gravity: vec![0.0; n],
             stop_elapsed: 0.0,
             stop_from: vec![0.0; n],
@@ -577,6 +583,52 @@ impl FlexbaseController {
             self.error.clear();
         }
         result
+    }
+
+    /// One vector of the last step's output ([`crate::FlexbaseOutputVector`] as `which`).
+    pub fn output_vector(&mut self, which: u32, out: &mut [f64]) -> FlexbaseStatus {
+        let d = self.dims;
+        let o = self.controller.output();
+        let source: &[f64] = match which {
+            0 => o.tau.as_slice(),
+            1 => o.tau_gravity.as_slice(),
+            2 => o.tau_stiffness.as_slice(),
+            3 => o.tau_damping.as_slice(),
+            4 => o.tau_nullspace.as_slice(),
+            5 => o.tau_feedforward.as_slice(),
+            6 => o.tau_fixed_base_gravity.as_slice(),
+            7 => o.base_estimate.as_slice(),
+            8 => o.task_error.as_slice(),
+            9 => {
+                if let Err(s) = self.check_len("out", out.len(), d.target_len) {
+                    return s;
+                }
+                self.controller.tool_pose_at_estimate(out);
+                self.error.clear();
+                return FlexbaseStatus::Ok;
+            }
+            _ => {
+                return self.fail(
+                    FlexbaseStatus::Unsupported,
+                    format_args!("which = {which} is no FlexbaseOutputVector (0 to 9)"),
+                )
+            }
+        };
+        let expected = source.len();
+        if out.len() != expected {
+            return self.fail(
+                FlexbaseStatus::WrongLength,
+                format_args!("out has {} entries, output vector {which} has {expected}", out.len()),
+            );
+        }
+        out.copy_from_slice(source);
+        self.error.clear();
+        FlexbaseStatus::Ok
+    }
+
+    /// The name of arm joint `index` as a C string owned by the handle, or null.
+    pub fn joint_name(&self, index: usize) -> *const c_char {
+        self.joint_names.get(index).map_or(std::ptr::null(), |n| n.as_ptr())
     }
 
     /// The last step's base deflection.

@@ -987,6 +987,78 @@ pub unsafe extern "C" fn flexbase_controller_base_estimate(
     }
 }
 
+/// Which vector of the last step's output [`flexbase_controller_output`] writes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlexbaseOutputVector {
+    /// The motor torque τ after the limits (arm_dof; N·m, N): the total, whatever the
+    /// torque-output convention (what was sent is `TAU - TAU_FIXED_BASE_GRAVITY`).
+    Tau = 0,
+    /// Gravity compensation g_m(x̄, θ) (arm_dof).
+    TauGravity = 1,
+    /// The stiffness term (arm_dof), null-space stiffness included.
+    TauStiffness = 2,
+    /// The damping term (arm_dof), null-space damping included.
+    TauDamping = 3,
+    /// The null-space term's share of stiffness and damping (arm_dof).
+    TauNullspace = 4,
+    /// The moving target's feed-forward (arm_dof).
+    TauFeedforward = 5,
+    /// The fixed-base gravity subtracted by the firmware convention (arm_dof; zeros for the
+    /// total output).
+    TauFixedBaseGravity = 6,
+    /// The base deflection the law was evaluated at, x̄_b (base_dof; m, rad).
+    BaseEstimate = 7,
+    /// The task error e(x̄, θ) (task_dim; m, rad; world axes, rotation as the task defines).
+    TaskError = 8,
+    /// The tool pose at the estimate, f(x̄, θ), in task coordinates (target_len: planar
+    /// x, y, angle; pose x, y, z, qw, qx, qy, qz; position x, y, z), in the model's root
+    /// frame (the world, in front of the elastic joints).
+    ToolPose = 9,
+}
+
+/// Writes one vector of the last step's output (`which`, [`FlexbaseOutputVector`] as an
+/// integer) into `out`, whose length must be that vector's (see each enumerator). After a
+/// faulty cycle the law's parts are zeros. Allocation-free.
+///
+/// # Safety
+/// As [`flexbase_controller_step`].
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_output(
+    controller: *mut FlexbaseController,
+    which: u32,
+    out: *mut f64,
+    len: usize,
+) -> FlexbaseStatus {
+    // SAFETY: the caller's contract.
+    unsafe {
+        with_handle(controller, |h| match slice_mut(out, len) {
+            Some(out) => h.output_vector(which, out),
+            None => h.fail_null("out is null"),
+        })
+    }
+}
+
+/// The name of arm joint `index` (0-based, in the order of θ, θ̇ and τ: the model's DoF
+/// order after the base), a NUL-terminated string owned by the handle (valid until it is
+/// freed), or null for an index out of range or a null handle. Map a driver's joint names
+/// onto this order once, at configuration.
+///
+/// # Safety
+/// `controller` is null or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn flexbase_controller_joint_name(
+    controller: *const FlexbaseController,
+    index: usize,
+) -> *const c_char {
+    if controller.is_null() {
+        return std::ptr::null();
+    }
+    // SAFETY: a live handle (the caller's contract); only read.
+    let handle = unsafe { &*controller };
+    catch_unwind(AssertUnwindSafe(|| handle.joint_name(index))).unwrap_or(std::ptr::null())
+}
+
 /// For a handle made from a scenario: writes the scenario's initial configuration `q0`
 /// and velocity `q̇0` (all DoF, base first: [`flexbase_controller_base_dof`] +
 /// [`flexbase_controller_arm_dof`] values each). `FLEXBASE_STATUS_UNSUPPORTED` for a

@@ -728,3 +728,60 @@ fn null_samples_periods_blend_times_activation_and_the_stop_path() {
         assert!(!header.contains(rust), "the header's comments name `{rust}`");
     }
 }
+
+/// The output accessors: every vector of the last step's output by its enumerator, the tool
+/// pose at the estimate, and the arm joints' names in the order of θ.
+#[test]
+fn output_vectors_and_joint_names_through_the_c_abi() {
+    let h = from_scenario(PAPER_SIM1, None).unwrap();
+    let mut target = [0.0; 3];
+    let mut tau = [0.0; 3];
+    // SAFETY: live handle, 3 doubles.
+    unsafe { flexbase_controller_scenario_target(h, 0.0, target.as_mut_ptr(), 3) };
+    let (s, _) = step(h, &THETA0, &[0.1, 0.0, -0.1], Some(&target), &mut tau);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    let read = |which: FlexbaseOutputVector, len: usize| {
+        let mut out = vec![f64::NAN; len];
+        // SAFETY: live handle, `len` doubles.
+        let s = unsafe { flexbase_controller_output(h, which as u32, out.as_mut_ptr(), len) };
+        (s, out)
+    };
+    let (_, total) = read(FlexbaseOutputVector::Tau, 3);
+    assert_eq!(total, tau, "the total output: the sent torque here");
+    let parts: Vec<Vec<f64>> = [
+        FlexbaseOutputVector::TauGravity,
+        FlexbaseOutputVector::TauStiffness,
+        FlexbaseOutputVector::TauDamping,
+    ]
+    .iter()
+    .map(|w| read(*w, 3).1)
+    .collect();
+    for i in 0..3 {
+        let sum = parts[0][i] + parts[1][i] + parts[2][i];
+        assert!((sum - tau[i]).abs() < 1e-9, "τ = g + stiffness + damping");
+    }
+    let (s, x) = read(FlexbaseOutputVector::BaseEstimate, 1);
+    assert_eq!(s, FlexbaseStatus::Ok);
+    assert!(x[0].is_finite(), "{x:?}");
+    let (_, e) = read(FlexbaseOutputVector::TaskError, 3);
+    let (_, pose) = read(FlexbaseOutputVector::ToolPose, 3);
+    for i in 0..3 {
+        assert!((pose[i] - target[i] - e[i]).abs() < 1e-12, "f(x̄, θ) − target = e");
+    }
+    assert_eq!(read(FlexbaseOutputVector::TaskError, 2).0, FlexbaseStatus::WrongLength);
+    let mut out = [0.0; 3];
+    // SAFETY: live handle, 3 doubles; 42 is no enumerator.
+    assert_eq!(
+        unsafe { flexbase_controller_output(h, 42, out.as_mut_ptr(), 3) },
+        FlexbaseStatus::Unsupported
+    );
+    // SAFETY: live handle.
+    let names: Vec<String> = (0..4)
+        .map(|i| unsafe { flexbase_controller_joint_name(h, i) })
+        .take_while(|p| !p.is_null())
+        .map(message)
+        .collect();
+    assert_eq!(names, ["joint1", "joint2", "joint3"]);
+    // SAFETY: the handle is live and freed once.
+    unsafe { flexbase_controller_free(h) };
+}

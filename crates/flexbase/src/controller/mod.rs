@@ -547,6 +547,22 @@ impl Controller {
         self.rt.reset();
     }
 
+    /// The tool pose at the last step's base point and angles, `f(x̄, θ)`, in task
+    /// coordinates (`target_len` values, into `out`; planar x, y, angle; pose x, y, z, qw,
+    /// qx, qy, qz; position x, y, z), in the model's root frame. Allocation-free (one
+    /// forward kinematics).
+    ///
+    /// # Panics
+    /// If `out` does not hold `target_len` values (a caller bug).
+    pub fn tool_pose_at_estimate(&mut self, out: &mut [f64]) {
+        let m = self.model.base_dof();
+        let x = self.output.base_estimate.as_slice();
+        self.q.as_mut_slice()[..m].copy_from_slice(x);
+        forward_kinematics(&self.model, &mut self.data, &self.q);
+        self.task.target_at(&self.data, out);
+        self.law_evaluated = false;
+    }
+
     /// `‖a − b‖_K = sqrt((a−b)ᵀ K_b (a−b))` (√J) without allocation.
     fn k_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
         let k = self.model.base_stiffness();
