@@ -497,7 +497,11 @@ pub enum FlexbaseEstimateStatus {
 /// - `target`: null to use the stored target (set by [`flexbase_controller_set_target`],
 ///   possibly blending), or [`flexbase_controller_target_len`] values in task coordinates
 ///   (planar: x, y, angle; pose: x, y, z, qw, qx, qy, qz; position: x, y, z), which are
-///   used and stored.
+///   used and stored. Positions (m) are in the model's root frame (the URDF root, in front
+///   of the elastic joints); the planar angle (rad) is `atan2(wᵀr, uᵀr)`, the angle from the
+///   plane's first in-plane axis u towards the second w of the tool's in-plane reference
+///   axis r (the task's `plane` setting); a quaternion within 1e-3 of unit norm is
+///   normalised. A target that cannot be used is refused and the stored one kept.
 /// - `base_deflection`: null, or the true base deflection (m, rad;
 ///   [`flexbase_controller_base_dof`] values) for the ideal variant (comparison only).
 /// - `tau_out`: `n` doubles, always written (never NaN) unless the status is
