@@ -134,6 +134,30 @@ fn real_time_calls_allocate_nothing() {
         flexbase_controller_arm_dof(h);
     });
     assert_eq!(n, 0, "the accessors and set_target allocated {n} times");
+    // The activation calls, the firmware's gravity, the output accessors and the stop path
+    // (warmed up once: the worst-case timing runs at activation).
+    let mut out = [0.0; 7];
+    let activation = |out: &mut [f64; 7], tau: &mut [f64; 7]| unsafe {
+        assert_eq!(
+            flexbase_controller_activate(h, theta.as_ptr(), 7, null(), 0),
+            FlexbaseStatus::Ok
+        );
+        flexbase_controller_set_target_at_rest(h, theta.as_ptr(), 7);
+        flexbase_controller_set_fixed_base_gravity(h, theta.as_ptr(), 7);
+        for which in 0..10u32 {
+            let len = match which {
+                7 => 6,
+                8 => 6,
+                _ => 7,
+            };
+            flexbase_controller_output(h, which, out.as_mut_ptr(), len);
+        }
+        flexbase_controller_joint_name(h, 3);
+        flexbase_controller_stop_step(h, 1e-3, tau.as_mut_ptr(), 7);
+    };
+    activation(&mut out, &mut tau);
+    let n = allocations_in(|| activation(&mut out, &mut tau));
+    assert_eq!(n, 0, "activation, the output accessors and the stop path allocated {n} times");
     // The counter counts: `target_at`, a set-up call, allocates.
     let n = allocations_in(|| unsafe {
         flexbase_controller_target_at(h, theta.as_ptr(), 7, target.as_mut_ptr(), 7);
