@@ -61,6 +61,29 @@
 //! per `Task::dim`/`target_len`/`frame` instead of two took 18 off the paper step and 330
 //! off bench_6p7), not analysed further. All within the issue's 3 %.
 //!
+//! **Session of 2026-12-22 (issue 21: rotor inertia, graded faults, the limits on the torque
+//! sent).** Same commands, a release build of the tree with the changes against the
+//! previous session's final counts (f19a4d8, above):
+//!
+//! | call | f19a4d8 | now |
+//! |---|---:|---:|
+//! | control step, paper model, N = 3 | 5,516 | 5,516 (0 %) |
+//! | control step, bench_1p3, N = 3 | 5,519 | 5,519 (0 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,587 | 33,482 (−0.3 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 33,957 | 33,877 (−0.2 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,727 | 30,252 (−1.5 %) |
+//! | control step, paper model, Newton 2 steps | 6,258 | 6,264 (+0.1 %) |
+//! | closed-loop step, paper simulation 1 | 14,509 | 14,711 (+1.4 %) |
+//! | plant RK4 step, bench_6p7 | 46,317 | 46,373 (+0.1 %) |
+//! | plant RK4 step, panda_6dof | 49,247 (12-14) | 49,498 |
+//! | plant RK4 step, paper model (planar) | 7,049 (12-14) | 7,116 |
+//! | panda_6dof N = 5, following a target stream (`+stream`, `step_into`) | 35,206 | 35,450 (+0.7 %) |
+//!
+//! The armature adds a branch per joint to CRBA, RNEA, ABA and the kinetic energy (zero
+//! armature: the sums are untouched, bit for bit); the real-time step differences θ's
+//! memory for a bad θ̇ and writes what it sends from the limiter, which always forms the
+//! sent command now. All within the 3 % the bench headers hold.
+//!
 //! **Session of 2026-12-21 (issue 23: the projected null space, moving targets).** Same
 //! commands, a release build of the final tree against the review's counts (953c45d's
 //! reviewed tree); the new rows add suffixes to the estimator argument of
