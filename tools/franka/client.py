@@ -134,6 +134,7 @@ def run(args) -> dict:
     stalled = False
     mistyped = None
     last_wall = time.perf_counter()
+    cpu_start = time.process_time()
     try:
         while True:
             state, duration = ctl.readOnce()
@@ -214,6 +215,9 @@ def run(args) -> dict:
         result["exception"] = f"{type(e).__name__}: {e}"
     result["cycles"] = cycle
     result["t_end"] = t
+    cpu = time.process_time() - cpu_start
+    result["cpu_s"] = cpu
+    result["cpu_per_cycle_us"] = 1e6 * cpu / max(cycle, 1)
     out = {}
     for k, v in rows.items():
         if k == "action":

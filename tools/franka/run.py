@@ -379,6 +379,9 @@ def main(argv=None):
                     help="re-run inside `unshare --net` (auto: when not already inside one)")
     ap.add_argument("--miss-period", type=float, default=0.05)
     ap.add_argument("--skip-deadline", action="store_true")
+    ap.add_argument("--bench", type=float, default=None, metavar="SECONDS",
+                    help="only the latency benchmark: a reach and hold of SECONDS simulated "
+                         "seconds, lock-step and deadline (the results' `bench`)")
     args = ap.parse_args(argv)
 
     netns = in_private_loopback_netns()
@@ -426,7 +429,18 @@ def main(argv=None):
     # of the same scenario (lock-step runs are bitwise identical up to the fault), and a
     # mistyped target while holding.
     mid = {"fault_time": fault_t, "nominal": "reach_proposed"}
-    cases = [
+    if args.bench:
+        # The benchmark: the step's latency inside the libfranka loop, how late each command
+        # was in the simulator's clock, and CPU per cycle on each side, over a long run.
+        reach_t = args.bench
+        system = fsys.build(out / "system", armature=args.armature, duration=reach_t,
+                            hold_duration=hold_t)
+        scen = {k: flexbase.Scenario.load(v) for k, v in system.scenarios.items()}
+        cases = [("bench_lockstep", "reach_proposed", reach_t, {"miss_period": mp}),
+                 ("bench_deadline", "reach_proposed", reach_t, {"stepping": "deadline"})]
+    else:
+        cases = []
+    cases = cases or [
         ("reach_proposed", "reach_proposed", reach_t, {}),
         ("reach_proposed_repeat", "reach_proposed", reach_t, {}),
         ("reach_reference", "reach_reference", reach_t, {}),
@@ -475,6 +489,19 @@ def main(argv=None):
                                                       "max_dtau_received_nm")}
         print(f"{name}: {json.dumps(brief)}", flush=True)
     results["runs"] = analyses
+    if args.bench:
+        results["bench"] = {
+            name: {"steps": a["steps"], "timing": a["timing"],
+                   "client_cpu_per_cycle_us": a["client"].get("cpu_per_cycle_us"),
+                   "server_cpu_per_step_us": a["server"].get("cpu_per_step_us"),
+                   "final_tool_error_m": a.get("final_tool_error_m"),
+                   "max_dtau_received_nm": a.get("max_dtau_received_nm")}
+            for name, a in analyses.items()}
+        results["sockets"] = {"all_ok": all(v["ok"] for v in sockets.values())}
+        results["wall_s"] = time.time() - t_start
+        (out / "results.json").write_text(json.dumps(results, indent=1))
+        print(json.dumps(results["bench"], indent=1))
+        return 0 if results["sockets"]["all_ok"] else 1
     results["run_settings"] = {k: {kk: v[kk] for kk in (
         "scenario", "duration", "stepping", "miss_period", "fault", "fault_time",
         "fault_cycles", "stall_sleep", "gravity", "target_policy", "nominal")}

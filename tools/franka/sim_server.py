@@ -285,6 +285,7 @@ def serve(args) -> dict:
     print("READY " + json.dumps(info), flush=True)
 
     log = StepLog()
+    cpu_start = time.process_time()  # this process's CPU from the first state on
     sent_at = {}  # message id -> (sim step, wall)
     stop = {"flag": False}
 
@@ -412,7 +413,9 @@ def serve(args) -> dict:
     out["sent_step"] = np.array([sent_at[i][0] for i in ids])
     out["sent_wall"] = np.array([sent_at[i][1] for i in ids])
     np.savez(args.log, **out)
+    cpu = time.process_time() - cpu_start
     summary = {"reason": reason, "steps": rs.sim_step, "commands": rs.new_commands,
+               "cpu_s": cpu, "cpu_per_step_us": 1e6 * cpu / max(rs.sim_step, 1),
                "missed_cycles": rs.missed, "late_commands_superseded": rs.late_commands,
                "server_overrun_ticks": overruns,
                "max_ncon": int(max(out["ncon"])) if len(out["ncon"]) else 0}
