@@ -56,3 +56,35 @@ fn the_audit_closes_with_tight_torque_limits() {
         assert!(residual < 1e-6 * hold, "{control}: residual {residual:e} J");
     }
 }
+
+/// Rotor inertia in the plant and in the controller's model (issue 21): the audit's storage
+/// function has the rotors' ½ r θ̇², and it closes in every control mode as without them.
+/// Large rotors (0.5 to 1 kg·m² on the paper's arm) so that the term is not negligible.
+#[test]
+fn the_audit_closes_with_rotor_inertia_in_every_mode() {
+    let armature = "armature = [1.0, 0.7, 0.5]";
+    let with_rotors = PAPER_SIM1
+        .replace("[controller]", &format!("[plant]\n{armature}\n\n[controller]"))
+        .replace(
+            "iterations = 3\n",
+            &format!("iterations = 3\n\n[controller.model]\n{armature}\n"),
+        );
+    assert!(with_rotors.contains("[plant]\narmature"), "the scenario has a [plant] table already");
+    for control in ["control = \"continuous\"", "control = \"sampled\"\ncontrol_rate = 1000.0"] {
+        let text = with_rotors
+            .replace("control = \"continuous\"", control)
+            .replace("duration = 30.0", "duration = 3.0");
+        let spec = ScenarioSpec::from_toml_str(&text).unwrap();
+        let scenario = spec.build(builtin::paper_model()).unwrap();
+        let arm = scenario.plant.arm_armature();
+        assert_eq!(arm, [1.0, 0.7, 0.5]);
+        assert_eq!(scenario.controller.model().arm_armature(), arm);
+        let mut sim = scenario.into_simulation().unwrap();
+        sim.run(|_, _| {}).unwrap();
+        let trace = sim.trace();
+        let residual = trace.max_abs("energy_residual").unwrap();
+        let damping = trace.max_abs("energy_arm_damping").unwrap();
+        assert!(residual < 1e-8, "{control}: residual {residual:e} J");
+        assert!(damping > 1e-2, "{control}: the run moves ({damping:e} J dissipated)");
+    }
+}
