@@ -406,7 +406,8 @@ class Controller:
         """e(x_b, θ) at a given base deflection, e.g. the plant's true x_b (the true tool
         error; ``StepResult.task_error`` is at the estimate)."""
     def reset(self) -> None:
-        """Forget the warm-start state."""
+        """Forget the warm-start state, the rate limit's previous command and the fault
+        history; finish blends at their goals."""
     @property
     def base_pass(self) -> Literal["direct_3d", "rigid_arm_3d", "planar", "planar_rigid_arm"]:
         """The evaluation strategy (default the fastest that applies; the torques agree

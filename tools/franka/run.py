@@ -436,11 +436,9 @@ def main(argv=None):
         system = fsys.build(out / "system", armature=args.armature, duration=reach_t,
                             hold_duration=hold_t)
         scen = {k: flexbase.Scenario.load(v) for k, v in system.scenarios.items()}
-        cases = [("bench_lockstep", "reach_proposed", reach_t, {"miss_period": mp}),
-                 ("bench_deadline", "reach_proposed", reach_t, {"stepping": "deadline"})]
-    else:
-        cases = []
-    cases = cases or [
+        bench_cases = [("bench_lockstep", "reach_proposed", reach_t, {"miss_period": mp}),
+                       ("bench_deadline", "reach_proposed", reach_t, {"stepping": "deadline"})]
+    cases = [
         ("reach_proposed", "reach_proposed", reach_t, {}),
         ("reach_proposed_repeat", "reach_proposed", reach_t, {}),
         ("reach_reference", "reach_reference", reach_t, {}),
@@ -473,6 +471,8 @@ def main(argv=None):
                  {"stepping": "deadline", "fault": "stall", "stall_sleep": 0.004,
                   "fault_time": fault_t, "nominal": "deadline_reach_proposed"}),
             ]
+    if args.bench:
+        cases = bench_cases
     runs, analyses, sockets = {}, {}, {}
     for name, sc, dur, kw in cases:
         kw = dict(kw)

@@ -494,7 +494,8 @@ impl PyController {
         self.inner.settings().feedforward.name()
     }
 
-    /// Forgets the warm-start state (the next step starts the estimate from 0).
+    /// Forgets the warm-start state (the next step starts the estimate from 0), the rate
+    /// limit's previous command and the fault history; finishes blends at their goals.
     fn reset(&mut self) {
         self.inner.reset();
     }
