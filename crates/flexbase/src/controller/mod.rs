@@ -242,6 +242,21 @@ pub(super) fn is_spd_in_place(a: &[f64], r: usize, semi: bool, work: &mut [f64])
 
 /// A target of `task`'s length, finite, and valid for the task (a unit quaternion within
 /// the task's tolerance).
+/// An input vector of `expected` finite entries, named `input` in the error.
+pub(super) fn check_vector(
+    input: &'static str,
+    v: &[f64],
+    expected: usize,
+) -> Result<(), ControlError> {
+    if v.len() != expected {
+        return Err(ControlError::WrongLength { input, expected, got: v.len() });
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(ControlError::NonFiniteInput { input });
+    }
+    Ok(())
+}
+
 /// The worst-case evaluation passes of one step under `settings` (the law's pass included):
 /// the fixed point's cap plus one; Newton's `1 + (1 + MAX_HALVINGS)·steps` plus its
 /// fall-back's.
@@ -739,15 +754,7 @@ impl Controller {
         base_deflection: Option<&[f64]>,
     ) -> Result<bool, ControlError> {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
-        let check = |input: &'static str, v: &[f64], expected: usize| {
-            if v.len() != expected {
-                return Err(ControlError::WrongLength { input, expected, got: v.len() });
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(ControlError::NonFiniteInput { input });
-            }
-            Ok(())
-        };
+        let check = check_vector;
         check("theta", theta, n)?;
         check("theta_dot", theta_dot, n)?;
         let normalise = self.check_target(target)?;

@@ -506,18 +506,9 @@ impl Controller {
         previous_command: Option<&[f64]>,
     ) -> Result<(), ControlError> {
         let n = self.model.arm_dof();
-        let check = |input: &'static str, v: &[f64]| {
-            if v.len() != n {
-                return Err(ControlError::WrongLength { input, expected: n, got: v.len() });
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(ControlError::NonFiniteInput { input });
-            }
-            Ok(())
-        };
-        check("theta", theta)?;
+        super::check_vector("theta", theta, n)?;
         if let Some(p) = previous_command {
-            check("previous_command", p)?;
+            super::check_vector("previous_command", p, n)?;
         }
         self.reset();
         if !self.rt.has_target {
@@ -539,12 +530,7 @@ impl Controller {
         // holds; the rate limit starts from what the robot was sent.
         self.limiter.forget();
         self.limiter.apply(&self.settings, &mut self.output);
-        let o = &self.output;
-        self.rt.faults.record_good(
-            self.limiter.sent(),
-            o.tau_gravity.as_slice(),
-            o.tau_fixed_base_gravity.as_slice(),
-        );
+        self.record_good_cycle();
         match previous_command {
             Some(p) => self.limiter.seed(p),
             None => {
@@ -613,14 +599,7 @@ impl Controller {
     /// [`ControlError::FixedBaseGravityUnused`] with the total output (nothing is subtracted
     /// there); nothing is stored then.
     pub fn set_fixed_base_gravity(&mut self, gravity: &[f64]) -> Result<(), ControlError> {
-        let n = self.model.arm_dof();
-        if gravity.len() != n {
-            let (expected, got) = (n, gravity.len());
-            return Err(ControlError::WrongLength { input: "fixed_base_gravity", expected, got });
-        }
-        if gravity.iter().any(|g| !g.is_finite()) {
-            return Err(ControlError::NonFiniteInput { input: "fixed_base_gravity" });
-        }
+        super::check_vector("fixed_base_gravity", gravity, self.model.arm_dof())?;
         if self.settings.torque_output != TorqueOutput::WithoutFixedBaseGravity {
             return Err(ControlError::FixedBaseGravityUnused);
         }
@@ -777,6 +756,13 @@ impl Controller {
         } else {
             self.limiter.apply(&self.settings, &mut self.output);
         }
+        self.record_good_cycle();
+    }
+
+    /// The fault policy's record of this good cycle: what was sent, its gravity
+    /// compensation and the output convention's offset.
+    #[inline]
+    fn record_good_cycle(&mut self) {
         let o = &self.output;
         self.rt.faults.record_good(
             self.limiter.sent(),

@@ -449,16 +449,7 @@ impl Controller {
             return Err(ControlError::Streaming);
         }
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
-        if theta.len() != n {
-            return Err(ControlError::WrongLength {
-                input: "theta",
-                expected: n,
-                got: theta.len(),
-            });
-        }
-        if theta.iter().any(|t| !t.is_finite()) {
-            return Err(ControlError::NonFiniteInput { input: "theta" });
-        }
+        super::check_vector("theta", theta, n)?;
         let len = self.task.target_len();
         let mut target = [0.0; super::MAX_TARGET_LEN];
         let mut next = [0.0; super::MAX_TARGET_LEN];
