@@ -69,6 +69,11 @@ if(NOT TARGET flexbase::flexbase)
     if(NOT EXISTS "${FLEXBASE_LIBRARY_DIR}/${_flexbase_soname}")
       file(CREATE_LINK "libflexbase_ffi.so" "${FLEXBASE_LIBRARY_DIR}/${_flexbase_soname}"
            SYMBOLIC RESULT _flexbase_link)
+      if(NOT _flexbase_link EQUAL 0)
+        message(WARNING "flexbase: cannot create ${FLEXBASE_LIBRARY_DIR}/${_flexbase_soname} "
+                        "(${_flexbase_link}): binaries linked against flexbase will not find "
+                        "the library at run time; install it with cmake/install.sh instead")
+      endif()
     endif()
     set_target_properties(flexbase::flexbase PROPERTIES IMPORTED_SONAME "${_flexbase_soname}")
   endif()

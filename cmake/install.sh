@@ -13,6 +13,10 @@ cp "$repo/include/flexbase.h" "$repo/include/flexbase.hpp" "$prefix/include/"
 # The shared library under its SONAME (libflexbase_ffi.so.<abi>, the header's
 # FLEXBASE_ABI_VERSION) with the development link libflexbase_ffi.so to it.
 abi="$(sed -n 's/^#define FLEXBASE_ABI_VERSION \([0-9]*\)$/\1/p' "$repo/include/flexbase.h")"
+if [[ -z "$abi" ]]; then
+    echo "cmake/install.sh: no FLEXBASE_ABI_VERSION in include/flexbase.h" >&2
+    exit 1
+fi
 if [[ -f "$libdir/libflexbase_ffi.so" ]]; then
     rm -f "$prefix/lib/libflexbase_ffi.so" "$prefix/lib/libflexbase_ffi.so.$abi"
     cp "$libdir/libflexbase_ffi.so" "$prefix/lib/libflexbase_ffi.so.$abi"

@@ -513,11 +513,13 @@ FlexbaseStatus flexbase_controller_step_without_sample(FlexbaseController *contr
 
 /**
  * The stop path, for a handle that can no longer step (poisoned by a caught panic, status
- * `FLEXBASE_STATUS_PANIC`) or that the caller wants to stop: each call is one cycle of a
- * linear ramp over 0.5 s from the last torque the handle wrote to the last good cycle's
- * gravity compensation (in the handle's torque-output convention), then that held, written
- * into `tau_out` (`arm_dof` values). It reads nothing of the controller, so it works on a
- * poisoned handle; the next successful step ends it. Command its torque until the robot's
+ * `FLEXBASE_STATUS_PANIC`) or that the caller wants to stop: each call is one command
+ * (one control period, whatever `dt`) of a linear ramp over 0.5 s from the last torque the
+ * handle wrote to the gravity compensation of the last cycle the law ran (in the handle's
+ * torque-output convention), within the rate limit, then that held, written into `tau_out`
+ * (`arm_dof` values). It reads only the handle's own record and the settings, so it works
+ * on a poisoned handle; the next step ends it and is rate-limited from the last stop
+ * command. Command its torque until the robot's
  * own stop has taken over (libfranka: end the control loop), then free the handle.
  * Returns `FLEXBASE_STATUS_OK` (also on a poisoned handle), `NULL_POINTER` or
  * `WRONG_LENGTH`. Allocation-free; `dt` (s) not finite and positive counts as 1 ms.

@@ -222,6 +222,12 @@ class Controller {
   FlexbaseStatus output(FlexbaseOutputVector which, double* out, std::size_t len) noexcept {
     return flexbase_controller_output(handle_, static_cast<std::uint32_t>(which), out, len);
   }
+  /// The stop path (also on a poisoned handle, after FLEXBASE_STATUS_PANIC): each call one
+  /// command of a 0.5 s ramp from the last torque written to the last good gravity
+  /// compensation, within the rate limit; command it until the robot's own stop took over.
+  FlexbaseStatus stop_step(double dt, double* tau_out) noexcept {
+    return flexbase_controller_stop_step(handle_, dt, tau_out, arm_dof());
+  }
   /// The name of arm joint `index` in the order of θ (nullptr out of range).
   const char* joint_name(std::size_t index) const noexcept {
     return flexbase_controller_joint_name(handle_, index);

@@ -232,7 +232,7 @@ impl FlexbaseController {
     /// poisoned handle: from the last torque written, a linear ramp over `STOP_RAMP_TIME` to
     /// the last good cycle's gravity compensation (as sent), then that held. `dt` (s; not
     /// finite and positive: 1 ms). `false` for a `tau` of the wrong length (unwritten).
-    pub fn stop_step(&mut self, dt: f64, tau: &mut [f64]) -> bool {
+    pub fn stop_step(&mut self, _dt: f64, tau: &mut [f64]) -> bool {
         if tau.len() != self.last_tau.len() {
             return false;
         }
@@ -241,11 +241,20 @@ impl FlexbaseController {
             self.stop_elapsed = 0.0;
             self.stop_from.copy_from_slice(&self.last_tau);
         }
-        let dt = if dt.is_finite() && dt > 0.0 { dt.min(0.1) } else { 1e-3 };
-        self.stop_elapsed += dt;
+        // Per command, as the rate limit: one control period a call, whatever the measured
+        // period (a late call may not jump further than an on-time one).
+        let settings = self.controller.settings();
+        let period = settings.control_period;
+        self.stop_elapsed += period;
         let s = (self.stop_elapsed / STOP_RAMP_TIME).min(1.0);
-        for ((t, from), g) in tau.iter_mut().zip(&self.stop_from).zip(&self.stop_gravity) {
-            *t = (1.0 - s) * from + s * g;
+        let rate = settings.torque_rate_limits.as_deref();
+        for i in 0..tau.len() {
+            let mut t = (1.0 - s) * self.stop_from[i] + s * self.stop_gravity[i];
+            if let Some(rate) = rate {
+                let (last, step) = (self.last_tau[i], rate[i] * period);
+                t = t.clamp(last - step, last + step);
+            }
+            tau[i] = t;
         }
         self.last_tau.copy_from_slice(tau);
         true
@@ -289,8 +298,18 @@ impl FlexbaseController {
         base: Option<&[f64]>,
         tau: &mut [f64],
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        self.resume_after_stop();
         let result = self.controller.step_into(dt, theta, theta_dot, target, base, tau);
         self.finish_step(result, tau)
+    }
+
+    /// After the stop path wrote the robot's commands, the next step is rate-limited from
+    /// the last of them.
+    #[inline]
+    fn resume_after_stop(&mut self) {
+        if self.stopping {
+            let _ = self.controller.set_previous_command(&self.last_tau);
+        }
     }
 
     /// A cycle without a sample: the fault policy (its `NoSample` error is the expected
@@ -300,6 +319,7 @@ impl FlexbaseController {
         dt: f64,
         tau: &mut [f64],
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
+        self.resume_after_stop();
         let result = match self.controller.step_without_sample(dt, tau) {
             Err(StepError { error: ControlError::NoSample, info }) => Ok(info),
             other => other,
@@ -325,6 +345,10 @@ impl FlexbaseController {
                     !matches!(error, ControlError::WrongLength { input: "tau_out", .. });
                 if tau_written {
                     self.last_tau.copy_from_slice(tau);
+                }
+                if law_ran(info.fault_action) {
+                    // A graded fault: the law ran, its gravity compensation is current.
+                    self.record_stop_gravity();
                 }
                 let status = match error {
                     ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
@@ -381,6 +405,7 @@ impl FlexbaseController {
                     ControlError::NoTarget => FlexbaseStatus::NoTarget,
                     // The configuration cannot meet its period (activate).
                     ControlError::WorstCaseTooSlow { .. } => FlexbaseStatus::InvalidConfig,
+                    ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
                     _ => FlexbaseStatus::NonFiniteInput,
                 };
                 self.fail(status, e)
@@ -391,6 +416,11 @@ impl FlexbaseController {
     /// Takes over the arm at `theta` ([`flexbase::controller::Controller::activate`]).
     pub fn activate(&mut self, theta: &[f64], previous: Option<&[f64]>) -> FlexbaseStatus {
         let result = self.controller.activate(theta, previous);
+        if result.is_ok() {
+            // The stop path's gravity: the law at rest at θ.
+            self.record_stop_gravity();
+            self.stopping = false;
+        }
         self.input_result(result)
     }
 
@@ -703,6 +733,17 @@ fn step_info(i: &StepInfo) -> FlexbaseStepInfo {
         target_near_half_turn: i.target_near_half_turn,
         target_normalised: i.target_normalised,
     }
+}
+
+/// Whether the law ran in a step with this fault action (good or graded).
+fn law_ran(a: FaultAction) -> bool {
+    matches!(
+        a,
+        FaultAction::None
+            | FaultAction::Recovering
+            | FaultAction::TargetRejected
+            | FaultAction::RateFromPosition
+    )
 }
 
 fn fault_action(a: FaultAction) -> FlexbaseFaultAction {

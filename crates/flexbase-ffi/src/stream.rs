@@ -131,6 +131,10 @@ pub unsafe extern "C" fn flexbase_target_stream_send(
                 StreamError::BadTarget(flexbase::controller::ControlError::WrongLength {
                     ..
                 }) => FlexbaseStatus::WrongLength,
+                StreamError::BadTarget(
+                    flexbase::controller::ControlError::NotUnitQuaternion { .. }
+                    | flexbase::controller::ControlError::InvalidTarget,
+                ) => FlexbaseStatus::InvalidTarget,
                 _ => FlexbaseStatus::NonFiniteInput,
             }
         }

@@ -706,8 +706,29 @@ fn null_samples_periods_blend_times_activation_and_the_stop_path() {
             FlexbaseStatus::InvalidGain
         );
     }
-    // The stop path: from the last torque to gravity compensation over 0.5 s.
+    // The stop path: from the last torque to gravity compensation over 0.5 s, one control
+    // period a call whatever the dt given (a late call jumps no further).
+    let mut gravity = [0.0; 3];
+    // SAFETY: live handle, 3 doubles.
+    unsafe {
+        flexbase_controller_output(
+            h,
+            FlexbaseOutputVector::TauGravity as u32,
+            gravity.as_mut_ptr(),
+            3,
+        )
+    };
+    let last = tau;
     let mut stop = [0.0; 3];
+    // SAFETY: live handle, 3 doubles.
+    assert_eq!(
+        unsafe { flexbase_controller_stop_step(h, 1.0, stop.as_mut_ptr(), 3) },
+        FlexbaseStatus::Ok
+    );
+    for i in 0..3 {
+        let expected = last[i] + (gravity[i] - last[i]) * (1e-3 / 0.5);
+        assert!((stop[i] - expected).abs() < 1e-12, "joint {i}: {} vs {expected}", stop[i]);
+    }
     for _ in 0..600 {
         // SAFETY: live handle, 3 doubles.
         assert_eq!(
@@ -716,6 +737,9 @@ fn null_samples_periods_blend_times_activation_and_the_stop_path() {
         );
     }
     assert!(stop.iter().all(|t| t.is_finite()));
+    for i in 0..3 {
+        assert!((stop[i] - gravity[i]).abs() < 1e-12, "the ramp ends at gravity compensation");
+    }
     // SAFETY: live handle; a wrong length is refused.
     assert_eq!(
         unsafe { flexbase_controller_stop_step(h, 1e-3, stop.as_mut_ptr(), 2) },

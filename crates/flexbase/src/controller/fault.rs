@@ -125,13 +125,14 @@ impl Faults {
 
     /// A faulty cycle under `policy`, lasting `dt` (s): the command as sent into `sent` (n;
     /// N·m, N) and what was done. Under [`FaultPolicy::Zero`] the motor torque is zero
-    /// (sent: `−g_fb`); before any good cycle (and without
+    /// (sent: `−offset`, what the robot adds this cycle); before any good cycle (and without
     /// [`super::Controller::activate`]) the command sent is zero: no torque for the total
     /// output, the firmware's own gravity compensation for the output without it.
     pub(super) fn command(
         &mut self,
         policy: FaultPolicy,
         dt: f64,
+        offset: &[f64],
         sent: &mut [f64],
     ) -> FaultAction {
         self.fault_cycles = self.fault_cycles.saturating_add(1);
@@ -141,8 +142,10 @@ impl Faults {
                 FaultAction::Zero
             }
             FaultPolicy::Zero => {
-                for (s, offset) in sent.iter_mut().zip(&self.good_offset) {
-                    *s = -offset;
+                // Zero motor torque: minus what the robot adds this cycle (`offset`, the
+                // firmware's gravity when given, else the last good cycle's).
+                for (s, o) in sent.iter_mut().zip(offset) {
+                    *s = -o;
                 }
                 FaultAction::Zero
             }

@@ -261,7 +261,12 @@ pub(super) fn check_vector(
 /// the fixed point's cap plus one; Newton's `1 + (1 + MAX_HALVINGS)·steps` plus its
 /// fall-back's.
 pub(crate) fn worst_case_passes_of(settings: &ControllerSettings) -> usize {
-    let fixed_point = settings.iterations.cap() + 1;
+    // Fixed N: N passes and the law's; tolerance mode: up to cap + 1 estimate passes, then
+    // the law's own.
+    let fixed_point = match settings.iterations {
+        Iterations::Fixed(n) => n + 1,
+        Iterations::Tolerance { max_iterations, .. } => max_iterations + 2,
+    };
     match settings.estimator {
         Estimator::FixedPoint => fixed_point,
         Estimator::Newton { steps } => 1 + (1 + newton::MAX_HALVINGS) * steps + fixed_point,
@@ -280,7 +285,7 @@ fn with_pass_budget(
     };
     if let Iterations::Tolerance { max_iterations, .. } = &mut settings.iterations {
         // The iterations and the law's pass (and Newton's, before its fall-back).
-        *max_iterations = (*max_iterations).min(budget.saturating_sub(newton + 1));
+        *max_iterations = (*max_iterations).min(budget.saturating_sub(newton + 2));
     }
     let worst = worst_case_passes_of(&settings);
     if worst > budget {
@@ -622,6 +627,7 @@ impl Controller {
     ) -> Result<&ControlOutput, ControlError> {
         let dt = self.settings.control_period;
         self.advance_gain_blends(dt);
+        self.output.target_normalised = false;
         let base = base_deflection.map(|b| b.as_slice());
         let result = match self.law_step(dt, theta.as_slice(), theta_dot.as_slice(), target, base) {
             Ok(()) => {

@@ -246,6 +246,8 @@ pub(super) struct RealtimeState {
     pub(super) command: Vec<f64>,
     /// The rate differenced from the angles, for a cycle whose θ̇ is unusable.
     pub(super) rate: RateFromPosition,
+    /// Zeros (m): the ideal variant's base deflection at rest (activation).
+    pub(super) zero_base: Vec<f64>,
 }
 
 /// θ̇ differenced from the angles of the last cycles with usable ones: what the law damps
@@ -328,6 +330,7 @@ impl RealtimeState {
             has_given_fixed_gravity: false,
             command: vec![0.0; n],
             rate: RateFromPosition::new(n),
+            zero_base: vec![0.0; m],
         }
     }
 
@@ -413,7 +416,10 @@ impl Controller {
         base_deflection: Option<&[f64]>,
         tau_out: &mut [f64],
     ) -> Result<StepInfo, StepError> {
-        self.check_tau_out(tau_out)?;
+        if let Err(e) = self.check_tau_out(tau_out) {
+            self.rt.has_given_fixed_gravity = false;
+            return Err(e);
+        }
         let period_ok = dt.is_finite() && dt > 0.0;
         let given_dt = dt;
         let (dt, overrun) = self.effective_period(dt);
@@ -471,7 +477,10 @@ impl Controller {
         dt: f64,
         tau_out: &mut [f64],
     ) -> Result<StepInfo, StepError> {
-        self.check_tau_out(tau_out)?;
+        if let Err(e) = self.check_tau_out(tau_out) {
+            self.rt.has_given_fixed_gravity = false;
+            return Err(e);
+        }
         let (dt, overrun) = self.effective_period(dt);
         let info = self.fault_step(dt, overrun);
         self.rt.rate.advance(dt, None);
@@ -510,16 +519,26 @@ impl Controller {
         if let Some(p) = previous_command {
             super::check_vector("previous_command", p, n)?;
         }
+        // A firmware gravity given for this cycle survives the reset.
+        let given = self.rt.has_given_fixed_gravity;
         self.reset();
+        self.rt.has_given_fixed_gravity = given;
         if !self.rt.has_target {
-            self.set_target_at_rest(theta)?;
+            self.store_target_at_rest(theta)?;
+            if let Some(stream) = self.stream.as_deref_mut() {
+                // A stream attached before its first sample starts at rest here.
+                stream.start_at(&self.rt.target);
+            }
         }
         let dt = self.settings.control_period;
-        // At rest: θ̇ = 0.
+        // At rest: θ̇ = 0; the ideal variant at zero deflection.
         self.rt.rate.estimate.fill(0.0);
         let zeros = std::mem::take(&mut self.rt.rate.estimate);
         let target = std::mem::take(&mut self.rt.target);
-        let result = self.law_step(dt, theta, &zeros, &target, None);
+        let base = std::mem::take(&mut self.rt.zero_base);
+        let b = (self.settings.variant == super::Variant::Ideal).then_some(&base[..]);
+        let result = self.law_step(dt, theta, &zeros, &target, b);
+        self.rt.zero_base = base;
         self.rt.target = target;
         self.rt.rate.estimate = zeros;
         if let Err(e) = result {
@@ -585,6 +604,19 @@ impl Controller {
             step_seconds: (passes + 1) as f64 * fastest,
             control_period: self.settings.control_period,
         }
+    }
+
+    /// Takes `sent` (n; N·m, N, in the [`TorqueOutput`] convention) as the last command the
+    /// robot was sent, so that the next command is rate-limited from it: for a caller that
+    /// commanded the robot itself in between (a stop ramp, another controller). Allocation-
+    /// free.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite entry (`previous_command`); nothing changes.
+    pub fn set_previous_command(&mut self, sent: &[f64]) -> Result<(), ControlError> {
+        super::check_vector("previous_command", sent, self.model.arm_dof())?;
+        self.limiter.seed(sent);
+        Ok(())
     }
 
     /// The firmware's own fixed-base gravity `g_fb(θ)` (n; N·m, N) for the next step, in
@@ -817,7 +849,8 @@ impl Controller {
             o.tau_fixed_base_gravity.as_mut_slice().copy_from_slice(rt.faults.good_offset());
         }
         o.diagnostics = Default::default();
-        let action = rt.faults.command(self.settings.fault_policy, dt, &mut rt.command);
+        let offset = o.tau_fixed_base_gravity.as_slice();
+        let action = rt.faults.command(self.settings.fault_policy, dt, offset, &mut rt.command);
         self.limiter.apply_sent(&self.settings, &self.rt.command, &mut self.output);
         let rt = &mut self.rt;
         rt.faults.end_fault(self.limiter.sent());

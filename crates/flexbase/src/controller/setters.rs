@@ -437,8 +437,9 @@ impl Controller {
     /// fixed point (with zero task error the estimate is the sag under gravity alone; the
     /// map contracts as the estimate does, and 50 passes reach rounding for any base the
     /// estimate handles). [`Controller::target_at`] is the pose at zero deflection instead,
-    /// which on a mobile base is off by the sag (about 1 cm). Allocation-free; forgets the
-    /// dynamic state ([`Controller::reset`]) afterwards, as the passes run the law.
+    /// which on a mobile base is off by the sag (about 1 cm). Allocation-free; the passes
+    /// run the law, so the warm start and the fall-back are forgotten afterwards, but not
+    /// the rate limit's previous command, the fault history or the blends.
     ///
     /// # Errors
     /// A wrong length or non-finite `theta`, a target stream attached
@@ -448,6 +449,12 @@ impl Controller {
         if self.stream.is_some() {
             return Err(ControlError::Streaming);
         }
+        self.store_target_at_rest(theta)
+    }
+
+    /// [`Controller::set_target_at_rest`] without the stream check (activation restarts a
+    /// stream at the result).
+    pub(super) fn store_target_at_rest(&mut self, theta: &[f64]) -> Result<(), ControlError> {
         let (m, n) = (self.model.base_dof(), self.model.arm_dof());
         super::check_vector("theta", theta, n)?;
         let len = self.task.target_len();
@@ -458,13 +465,21 @@ impl Controller {
         self.q.as_mut_slice()[m..m + n].copy_from_slice(theta);
         crate::forward_kinematics(&self.model, &mut self.data, &self.q);
         self.task.target_at(&self.data, &mut target[..len]);
-        // At rest: θ̇ = 0 (the differenced-rate scratch, zeroed and moved out for the law).
+        // At rest: θ̇ = 0 (the differenced-rate scratch, zeroed and moved out for the law);
+        // the ideal variant is evaluated at zero deflection (the scratch of length m).
         self.rt.rate.estimate.fill(0.0);
         let zeros = std::mem::take(&mut self.rt.rate.estimate);
+        let base = std::mem::take(&mut self.rt.zero_base);
+        let ideal = self.settings.variant == super::Variant::Ideal;
         let dt = self.settings.control_period;
+        let center = match &self.task {
+            Task::Planar(t) => t.angle_center,
+            _ => 0.0,
+        };
         let mut result = Ok(());
         for _ in 0..50 {
-            if let Err(e) = self.law_step(dt, theta, &zeros, &target[..len], None) {
+            let b = ideal.then_some(&base[..]);
+            if let Err(e) = self.law_step(dt, theta, &zeros, &target[..len], b) {
                 result = Err(e);
                 break;
             }
@@ -482,7 +497,15 @@ impl Controller {
             }
         }
         self.rt.rate.estimate = zeros;
-        self.reset();
+        self.rt.zero_base = base;
+        // What the passes moved: the warm start, the fall-back, the planar winding. The rate
+        // limit, the fault history and the blends are untouched (none of the passes sent
+        // anything).
+        self.warm.fill(0.0);
+        self.rt.fallback.reset();
+        if let Task::Planar(t) = &mut self.task {
+            t.angle_center = center;
+        }
         result?;
         self.rt.target[..len].copy_from_slice(&target[..len]);
         self.rt.has_target = true;

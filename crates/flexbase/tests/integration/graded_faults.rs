@@ -371,3 +371,58 @@ fn the_worst_case_is_bounded_by_the_pass_budget_and_checked_at_activation() {
     assert!(worst.step_seconds < 1e-3 && worst.pass_seconds > 0.0, "{worst:?}");
     eprintln!("default Panda controller, worst case here: {worst:?}");
 }
+
+/// The review's findings, fixed: the target at rest keeps the rate limit, the fault history
+/// and the blends; Zero with the firmware's gravity is zero motor torque; activation works
+/// with a target stream attached and for the ideal variant; `step` does not carry a
+/// normalised flag over.
+#[test]
+fn activation_and_the_target_at_rest_keep_what_they_should() {
+    use flexbase::controller::{StreamSettings, Variant};
+    let rate = 1000.0;
+    let settings = ControllerSettings {
+        torque_output: TorqueOutput::WithoutFixedBaseGravity,
+        torque_rate_limits: Some(vec![rate; 7]),
+        ..Default::default()
+    };
+    let theta = ready();
+    let mut c = panda6(settings.clone());
+    c.activate(theta.as_slice(), None).unwrap();
+    let mut tau = [0.0; 7];
+    let moved = &theta + DVector::from_element(7, 0.05);
+    for _ in 0..300 {
+        c.step_into(DT, moved.as_slice(), &[0.0; 7], None, None, &mut tau).unwrap();
+    }
+    let before = tau;
+    // A new target at rest mid-run: the next command is still within one rate step.
+    c.set_target_at_rest(theta.as_slice()).unwrap();
+    c.step_into(DT, moved.as_slice(), &[0.0; 7], None, None, &mut tau).unwrap();
+    assert!(max_abs_diff(&tau, &before) <= rate * DT * (1.0 + 1e-12));
+    // Zero with the firmware's gravity: the sent command is −g_fw once the ramp is done.
+    let mut z = panda6(ControllerSettings {
+        torque_output: TorqueOutput::WithoutFixedBaseGravity,
+        fault_policy: FaultPolicy::Zero,
+        ..Default::default()
+    });
+    z.activate(theta.as_slice(), None).unwrap();
+    let g_fw: Vec<f64> = (0..7).map(|i| 2.0 + i as f64).collect();
+    z.set_fixed_base_gravity(&g_fw).unwrap();
+    let e = z.step_without_sample(DT, &mut tau).unwrap_err();
+    assert_eq!(e.info.fault_action, FaultAction::Zero);
+    for i in 0..7 {
+        assert_eq!(tau[i], -g_fw[i], "joint {i}: zero motor torque");
+    }
+    // Activation with a stream attached before its first sample, and for the ideal variant.
+    let mut s = panda6(Default::default());
+    let _stream = s.target_stream(StreamSettings::new(7)).unwrap();
+    s.activate(theta.as_slice(), None).unwrap();
+    s.step_into(DT, theta.as_slice(), &[0.0; 7], None, None, &mut tau).unwrap();
+    let mut ideal = panda6(ControllerSettings { variant: Variant::Ideal, ..Default::default() });
+    ideal.activate(theta.as_slice(), None).unwrap();
+    // `step` clears the normalised flag of an earlier step.
+    let mut c = panda6(ControllerSettings::default());
+    let exact = c.target_at(&(&theta + DVector::from_element(7, 0.1)));
+    let typed: Vec<f64> = exact.iter().map(|v| (v * 1e4).round() / 1e4).collect();
+    assert!(c.step(&theta, &DVector::zeros(7), &typed, None).unwrap().target_normalised);
+    assert!(!c.step(&theta, &DVector::zeros(7), &exact, None).unwrap().target_normalised);
+}
