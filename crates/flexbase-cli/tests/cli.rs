@@ -948,8 +948,8 @@ fn a_sweep_row_matches_simulate_and_one_numeric_key_is_a_line_plot() {
     assert_eq!(row["energy_residual_max"], run["energy_residual_max"]);
 }
 
-/// A run that fails (an explicit integrator at a stiffness of 10¹² N/m) is a `failed`
-/// row; the others are written, and the sweep exits 1.
+/// A run that fails (an explicit integrator at a stiffness of 10⁹ N/m, the largest gain
+/// accepted) is a `failed` row; the others are written, and the sweep exits 1.
 #[test]
 fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
     let dir = temp_dir("sweep-failed");
@@ -957,7 +957,7 @@ fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
         &dir,
         &[
             "--set",
-            "controller.stiffness=[100;100;50],[1e12;1e12;1e12]",
+            "controller.stiffness=[100;100;50],[1e9;1e9;1e9]",
             "--set",
             "simulation.duration=0.2",
         ],
@@ -967,7 +967,7 @@ fn a_failed_run_is_a_row_and_the_sweep_exits_1() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert!(lines[1].starts_with("[100;100;50],") && lines[1].ends_with(",ok"), "{csv}");
-    assert!(lines[2].starts_with("[1000000000000;") && lines[2].ends_with(",,failed"), "{csv}");
+    assert!(lines[2].starts_with("[1000000000;") && lines[2].ends_with(",,failed"), "{csv}");
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
     assert_eq!(doc["runs"][1]["status"], "failed");

@@ -356,9 +356,9 @@ impl FlexbaseController {
                     ControlError::MissingBaseDeflection => FlexbaseStatus::MissingBaseDeflection,
                     ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
                     ControlError::NoTarget => FlexbaseStatus::NoTarget,
-                    ControlError::NotUnitQuaternion { .. } | ControlError::InvalidTarget => {
-                        FlexbaseStatus::InvalidTarget
-                    }
+                    ControlError::NotUnitQuaternion { .. }
+                    | ControlError::TargetOutOfRange { .. }
+                    | ControlError::InvalidTarget => FlexbaseStatus::InvalidTarget,
                     ControlError::InvalidPeriod { .. } => FlexbaseStatus::InvalidPeriod,
                     _ => FlexbaseStatus::Fault,
                 };
@@ -398,9 +398,9 @@ impl FlexbaseController {
                     ControlError::Streaming | ControlError::FixedBaseGravityUnused => {
                         FlexbaseStatus::Unsupported
                     }
-                    ControlError::NotUnitQuaternion { .. } | ControlError::InvalidTarget => {
-                        FlexbaseStatus::InvalidTarget
-                    }
+                    ControlError::NotUnitQuaternion { .. }
+                    | ControlError::TargetOutOfRange { .. }
+                    | ControlError::InvalidTarget => FlexbaseStatus::InvalidTarget,
                     ControlError::NonFiniteOutput => FlexbaseStatus::NonFiniteOutput,
                     ControlError::NoTarget => FlexbaseStatus::NoTarget,
                     // The configuration cannot meet its period (activate).

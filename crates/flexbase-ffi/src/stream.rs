@@ -133,6 +133,7 @@ pub unsafe extern "C" fn flexbase_target_stream_send(
                 }) => FlexbaseStatus::WrongLength,
                 StreamError::BadTarget(
                     flexbase::controller::ControlError::NotUnitQuaternion { .. }
+                    | flexbase::controller::ControlError::TargetOutOfRange { .. }
                     | flexbase::controller::ControlError::InvalidTarget,
                 ) => FlexbaseStatus::InvalidTarget,
                 _ => FlexbaseStatus::NonFiniteInput,

@@ -33,6 +33,7 @@ pub fn error_kind(e: &ControlError) -> &'static str {
         ControlError::NonFiniteInput { .. } => "non_finite_input",
         ControlError::NotUnitQuaternion { .. } => "not_unit_quaternion",
         ControlError::InvalidTarget => "invalid_target",
+        ControlError::TargetOutOfRange { .. } => "target_out_of_range",
         ControlError::InvalidPeriod { .. } => "invalid_period",
         ControlError::MissingBaseDeflection => "missing_base_deflection",
         ControlError::NonFiniteOutput => "non_finite_output",

@@ -33,6 +33,13 @@ pub enum ControlError {
         /// Its norm.
         norm: f64,
     },
+    /// A target coordinate beyond [`MAX_TARGET_COORDINATE`](super::MAX_TARGET_COORDINATE)
+    /// (10⁶ m or rad): a finite nonsense that would make a finite but absurd torque.
+    #[error("target: a coordinate of {value} is beyond 1e6 (m, rad)")]
+    TargetOutOfRange {
+        /// The coordinate.
+        value: f64,
+    },
     /// A target that a custom task's potential refuses ([`TaskPotential::target_is_valid`](super::TaskPotential::target_is_valid)).
     #[error("target: refused by the task's potential")]
     InvalidTarget,

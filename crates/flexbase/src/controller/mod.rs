@@ -193,7 +193,32 @@ pub struct Controller {
     shadow: Option<Box<pass::Shadow>>,
 }
 
-/// A task gain (`what`) must be r×r and symmetric positive definite.
+/// The largest magnitude of a gain entry (task and null-space stiffness and damping; N/m,
+/// N·m/rad, N·s/m, N·m·s/rad): 10⁹, six orders above a stiff industrial impedance, far
+/// below where a torque overflows. A finite 10³⁰⁰ would pass the fault policy as a finite
+/// torque of 10²⁹⁷ N·m.
+pub const MAX_GAIN: f64 = 1e9;
+
+/// The largest magnitude of a target coordinate (m for positions, rad for the planar
+/// angle): 10⁶, as the model's lengths ([`crate::model::MAX_LENGTH`]).
+pub const MAX_TARGET_COORDINATE: f64 = 1e6;
+
+/// Every entry of a gain within [`MAX_GAIN`].
+pub(super) fn check_gain_magnitude(
+    what: &'static str,
+    a: &[f64],
+) -> Result<(), ControllerConfigError> {
+    match a.iter().find(|v| v.abs() > MAX_GAIN) {
+        Some(&value) => Err(ControllerConfigError::InvalidSetting {
+            setting: what,
+            value,
+            reason: "a gain entry beyond 1e9 (N/m, N·m/rad, N·s/m, N·m·s/rad)",
+        }),
+        None => Ok(()),
+    }
+}
+
+/// A task gain (`what`) must be r×r, within [`MAX_GAIN`] and symmetric positive definite.
 fn check_task_gain(
     what: &'static str,
     k: &DMatrix<f64>,
@@ -203,6 +228,7 @@ fn check_task_gain(
         let (rows, cols) = k.shape();
         return Err(ControllerConfigError::WrongSize { what, expected: r, rows, cols });
     }
+    check_gain_magnitude(what, k.as_slice())?;
     if !is_spd(k) {
         return Err(ControllerConfigError::NotPositiveDefinite { what });
     }
@@ -313,6 +339,9 @@ pub(crate) fn check_target_for(task: &Task, target: &[f64]) -> Result<bool, Cont
     }
     if target.iter().any(|v| !v.is_finite()) {
         return Err(ControlError::NonFiniteInput { input: "target" });
+    }
+    if let Some(&value) = target.iter().find(|v| v.abs() > MAX_TARGET_COORDINATE) {
+        return Err(ControlError::TargetOutOfRange { value });
     }
     if task.target_is_valid(target) {
         return Ok(false);

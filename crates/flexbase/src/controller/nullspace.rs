@@ -165,6 +165,11 @@ impl NullSpacePotential {
         if let Some(v) = self.posture.iter().find(|v| !v.is_finite()) {
             return Some(("posture", format!("must be finite, got {v}")));
         }
+        for (what, m) in [("stiffness", &self.stiffness), ("damping", &self.damping)] {
+            if let Some(v) = m.iter().find(|v| v.abs() > super::MAX_GAIN) {
+                return Some((what, format!("has an entry {v} beyond 1e9 (N·m/rad, N·m·s/rad)")));
+            }
+        }
         if !super::is_spd(&self.stiffness) {
             return Some(("stiffness", "must be symmetric positive definite".into()));
         }

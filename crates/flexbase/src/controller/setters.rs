@@ -403,6 +403,7 @@ impl Controller {
                 cols: 1,
             });
         }
+        super::check_gain_magnitude(what, a)?;
         if !super::is_spd_in_place(a, r, semi, &mut self.rt.check) {
             return Err(ControllerConfigError::NotPositiveDefinite { what });
         }

@@ -426,3 +426,33 @@ fn activation_and_the_target_at_rest_keep_what_they_should() {
     assert!(c.step(&theta, &DVector::zeros(7), &typed, None).unwrap().target_normalised);
     assert!(!c.step(&theta, &DVector::zeros(7), &exact, None).unwrap().target_normalised);
 }
+
+/// Finite nonsense is refused where it enters (issue 26's classes, for the setters of this
+/// issue): a gain entry beyond 1e9 and a target coordinate beyond 1e6, by the setters, the
+/// step (the stored target kept) and construction.
+#[test]
+fn absurd_gains_and_targets_are_refused_not_stepped() {
+    use flexbase::controller::{ControllerConfigError, MAX_GAIN, MAX_TARGET_COORDINATE};
+    let mut c = panda6(ControllerSettings::default());
+    let theta = ready();
+    let target = c.target_at(&theta);
+    let mut k = vec![0.0; 36];
+    for i in 0..6 {
+        k[i * 7] = if i == 0 { 1e300 } else { 100.0 };
+    }
+    let e = c.set_task_stiffness(&k, 0.0).unwrap_err();
+    assert!(
+        matches!(e, ControllerConfigError::InvalidSetting { value, .. } if value == 1e300),
+        "{e}"
+    );
+    assert!(c.set_task_damping(&k, 0.0).is_err());
+    let mut far = target.clone();
+    far[0] = 1e300;
+    assert_eq!(c.set_target(&far, 0.0), Err(ControlError::TargetOutOfRange { value: 1e300 }));
+    c.set_target(&target, 0.0).unwrap();
+    let mut tau = [0.0; 7];
+    let e = c.step_into(DT, theta.as_slice(), &[0.0; 7], Some(&far), None, &mut tau).unwrap_err();
+    assert_eq!(e.info.fault_action, FaultAction::TargetRejected);
+    assert!(tau.iter().all(|t| t.abs() < 1e3), "{tau:?}");
+    const { assert!(MAX_GAIN == 1e9 && MAX_TARGET_COORDINATE == 1e6) };
+}
