@@ -67,18 +67,21 @@
 //!
 //! | call | f19a4d8 | now |
 //! |---|---:|---:|
-//! | control step, paper model, N = 3 | 5,516 | 5,516 (0 %) |
-//! | control step, bench_1p3, N = 3 | 5,519 | 5,519 (0 %) |
-//! | control step, bench_6p7, pose task, N = 5 | 33,587 | 33,482 (−0.3 %) |
-//! | control step, panda_6dof, pose task, N = 5 | 33,957 | 33,877 (−0.2 %) |
-//! | control step, bench_6p7, Newton 2 steps | 30,727 | 30,252 (−1.5 %) |
-//! | control step, paper model, Newton 2 steps | 6,258 | 6,264 (+0.1 %) |
-//! | closed-loop step, paper simulation 1 | 14,509 | 14,711 (+1.4 %) |
-//! | plant RK4 step, bench_6p7 | 46,317 | 46,373 (+0.1 %) |
-//! | plant RK4 step, panda_6dof | 49,247 (12-14) | 49,498 |
+//! | control step, paper model, N = 3 | 5,516 | 5,549 (+0.6 %) |
+//! | control step, bench_1p3, N = 3 | 5,519 | 5,552 (+0.6 %) |
+//! | control step, bench_6p7, pose task, N = 5 | 33,587 | 33,680 (+0.3 %) |
+//! | control step, panda_6dof, pose task, N = 5 | 33,957 | 34,071 (+0.3 %) |
+//! | control step, bench_6p7, Newton 2 steps | 30,727 | 30,359 (−1.2 %) |
+//! | control step, paper model, Newton 2 steps | 6,258 | 6,297 (+0.6 %) |
+//! | closed-loop step, paper simulation 1 | 14,509 | 14,748 (+1.6 %) |
+//! | plant RK4 step, bench_6p7 | 46,317 | 46,797 (+1.0 %) |
+//! | plant RK4 step, panda_6dof | 49,247 (12-14) | 50,006 |
 //! | plant RK4 step, paper model (planar) | 7,049 (12-14) | 7,116 |
-//! | panda_6dof N = 5, following a target stream (`+stream`, `step_into`) | 35,206 | 35,450 (+0.7 %) |
+//! | panda_6dof N = 5, following a target stream (`+stream`, `step_into`) | 35,206 | 35,656 (+1.3 %) |
 //!
+//! (A first measurement midway, before the review's fixes and the gain and target range
+//! checks, gave 5,516 / 33,877 / 33,482 / 14,711 / 46,373 for the paper, Panda, bench_6p7,
+//! closed-loop and plant rows: the checks cost 30–200 instructions a step.)
 //! The armature adds a branch per joint to CRBA, RNEA, ABA and the kinetic energy (zero
 //! armature: the sums are untouched, bit for bit); the real-time step differences θ's
 //! memory for a bad θ̇ and writes what it sends from the limiter, which always forms the
