@@ -22,14 +22,14 @@ pub const BUILTIN_MODELS: &[&str] = &["paper"];
 /// straight up; every link frame's x axis points along the link. Frame `tool` is at the
 /// end of link 3, x along the link.
 ///
-/// Parsed from the shipped model file `models/paper_planar.toml` ([`PAPER_TOML`]), the one
+/// Parsed from the shipped model file `data/paper_planar.toml` (the repository's `models/paper_planar.toml` links to it) ([`PAPER_TOML`]), the one
 /// source of these numbers.
 pub fn paper_spec() -> ModelSpec {
     crate::io::spec_from_toml_str(PAPER_TOML).expect("the built-in paper model file is valid")
 }
 
-/// The shipped model file `models/paper_planar.toml`, the one source of [`paper_spec`].
-pub const PAPER_TOML: &str = include_str!("../../../models/paper_planar.toml");
+/// The shipped model file `data/paper_planar.toml` (linked from `models/`), the one source of [`paper_spec`].
+pub const PAPER_TOML: &str = include_str!("../data/paper_planar.toml");
 
 /// The paper's planar model, built (see [`paper_spec`]).
 pub fn paper_model() -> Model {

@@ -34,13 +34,13 @@ pub use schema::{
 };
 
 /// The paper's simulation 1 (NOTES §7): a prefiltered 0.5 m step of the target in x.
-pub const PAPER_SIM1: &str = include_str!("../../../../scenarios/paper_sim1.toml");
+pub const PAPER_SIM1: &str = include_str!("../../data/paper_sim1.toml");
 /// The paper's simulation 2: from the final state of simulation 1, a 5 N·m prefiltered
 /// step of the end-effector moment.
-pub const PAPER_SIM2: &str = include_str!("../../../../scenarios/paper_sim2.toml");
+pub const PAPER_SIM2: &str = include_str!("../../data/paper_sim2.toml");
 
 /// The paper's planar system tracking a sinusoid (`scenarios/paper_sinusoid.toml`).
-pub const PAPER_SINUSOID: &str = include_str!("../../../../scenarios/paper_sinusoid.toml");
+pub const PAPER_SINUSOID: &str = include_str!("../../data/paper_sinusoid.toml");
 
 /// Built-in scenarios by name: `paper` (= `paper_sim1`), `paper_sim1`, `paper_sim2`,
 /// `paper_sinusoid`.
