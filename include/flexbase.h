@@ -704,9 +704,9 @@ FlexbaseStatus flexbase_controller_target_at(FlexbaseController *controller,
  * gravity). The seed for [`flexbase_controller_set_target`] at activation: with the
  * proposed controller the zero-deflection pose of [`flexbase_controller_target_at`] would
  * make the tool move by the sag (about 1 cm on the Panda's platform). Not real-time (it
- * allocates and runs up to 50 control steps); resets the dynamic state
- * ([`flexbase_controller_reset`]) and keeps the stored target, or stores the result when
- * there was none.
+ * allocates a copy of the stored target; [`flexbase_controller_set_target_at_rest`] is the
+ * allocation-free call that stores the result); forgets the warm start and the
+ * fall-back, keeps the stored target, or stores the result when there was none.
  *
  * # Safety
  * As [`flexbase_controller_step`].

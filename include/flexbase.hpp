@@ -249,7 +249,7 @@ class Controller {
     return out;
   }
   /// The target that holds the arm where it is at rest: the tool pose at the estimated base
-  /// deflection (the seed at activation; set-up: allocates, resets). Throws Error.
+  /// deflection (set-up: allocates; activate() stores it without allocating). Throws Error.
   std::vector<double> target_at_rest(const std::vector<double>& theta) {
     std::vector<double> out(target_len());
     check(flexbase_controller_target_at_rest(handle_, theta.data(), theta.size(), out.data(),

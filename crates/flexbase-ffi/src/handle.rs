@@ -297,10 +297,26 @@ impl FlexbaseController {
         target: Option<&[f64]>,
         base: Option<&[f64]>,
         tau: &mut [f64],
+        null: Option<&str>,
     ) -> (FlexbaseStatus, FlexbaseStepInfo) {
         self.resume_after_stop();
         let result = self.controller.step_into(dt, theta, theta_dot, target, base, tau);
-        self.finish_step(result, tau)
+        let action = match &result {
+            Ok(info) => info.fault_action,
+            Err(e) => e.info.fault_action,
+        };
+        let (status, info) = self.finish_step(result, tau);
+        match null {
+            // A null θ or θ̇ (stepped as an empty one): the status names the argument.
+            Some(which) => {
+                let message = format_args!(
+                    "{which} with a non-zero length (fault action: {})",
+                    action.name()
+                );
+                (self.fail_null(message), info)
+            }
+            None => (status, info),
+        }
     }
 
     /// After the stop path wrote the robot's commands, the next step is rate-limited from
@@ -571,48 +587,25 @@ impl FlexbaseController {
 
     /// The target that holds the arm where it is at rest: the tool pose at the estimated
     /// deflection, `f(x̄_b, θ)`, iterated to the fixed point `t = f(x̄_b(θ, t), θ)` (with
-    /// zero task error the estimate is the sag under gravity alone). Allocates; resets the
-    /// dynamic state afterwards and keeps the stored target (or stores the result when
-    /// there was none).
+    /// zero task error the estimate is the sag under gravity alone;
+    /// `Controller::set_target_at_rest`). Allocates (a copy of the stored target); keeps
+    /// the stored target (or stores the result when there was none).
     pub fn target_at_rest(&mut self, theta: &[f64], out: &mut [f64]) -> FlexbaseStatus {
         if let Err(s) = self.check_posture_and_target_out(theta, out) {
             return s;
         }
-        let d = self.dims;
+        // The library's fixed point (`set_target_at_rest`), read back; the stored target as
+        // it was (without one, the result stays: what a caller seeds with).
         let stored = self.controller.stored_target().map(<[f64]>::to_vec);
-        let model = self.controller.model().clone();
-        let mut data = flexbase::Data::new(&model);
-        let mut q = DVector::zeros(d.base_dof + d.arm_dof);
-        q.rows_mut(d.base_dof, d.arm_dof).copy_from_slice(theta);
-        let mut target = self.controller.target_at(&DVector::from_column_slice(theta));
-        let (zeros, mut tau) = (vec![0.0; d.arm_dof], vec![0.0; d.arm_dof]);
-        let mut result = FlexbaseStatus::Ok;
-        // The map t ↦ f(x̄_b(θ, t), θ) contracts as the estimate does; 50 passes reach
-        // rounding for any base the estimate handles.
-        for _ in 0..50 {
-            if let Err(e) =
-                self.controller.step_into(1e-3, theta, &zeros, Some(&target), None, &mut tau)
-            {
-                result = self.fail(FlexbaseStatus::NonFiniteOutput, e);
-                break;
-            }
-            let x = &self.controller.output().base_estimate;
-            q.rows_mut(0, d.base_dof).copy_from(x);
-            flexbase::forward_kinematics(&model, &mut data, &q);
-            let previous = target.clone();
-            self.controller.task().target_at(&data, &mut target);
-            if previous.iter().zip(&target).all(|(a, b)| (a - b).abs() <= 1e-15 * (1.0 + a.abs())) {
-                break;
-            }
+        if let Err(e) = self.controller.set_target_at_rest(theta) {
+            return self.input_result(Err(e));
         }
-        self.controller.reset();
-        // The stored target as it was; without one, the result (what a caller seeds with).
-        let _ = self.controller.set_target(stored.as_deref().unwrap_or(&target), 0.0);
-        if result == FlexbaseStatus::Ok {
-            out.copy_from_slice(&target);
-            self.error.clear();
+        out.copy_from_slice(self.controller.stored_target().expect("just stored"));
+        if let Some(stored) = stored {
+            let _ = self.controller.set_target(&stored, 0.0);
         }
-        result
+        self.error.clear();
+        FlexbaseStatus::Ok
     }
 
     /// One vector of the last step's output ([`crate::FlexbaseOutputVector`] as `which`).

@@ -554,13 +554,7 @@ pub unsafe extern "C" fn flexbase_controller_step(
                 slice(base_deflection, base_deflection_len)
             };
             let (theta, theta_dot) = (theta_arg.unwrap_or(&[]), theta_dot_arg.unwrap_or(&[]));
-            let (mut status, step_info) = h.step(dt, theta, theta_dot, target, base, tau);
-            if let Some(which) = null {
-                status = h.fail_null(format_args!(
-                    "{which} with a non-zero length (fault action: {})",
-                    fault_action_name(step_info.fault_action)
-                ));
-            }
+            let (status, step_info) = h.step(dt, theta, theta_dot, target, base, tau, null);
             if !info.is_null() {
                 // SAFETY: non-null, writable `FlexbaseStepInfo` (the caller's contract).
                 *info = step_info;
@@ -948,9 +942,9 @@ pub unsafe extern "C" fn flexbase_controller_target_at(
 /// gravity). The seed for [`flexbase_controller_set_target`] at activation: with the
 /// proposed controller the zero-deflection pose of [`flexbase_controller_target_at`] would
 /// make the tool move by the sag (about 1 cm on the Panda's platform). Not real-time (it
-/// allocates and runs up to 50 control steps); resets the dynamic state
-/// ([`flexbase_controller_reset`]) and keeps the stored target, or stores the result when
-/// there was none.
+/// allocates a copy of the stored target; [`flexbase_controller_set_target_at_rest`] is the
+/// allocation-free call that stores the result); forgets the warm start and the
+/// fall-back, keeps the stored target, or stores the result when there was none.
 ///
 /// # Safety
 /// As [`flexbase_controller_step`].
@@ -1177,21 +1171,6 @@ pub unsafe extern "C" fn flexbase_controller_target_len(
 ) -> usize {
     // SAFETY: null or a live handle (the caller's contract).
     unsafe { dimension(controller, |d| d.target_len) }
-}
-
-/// The snake-case name of a [`FlexbaseFaultAction`] given as its integer.
-fn fault_action_name(action: u8) -> &'static str {
-    match action {
-        0 => "none",
-        1 => "hold",
-        2 => "ramp_to_gravity",
-        3 => "gravity",
-        4 => "zero",
-        5 => "recovering",
-        6 => "target_rejected",
-        7 => "rate_from_position",
-        _ => "unknown",
-    }
 }
 
 #[cfg(test)]
