@@ -407,9 +407,7 @@ impl FlexbaseController {
             Err(e) => {
                 let status = match e {
                     // A setter's value out of range, as the gain setters report theirs.
-                    ControlError::NonFiniteInput { input: "blend_time" } => {
-                        FlexbaseStatus::InvalidGain
-                    }
+                    ControlError::InvalidBlendTime { .. } => FlexbaseStatus::InvalidGain,
                     ControlError::WrongLength { .. } => FlexbaseStatus::WrongLength,
                     ControlError::Streaming | ControlError::FixedBaseGravityUnused => {
                         FlexbaseStatus::Unsupported

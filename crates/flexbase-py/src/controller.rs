@@ -265,20 +265,39 @@ impl PyController {
             let g = convert::to_vec(&g);
             self.inner.set_fixed_base_gravity(&g).map_err(control_error)?;
         }
-        let theta = convert::to_vec(&theta);
-        let n = self.inner.model().arm_dof();
-        let theta_dot = theta_dot.map_or_else(|| vec![0.0; n], |v| convert::to_vec(&v));
-        let target = target.map(|t| convert::to_vec(&t));
-        let base = base_deflection.map(|b| convert::to_vec(&b));
-        let result = self.inner.step_into(
+        // Into the input buffers, as `step` (a wrong length passes through as a fresh vector,
+        // so that the library grades and names it).
+        let theta_other = convert::copy_into(&theta, &mut self.theta);
+        let theta_dot_other = match &theta_dot {
+            Some(v) => convert::copy_into(v, &mut self.theta_dot),
+            None => {
+                self.theta_dot.fill(0.0);
+                None
+            }
+        };
+        let base_other =
+            base_deflection.as_ref().and_then(|v| convert::copy_into(v, &mut self.base));
+        let target_other = target.as_ref().and_then(|t| {
+            let a = t.as_array();
+            if a.len() == self.target.len() {
+                self.target.iter_mut().zip(a.iter()).for_each(|(o, v)| *o = *v);
+                None
+            } else {
+                Some(a.iter().copied().collect::<Vec<f64>>())
+            }
+        });
+        let Self { inner, theta: th, theta_dot: thd, base: b, target: tg, tau, .. } = self;
+        let target = target.is_some().then(|| target_other.as_deref().unwrap_or(tg));
+        let base = base_deflection.is_some().then(|| base_other.as_ref().unwrap_or(b).as_slice());
+        let result = inner.step_into(
             dt,
-            &theta,
-            &theta_dot,
-            target.as_deref(),
-            base.as_deref(),
-            &mut self.tau,
+            theta_other.as_ref().unwrap_or(th).as_slice(),
+            theta_dot_other.as_ref().unwrap_or(thd).as_slice(),
+            target,
+            base,
+            tau,
         );
-        Ok(crate::realtime::PyRealtimeStep::from_result(result, &self.tau))
+        Ok(crate::realtime::PyRealtimeStep::from_result(result, tau))
     }
 
     /// A real-time cycle without a fresh sample (a lost or stale one): the fault policy's

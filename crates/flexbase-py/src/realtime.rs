@@ -42,6 +42,7 @@ pub fn error_kind(e: &ControlError) -> &'static str {
         ControlError::Streaming => "streaming",
         ControlError::FixedBaseGravityUnused => "fixed_base_gravity_unused",
         ControlError::WorstCaseTooSlow { .. } => "worst_case_too_slow",
+        ControlError::InvalidBlendTime { .. } => "invalid_blend_time",
         _ => "other",
     }
 }

@@ -66,6 +66,13 @@ pub enum ControlError {
         /// The control period (s).
         control_period: f64,
     },
+    /// A setter's blend time that is not finite and non-negative (the gain setters report
+    /// theirs as [`ControllerConfigError::InvalidSetting`]).
+    #[error("blend time {blend_time} s must be finite and non-negative")]
+    InvalidBlendTime {
+        /// The blend time given (s).
+        blend_time: f64,
+    },
     /// The ideal variant needs the true base deflection.
     #[error("the ideal variant needs the true base deflection")]
     MissingBaseDeflection,

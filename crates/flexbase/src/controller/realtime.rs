@@ -423,10 +423,11 @@ impl Controller {
         let period_ok = dt.is_finite() && dt > 0.0;
         let given_dt = dt;
         let (dt, overrun) = self.effective_period(dt);
-        let result = self.sample_step(dt, theta, theta_dot, target, base_deflection);
+        // Whether θ is usable decides the grading and the differenced rate's memory.
         let n = self.model.arm_dof();
-        let theta_usable = theta.len() == n && theta.iter().all(|t| t.is_finite());
-        self.rt.rate.advance(dt, theta_usable.then_some(theta));
+        let theta_ok = theta.len() == n && theta.iter().all(|t| t.is_finite());
+        let result = self.sample_step(dt, theta, theta_ok, theta_dot, target, base_deflection);
+        self.rt.rate.advance(dt, theta_ok.then_some(theta));
         let outcome = match result {
             Ok(graded) => {
                 self.after_good_step(dt);
@@ -717,12 +718,14 @@ impl Controller {
     }
 
     /// The law at a sample, into the stored output (τ before limits), graded: a bad target
-    /// falls back to the stored one, a bad θ̇ with good θ to the rate differenced from θ.
+    /// falls back to the stored one, a bad θ̇ with good θ (`theta_ok`: n finite entries) to
+    /// the rate differenced from θ.
     /// On error nothing of the output is meaningful; the caller runs the fault policy.
     fn sample_step(
         &mut self,
         dt: f64,
         theta: &[f64],
+        theta_ok: bool,
         theta_dot: &[f64],
         target: Option<&[f64]>,
         base_deflection: Option<&[f64]>,
@@ -741,7 +744,6 @@ impl Controller {
             }
         }
         let n = self.model.arm_dof();
-        let theta_ok = theta.len() == n && theta.iter().all(|t| t.is_finite());
         let rate_ok = theta_dot.len() == n && theta_dot.iter().all(|t| t.is_finite());
         // The stored target (and a differenced rate) are moved out for the law's borrow and
         // put back.

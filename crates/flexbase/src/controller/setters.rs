@@ -99,7 +99,7 @@ impl Controller {
         let normalise = self.check_target(target)?;
         let len = target.len();
         if !(blend_time.is_finite() && blend_time >= 0.0) {
-            return Err(ControlError::NonFiniteInput { input: "blend_time" });
+            return Err(ControlError::InvalidBlendTime { blend_time });
         }
         let mut normalised = [0.0; super::MAX_TARGET_LEN];
         let target = if normalise {
