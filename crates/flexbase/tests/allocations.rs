@@ -489,20 +489,26 @@ fn the_realtime_api_allocates_nothing_in_any_branch() {
     }
 }
 
+/// The Panda's ready posture (rad), to three decimals.
+const PANDA_READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+/// The controller of a Panda 6-DoF scenario's text.
+fn panda6_controller(text: &str) -> flexbase::controller::Controller {
+    flexbase::scenario::ScenarioSpec::from_toml_str(text)
+        .unwrap()
+        .build(common::panda_mobile_6dof())
+        .unwrap()
+        .controller
+}
+
 /// The projected null space on the Panda's 6-DoF base (both projections, the regularised
 /// branch at the stretched singularity, and switching projection between steps) steps
 /// without allocating.
 #[test]
 fn projected_nullspace_steps_do_not_allocate() {
     use flexbase::controller::NullSpaceProjection;
-    use flexbase::scenario::ScenarioSpec;
-    let text = include_str!("../../../scenarios/panda6_reach_nullspace.toml");
-    let mut c = ScenarioSpec::from_toml_str(text)
-        .unwrap()
-        .build(common::panda_mobile_6dof())
-        .unwrap()
-        .controller;
-    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let mut c = panda6_controller(include_str!("../../../scenarios/panda6_reach_nullspace.toml"));
+    let ready = PANDA_READY;
     let target = c.target_at(&DVector::from_row_slice(&ready));
     let rates = [0.1, -0.1, 0.2, 0.1, -0.2, 0.1, 0.3];
     let mut tau = [0.0; 7];
@@ -532,14 +538,8 @@ fn projected_nullspace_steps_do_not_allocate() {
 #[test]
 fn streamed_target_steps_do_not_allocate() {
     use flexbase::controller::StreamSettings;
-    use flexbase::scenario::ScenarioSpec;
-    let text = include_str!("../../../scenarios/panda6_circle.toml");
-    let mut c = ScenarioSpec::from_toml_str(text)
-        .unwrap()
-        .build(common::panda_mobile_6dof())
-        .unwrap()
-        .controller;
-    let ready = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let mut c = panda6_controller(include_str!("../../../scenarios/panda6_circle.toml"));
+    let ready = PANDA_READY;
     let mut target = c.target_at(&DVector::from_row_slice(&ready));
     let stream = c.target_stream(StreamSettings::new(7)).unwrap();
     let mut tau = [0.0; 7];

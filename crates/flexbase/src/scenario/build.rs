@@ -408,28 +408,22 @@ fn apply_overrides(model: &Model, o: &RawOverrides, path: &str) -> Result<Model,
         path: format!("{path}.base_stiffness"),
         cause: source,
     })?;
-    if let Some(masses) = &o.arm_masses {
-        let p = format!("{path}.arm_masses");
-        if masses.len() != model.arm_dof() {
+    // One value per arm joint each: the arm masses (kg), the rotor inertias (kg·m², kg).
+    type PerArmJoint = fn(&Model, &[f64]) -> Result<Model, crate::error::ModelError>;
+    let per_arm_joint: [(&str, &Option<Vec<f64>>, &str, PerArmJoint); 2] = [
+        ("arm_masses", &o.arm_masses, "masses", Model::with_arm_masses),
+        ("armature", &o.armature, "values", Model::with_armature),
+    ];
+    for (key, values, what, apply) in per_arm_joint {
+        let Some(values) = values else { continue };
+        let p = format!("{path}.{key}");
+        if values.len() != model.arm_dof() {
             return Err(invalid(
                 &p,
-                format!("expected {} masses, got {}", model.arm_dof(), masses.len()),
+                format!("expected {} {what}, got {}", model.arm_dof(), values.len()),
             ));
         }
-        out = out
-            .with_arm_masses(masses)
-            .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
-    }
-    if let Some(armature) = &o.armature {
-        let p = format!("{path}.armature");
-        if armature.len() != model.arm_dof() {
-            return Err(invalid(
-                &p,
-                format!("expected {} values, got {}", model.arm_dof(), armature.len()),
-            ));
-        }
-        out = out
-            .with_armature(armature)
+        out = apply(&out, values)
             .map_err(|source| ScenarioError::Model { path: p, cause: source })?;
     }
     if let Some(pl) = &o.payload {
